@@ -1,0 +1,230 @@
+//! The simulated robot as the controller sees it: a command in, the model advanced over one
+//! control period by RK4 substeps with the command held, a measured state out.
+//!
+//! The plant enforces the robot's limits itself, whatever it is sent: a command is clamped to the
+//! velocity limits (a non-finite one is treated as a stop) and the model clamps accelerations.
+//! Options, each off unless configured: command delay, firmware ramp, dead zone, disturbances,
+//! measurement noise, a load put on at a given time, a parameter mismatch.
+
+use shared_types::config::{DeadZoneConfig, PlantConfig, RampConfig};
+use shared_types::{ConfigError, RobotState, Theta, VelocityCommand};
+
+use crate::load::loaded_theta;
+use crate::model::{Model, ModelState};
+use crate::noise::MeasurementNoise;
+
+/// A fixed-length FIFO of commands: the delay of N control periods (allocated once).
+#[derive(Debug, Clone)]
+struct DelayLine {
+    slots: Vec<[f64; 2]>,
+    next: usize,
+}
+
+impl DelayLine {
+    fn new(periods: usize) -> Self {
+        Self { slots: vec![[0.0; 2]; periods], next: 0 }
+    }
+
+    /// Pushes `v` and returns the command from N periods ago (zero at start).
+    fn push(&mut self, v: [f64; 2]) -> [f64; 2] {
+        if self.slots.is_empty() {
+            return v;
+        }
+        let out = std::mem::replace(&mut self.slots[self.next], v);
+        self.next = (self.next + 1) % self.slots.len();
+        out
+    }
+}
+
+/// The simulated robot.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    model: Model,
+    load_at: Option<(f64, Theta)>,
+    state: ModelState,
+    t: f64,
+    substep: f64,
+    delay: DelayLine,
+    ramp: Option<RampConfig>,
+    setpoint: [f64; 2],
+    dead_zone: Option<DeadZoneConfig>,
+    noise: Option<MeasurementNoise>,
+    seq: u64,
+}
+
+impl Plant {
+    /// Builds the plant; `a` converts the configured initial point of interest to the axle centre.
+    pub fn new(cfg: &PlantConfig, a: f64) -> Result<Self, ConfigError> {
+        let mut theta = cfg.theta.resolve("plant.theta")?;
+        if let Some(m) = cfg.mismatch {
+            theta = theta.scaled(m);
+        }
+        let mut load_at = cfg.load.map(|l| (l.at_s, loaded_theta(theta, &l)));
+        if let Some((at, loaded)) = load_at {
+            if at <= 0.0 {
+                theta = loaded;
+                load_at = None;
+            }
+        }
+        let psi = cfg.initial_psi;
+        let state = ModelState::new(cfg.initial_h[0] - a * psi.cos(), cfg.initial_h[1] - a * psi.sin(), psi, 0.0, 0.0);
+        Ok(Self {
+            model: Model { theta, limits: cfg.limits, disturbance: cfg.disturbance.unwrap_or_default() },
+            load_at,
+            state,
+            t: 0.0,
+            substep: cfg.substep_s,
+            delay: DelayLine::new(cfg.delay_periods as usize),
+            ramp: cfg.ramp,
+            setpoint: [0.0; 2],
+            dead_zone: cfg.dead_zone,
+            noise: cfg.noise.map(MeasurementNoise::new),
+            seq: 0,
+        })
+    }
+
+    /// The true state [x, y, psi, u, w] of the axle centre.
+    pub fn true_state(&self) -> &ModelState {
+        &self.state
+    }
+
+    /// The parameters currently in force (they change when a load is put on).
+    pub fn theta(&self) -> Theta {
+        self.model.theta
+    }
+
+    /// Simulated time [s].
+    pub fn time(&self) -> f64 {
+        self.t
+    }
+
+    /// The command clamped to the velocity limits; non-finite components become 0.
+    pub fn clamp_command(&self, cmd: &VelocityCommand) -> [f64; 2] {
+        let lim = &self.model.limits;
+        let c = |v: f64, max: f64| if v.is_finite() { v.clamp(-max, max) } else { 0.0 };
+        [c(cmd.u_ref, lim.u_max), c(cmd.w_ref, lim.w_max)]
+    }
+
+    /// The measured state, stamped `timestamp_ns`, with noise if configured.
+    pub fn measure(&mut self, timestamp_ns: u64) -> RobotState {
+        self.seq += 1;
+        let s = &self.state;
+        let mut m = RobotState { timestamp_ns, seq: self.seq, x: s[0], y: s[1], psi: s[2], u: s[3], w: s[4] };
+        if let Some(n) = &mut self.noise {
+            n.apply(&mut m);
+        }
+        m
+    }
+
+    /// Advances `dt` seconds with `cmd` held (after the configured delay).
+    pub fn step(&mut self, dt: f64, cmd: &VelocityCommand) {
+        let target = self.delay.push(self.clamp_command(cmd));
+        let n = ((dt / self.substep) - 1e-9).ceil().max(1.0) as u32;
+        let h = dt / n as f64;
+        for _ in 0..n {
+            if let Some((at, theta)) = self.load_at {
+                if self.t >= at {
+                    self.model.theta = theta;
+                    self.load_at = None;
+                }
+            }
+            self.setpoint = match &self.ramp {
+                Some(r) => [
+                    self.setpoint[0] + (target[0] - self.setpoint[0]).clamp(-r.du_max * h, r.du_max * h),
+                    self.setpoint[1] + (target[1] - self.setpoint[1]).clamp(-r.dw_max * h, r.dw_max * h),
+                ],
+                None => target,
+            };
+            let mut input = self.setpoint;
+            if let Some(dz) = &self.dead_zone {
+                if input[0].abs() < dz.u {
+                    input[0] = 0.0;
+                }
+                if input[1].abs() < dz.w {
+                    input[1] = 0.0;
+                }
+            }
+            self.state = self.model.rk4(&self.state, input, h);
+            self.t += h;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared_types::config::{LoadConfig, NoiseConfig};
+
+    fn cmd(u: f64, w: f64) -> VelocityCommand {
+        VelocityCommand { u_ref: u, w_ref: w, ..Default::default() }
+    }
+
+    #[test]
+    fn starts_with_the_point_of_interest_where_configured() {
+        let p = Plant::new(&PlantConfig::default(), 0.2).unwrap();
+        let s = p.true_state();
+        assert!((s[0] - 0.0).abs() < 1e-15 && s[1] == 0.0);
+    }
+
+    #[test]
+    fn delay_shifts_the_response_by_whole_periods() {
+        let mut direct = Plant::new(&PlantConfig::default(), 0.2).unwrap();
+        let mut delayed = Plant::new(&PlantConfig { delay_periods: 2, ..Default::default() }, 0.2).unwrap();
+        let mut trace = vec![];
+        for k in 0..10 {
+            let c = if k == 0 { cmd(0.3, 0.0) } else { cmd(0.0, 0.0) };
+            direct.step(0.1, &c);
+            delayed.step(0.1, &c);
+            trace.push((direct.true_state()[3], delayed.true_state()[3]));
+        }
+        assert!(trace[0].0 > 0.0 && trace[0].1 == 0.0 && trace[1].1 == 0.0 && trace[2].1 > 0.0);
+        assert!((trace[0].0 - trace[2].1).abs() < 1e-12);
+    }
+
+    #[test]
+    fn non_finite_commands_stop_the_robot_and_limits_clamp() {
+        let p = Plant::new(&PlantConfig::default(), 0.2).unwrap();
+        assert_eq!(p.clamp_command(&cmd(f64::NAN, f64::INFINITY)), [0.0, 0.0]);
+        assert_eq!(p.clamp_command(&cmd(5.0, -5.0)), [0.75, -1.745]);
+    }
+
+    #[test]
+    fn ramp_limits_the_setpoint_rate() {
+        let cfg = PlantConfig {
+            ramp: Some(RampConfig { du_max: 0.1, dw_max: 0.1 }),
+            limits: shared_types::config::Limits { du_max: 100.0, ..Default::default() },
+            ..Default::default()
+        };
+        let mut p = Plant::new(&cfg, 0.2).unwrap();
+        p.step(1.0, &cmd(0.5, 0.0));
+        // after 1 s the setpoint reached only 0.1 m/s, so the speed is below 0.1 / theta_4
+        assert!(p.true_state()[3] < 0.1 / 0.9965 && p.true_state()[3] > 0.0);
+    }
+
+    #[test]
+    fn dead_zone_swallows_small_commands() {
+        let cfg = PlantConfig { dead_zone: Some(DeadZoneConfig { u: 0.05, w: 0.1 }), ..Default::default() };
+        let mut p = Plant::new(&cfg, 0.2).unwrap();
+        p.step(1.0, &cmd(0.04, 0.09));
+        assert_eq!((p.true_state()[3], p.true_state()[4]), (0.0, 0.0));
+    }
+
+    #[test]
+    fn load_is_put_on_at_its_time() {
+        let cfg = PlantConfig { load: Some(LoadConfig { at_s: 1.0, ..Default::default() }), ..Default::default() };
+        let mut p = Plant::new(&cfg, 0.2).unwrap();
+        let before = p.theta();
+        p.step(0.5, &cmd(0.0, 0.0));
+        assert_eq!(p.theta(), before);
+        p.step(1.0, &cmd(0.0, 0.0));
+        assert!(p.theta().get(1) > 2.0 * before.get(1));
+    }
+
+    #[test]
+    fn noise_is_reproducible() {
+        let cfg = PlantConfig { noise: Some(NoiseConfig::default()), ..Default::default() };
+        let (mut a, mut b) = (Plant::new(&cfg, 0.2).unwrap(), Plant::new(&cfg, 0.2).unwrap());
+        assert_eq!(a.measure(0), b.measure(0));
+        assert_ne!(a.measure(1).x, 0.0);
+    }
+}

@@ -1,0 +1,226 @@
+//! Configuration of the controller: gains of the kinematic law (eq. 4), the dynamic compensation
+//! form, the initial parameter estimate and the update law (eqs. 13, 17).
+
+use serde::{Deserialize, Serialize};
+
+use super::check;
+use super::ParamSource;
+use crate::ConfigError;
+
+/// The whole cascaded controller.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerConfig {
+    /// Distance a from the wheel axle to the point of interest h [m]; a > 0.
+    pub a: f64,
+    /// Kinematic law gains (eq. 4).
+    pub kinematic: KinematicGains,
+    /// Dynamic compensation (eqs. 7-9 or the later form).
+    pub dynamic: DynamicConfig,
+    /// How d/dt(v_c) is obtained.
+    pub derivative: DerivativeConfig,
+    /// Initial estimate theta^(0).
+    pub initial_estimate: ParamSource,
+    /// Parameter update law.
+    pub adaptation: AdaptationConfig,
+}
+
+impl Default for ControllerConfig {
+    fn default() -> Self {
+        Self {
+            a: 0.2,
+            kinematic: KinematicGains::default(),
+            dynamic: DynamicConfig::default(),
+            derivative: DerivativeConfig::default(),
+            initial_estimate: ParamSource { divide_by: 1.5, ..ParamSource::preset("p3dx-laser") },
+            adaptation: AdaptationConfig::default(),
+        }
+    }
+}
+
+/// Eq. (4): k_x, k_y > 0 and the saturation constants l_x, l_y (the author's example values).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct KinematicGains {
+    /// k_x [1/s].
+    pub kx: f64,
+    /// k_y [1/s].
+    pub ky: f64,
+    /// l_x [m/s].
+    pub lx: f64,
+    /// l_y [m/s].
+    pub ly: f64,
+}
+
+impl Default for KinematicGains {
+    fn default() -> Self {
+        Self { kx: 0.1, ky: 0.1, lx: 0.1, ly: 0.1 }
+    }
+}
+
+/// Which dynamic compensation (controller-reference.md section 3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CompensationForm {
+    /// No dynamic compensation: v_ref = v_c (kinematic control alone).
+    KinematicOnly,
+    /// The 2008 paper's law, eqs. (7)-(9), regressor G.
+    #[serde(rename = "paper-2008")]
+    Paper2008,
+    /// The later form with the skew-symmetric split (ICAR 2009 / JIRS 2017), regressor Y.
+    Later,
+}
+
+/// Gains of the dynamic compensation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DynamicConfig {
+    /// Which form.
+    pub form: CompensationForm,
+    /// k_u > 0 [1/s].
+    pub ku: f64,
+    /// k_w > 0 [1/s].
+    pub kw: f64,
+    /// l_u: saturation of the later form [m/s^2 per (1/s)], i.e. the tanh bound on k_u u~.
+    pub lu: f64,
+    /// l_w: saturation of the later form.
+    pub lw: f64,
+}
+
+impl Default for DynamicConfig {
+    fn default() -> Self {
+        Self { form: CompensationForm::Later, ku: 4.0, kw: 4.0, lu: 1.0, lw: 1.0 }
+    }
+}
+
+/// Where d/dt(u_c), d/dt(w_c) come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DerivativeKind {
+    /// (v_c(k) - v_c(k-1)) / dt: the author's choice; noisy at 10 Hz.
+    Backward,
+    /// Backward difference through a first-order low-pass filter with time constant `tau_s`.
+    Filtered,
+    /// Analytic: differentiates eq. (4) using the reference's second derivative and the
+    /// measured velocities (no differencing noise).
+    Analytic,
+}
+
+/// Derivative options.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DerivativeConfig {
+    /// Which method.
+    pub kind: DerivativeKind,
+    /// Filter time constant for `filtered` [s].
+    pub tau_s: f64,
+}
+
+impl Default for DerivativeConfig {
+    fn default() -> Self {
+        Self { kind: DerivativeKind::Backward, tau_s: 0.2 }
+    }
+}
+
+/// Which update law.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum UpdateLaw {
+    /// Eq. (13): pure gradient, theta^' = gamma R^T v~.
+    Gradient,
+    /// Eq. (17): with sigma-modification, theta^' = gamma R^T v~ - sigma theta^.
+    Sigma,
+}
+
+/// Parameter adaptation. `gamma` is the paper's gamma^-1 and `sigma` its gamma^-1 Gamma, already
+/// combined (controller-reference.md section 3).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AdaptationConfig {
+    /// Whether estimates are updated at all.
+    pub enabled: bool,
+    /// Which law.
+    pub law: UpdateLaw,
+    /// Time from which the rate is non-zero [s]; before it the whole rate, leakage included, is 0.
+    pub start_s: f64,
+    /// Per-parameter adaptation gains (gamma^-1 of eq. 17).
+    pub gamma: [f64; 6],
+    /// Per-parameter leakage (gamma^-1 Gamma of eq. 17); ignored by the gradient law.
+    pub sigma: [f64; 6],
+    /// Optional bounds on each estimate (our extension, off by default; see `controller::adaptive`).
+    pub projection: Option<Projection>,
+}
+
+impl Default for AdaptationConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            law: UpdateLaw::Sigma,
+            start_s: 100.0,
+            gamma: [1.7, 1.1, 0.5, 0.3, 0.01, 0.5],
+            sigma: [0.0005, 0.001, 0.001, 0.00006, 0.001, 0.001],
+            projection: None,
+        }
+    }
+}
+
+/// Box bounds for the estimates: min[i] <= theta^_i+1 <= max[i].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Projection {
+    /// Lower bounds.
+    pub min: [f64; 6],
+    /// Upper bounds.
+    pub max: [f64; 6],
+}
+
+impl ControllerConfig {
+    pub(crate) fn validate(&self, key: &str) -> Result<(), ConfigError> {
+        check::within(&format!("{key}.a"), self.a, 1e-3, 2.0)?;
+        let k = format!("{key}.kinematic");
+        check::positive(&format!("{k}.kx"), self.kinematic.kx)?;
+        check::positive(&format!("{k}.ky"), self.kinematic.ky)?;
+        check::positive(&format!("{k}.lx"), self.kinematic.lx)?;
+        check::positive(&format!("{k}.ly"), self.kinematic.ly)?;
+        let k = format!("{key}.dynamic");
+        check::positive(&format!("{k}.ku"), self.dynamic.ku)?;
+        check::positive(&format!("{k}.kw"), self.dynamic.kw)?;
+        check::positive(&format!("{k}.lu"), self.dynamic.lu)?;
+        check::positive(&format!("{k}.lw"), self.dynamic.lw)?;
+        check::within(&format!("{key}.derivative.tau_s"), self.derivative.tau_s, 1e-4, 10.0)?;
+        let theta = self.initial_estimate.resolve(&format!("{key}.initial_estimate"))?;
+        if theta.get(1) <= 0.0 || theta.get(2) <= 0.0 {
+            let i = if theta.get(1) <= 0.0 { 1 } else { 2 };
+            return Err(ConfigError::invalid(
+                format!("{key}.initial_estimate"),
+                theta.get(i),
+                format!("theta_{i} estimate must be > 0 (it scales the commanded acceleration)"),
+            ));
+        }
+        let k = format!("{key}.adaptation");
+        check::non_negative(&format!("{k}.start_s"), self.adaptation.start_s)?;
+        check::all_non_negative(&format!("{k}.gamma"), &self.adaptation.gamma)?;
+        check::all_non_negative(&format!("{k}.sigma"), &self.adaptation.sigma)?;
+        if let Some(p) = &self.adaptation.projection {
+            check::all_finite(&format!("{k}.projection.min"), &p.min)?;
+            check::all_finite(&format!("{k}.projection.max"), &p.max)?;
+            for i in 0..6 {
+                if p.min[i] > p.max[i] {
+                    return Err(ConfigError::invalid(
+                        format!("{k}.projection.min[{i}]"),
+                        p.min[i],
+                        format!("must be <= projection.max[{i}] = {}", p.max[i]),
+                    ));
+                }
+                if !(p.min[i]..=p.max[i]).contains(&theta.0[i]) {
+                    return Err(ConfigError::invalid(
+                        format!("{key}.initial_estimate[{i}]"),
+                        theta.0[i],
+                        format!("must lie within the projection bounds [{}, {}]", p.min[i], p.max[i]),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,307 @@
+//! Scenario configuration (TOML), validated on load.
+//!
+//! A scenario is one plant, one controller, one trajectory, the metric windows and a list of
+//! runs; each run may override a few settings (adaptation on/off, compensation form, initial
+//! estimate, plant parameters, load) so that "with" and "without" share everything else.
+//! Unknown keys are rejected; every value is range-checked with the key named in the error.
+
+mod check;
+mod controller;
+mod plant;
+mod trajectory;
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+pub use controller::{
+    AdaptationConfig, CompensationForm, ControllerConfig, DerivativeConfig, DerivativeKind, DynamicConfig,
+    KinematicGains, Projection, UpdateLaw,
+};
+pub use plant::{DeadZoneConfig, DisturbanceConfig, Limits, LoadConfig, NoiseConfig, PlantConfig, RampConfig};
+pub use trajectory::TrajectoryConfig;
+
+use crate::params::{preset, preset_names, Theta};
+use crate::ConfigError;
+
+/// A parameter vector given either by preset name or by value, optionally divided by a factor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParamSource {
+    /// A name from [`crate::params::PRESETS`].
+    #[serde(default)]
+    pub preset: Option<String>,
+    /// Explicit values theta_1..theta_6.
+    #[serde(default)]
+    pub values: Option<[f64; 6]>,
+    /// Every component is divided by this (the author's example: 1.5).
+    #[serde(default = "one")]
+    pub divide_by: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+fn one_u32() -> u32 {
+    1
+}
+fn default_period() -> f64 {
+    0.1
+}
+
+impl ParamSource {
+    /// The named preset, undivided.
+    pub fn preset(name: &str) -> Self {
+        Self { preset: Some(name.to_string()), values: None, divide_by: 1.0 }
+    }
+
+    /// Resolves to a theta; `key` names this source in errors.
+    pub fn resolve(&self, key: &str) -> Result<Theta, ConfigError> {
+        let base = match (&self.preset, &self.values) {
+            (Some(name), None) => match preset(name) {
+                Some(p) => p.theta,
+                None => {
+                    return Err(ConfigError::UnknownPreset {
+                        key: format!("{key}.preset"),
+                        name: name.clone(),
+                        known: preset_names(),
+                    })
+                }
+            },
+            (None, Some(v)) => {
+                let t = Theta(*v);
+                for (i, x) in v.iter().enumerate() {
+                    check::finite(&format!("{key}.values[{i}]"), *x)?;
+                }
+                if let Some(i) = t.first_unphysical() {
+                    return Err(ConfigError::invalid(
+                        format!("{key}.values[{}]", i - 1),
+                        t.get(i),
+                        format!("theta_{i} must be > 0 (paper section 2: theta_1, theta_2, theta_4, theta_6 > 0)"),
+                    ));
+                }
+                t
+            }
+            (Some(_), Some(_)) => {
+                return Err(ConfigError::invalid(key, "both `preset` and `values`", "give exactly one of them"))
+            }
+            (None, None) => {
+                return Err(ConfigError::invalid(key, "neither `preset` nor `values`", "give exactly one of them"))
+            }
+        };
+        check::positive(&format!("{key}.divide_by"), self.divide_by)?;
+        Ok(base.divided_by(self.divide_by))
+    }
+}
+
+/// A time window over which metrics are reported.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Window {
+    /// Start [s].
+    pub from_s: f64,
+    /// End [s].
+    pub to_s: f64,
+}
+
+/// One run of a scenario: a name and the settings it changes.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// Name, used for the CSV file and in the summary; unique within the scenario.
+    pub name: String,
+    /// Overrides `controller.adaptation.enabled`.
+    #[serde(default)]
+    pub adaptation: Option<bool>,
+    /// Overrides `controller.dynamic.form`.
+    #[serde(default)]
+    pub compensation: Option<CompensationForm>,
+    /// Overrides `controller.initial_estimate`.
+    #[serde(default)]
+    pub initial_estimate: Option<ParamSource>,
+    /// Overrides `plant.theta`.
+    #[serde(default)]
+    pub plant_theta: Option<ParamSource>,
+    /// Overrides `plant.load`.
+    #[serde(default)]
+    pub load: Option<LoadConfig>,
+}
+
+/// A whole scenario file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Name, copied into the summary.
+    pub name: String,
+    /// Free text.
+    #[serde(default)]
+    pub description: String,
+    /// Simulated duration of each run [s].
+    pub duration_s: f64,
+    /// Control period: the state/command cycle [s] (0.1 s: the Pioneer's SIP cycle).
+    #[serde(default = "default_period")]
+    pub control_period_s: f64,
+    /// Record every n-th control period in the CSV and plots (metrics always use every period).
+    #[serde(default = "one_u32")]
+    pub log_every: u32,
+    /// The simulated robot.
+    #[serde(default)]
+    pub plant: PlantConfig,
+    /// The controller.
+    #[serde(default)]
+    pub controller: ControllerConfig,
+    /// The reference.
+    #[serde(default)]
+    pub trajectory: TrajectoryConfig,
+    /// Metric windows.
+    #[serde(default)]
+    pub windows: Vec<Window>,
+    /// Runs; none means one run named `default` with the settings as written.
+    #[serde(default)]
+    pub runs: Vec<RunConfig>,
+}
+
+impl Default for Scenario {
+    /// The built-in default: the author's adaptive example on the eight (author-eight.toml).
+    fn default() -> Self {
+        Scenario {
+            name: "author-eight".into(),
+            description: "built-in default: the author's adaptive example on the eight".into(),
+            duration_s: 200.0,
+            control_period_s: 0.1,
+            log_every: 1,
+            plant: PlantConfig::default(),
+            controller: ControllerConfig::default(),
+            trajectory: TrajectoryConfig::default(),
+            windows: vec![Window { from_s: 60.0, to_s: 100.0 }, Window { from_s: 170.0, to_s: 200.0 }],
+            runs: vec![],
+        }
+    }
+}
+
+/// A run with its overrides applied.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResolvedRun {
+    /// Run name.
+    pub name: String,
+    /// Plant settings of this run.
+    pub plant: PlantConfig,
+    /// Controller settings of this run.
+    pub controller: ControllerConfig,
+}
+
+impl Scenario {
+    /// Parses and validates TOML text; `origin` names it in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let s: Scenario = toml::from_str(text)
+            .map_err(|e| ConfigError::Parse { origin: origin.to_string(), message: e.to_string() })?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Reads, parses and validates a scenario file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text =
+            std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: path.to_path_buf(), source })?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Checks every value; the error names the key.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.name.trim().is_empty() {
+            return Err(ConfigError::invalid("name", "\"\"", "must not be empty"));
+        }
+        check::within("duration_s", self.duration_s, 1e-3, 1e7)?;
+        check::within("control_period_s", self.control_period_s, 1e-3, 1.0)?;
+        if self.log_every == 0 {
+            return Err(ConfigError::invalid("log_every", 0, "must be >= 1"));
+        }
+        if self.plant.substep_s > self.control_period_s {
+            return Err(ConfigError::invalid(
+                "plant.substep_s",
+                self.plant.substep_s,
+                format!("must be <= control_period_s = {}", self.control_period_s),
+            ));
+        }
+        self.trajectory.validate("trajectory")?;
+        for (i, w) in self.windows.iter().enumerate() {
+            check::non_negative(&format!("windows[{i}].from_s"), w.from_s)?;
+            check::finite(&format!("windows[{i}].to_s"), w.to_s)?;
+            if w.to_s <= w.from_s || w.to_s > self.duration_s + 1e-9 {
+                return Err(ConfigError::invalid(
+                    format!("windows[{i}].to_s"),
+                    w.to_s,
+                    format!("must be > from_s = {} and <= duration_s = {}", w.from_s, self.duration_s),
+                ));
+            }
+        }
+        for (i, r) in self.runs.iter().enumerate() {
+            if r.name.is_empty() || !r.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
+                return Err(ConfigError::invalid(
+                    format!("runs[{i}].name"),
+                    format!("\"{}\"", r.name),
+                    "must be non-empty and use only letters, digits, '-' and '_' (it names a file)",
+                ));
+            }
+            if self.runs[..i].iter().any(|o| o.name == r.name) {
+                return Err(ConfigError::invalid(
+                    format!("runs[{i}].name"),
+                    format!("\"{}\"", r.name),
+                    "must be unique",
+                ));
+            }
+        }
+        for (i, run) in self.resolved_runs().iter().enumerate() {
+            let prefix = if self.runs.is_empty() { String::new() } else { format!("runs[{i}] ({}): ", run.name) };
+            run.plant.validate("plant").and_then(|_| run.controller.validate("controller")).map_err(|e| match e {
+                ConfigError::Invalid { key, value, allowed } if !prefix.is_empty() => {
+                    ConfigError::Invalid { key: format!("{prefix}{key}"), value, allowed }
+                }
+                other => other,
+            })?;
+        }
+        Ok(())
+    }
+
+    /// The runs with their overrides applied (one run `default` when none is listed).
+    pub fn resolved_runs(&self) -> Vec<ResolvedRun> {
+        if self.runs.is_empty() {
+            return vec![ResolvedRun {
+                name: "default".into(),
+                plant: self.plant.clone(),
+                controller: self.controller.clone(),
+            }];
+        }
+        self.runs
+            .iter()
+            .map(|r| {
+                let mut plant = self.plant.clone();
+                let mut controller = self.controller.clone();
+                if let Some(a) = r.adaptation {
+                    controller.adaptation.enabled = a;
+                }
+                if let Some(f) = r.compensation {
+                    controller.dynamic.form = f;
+                }
+                if let Some(p) = &r.initial_estimate {
+                    controller.initial_estimate = p.clone();
+                }
+                if let Some(p) = &r.plant_theta {
+                    plant.theta = p.clone();
+                }
+                if let Some(l) = r.load {
+                    plant.load = Some(l);
+                }
+                ResolvedRun { name: r.name.clone(), plant, controller }
+            })
+            .collect()
+    }
+
+    /// Number of control periods in a run.
+    pub fn periods(&self) -> u64 {
+        (self.duration_s / self.control_period_s).round() as u64
+    }
+}
+
+#[cfg(test)]
+mod tests;

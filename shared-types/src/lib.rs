@@ -1,0 +1,14 @@
+//! What the processes of the tracking stack share: the messages that cross process boundaries,
+//! the identified parameter sets of the robots, and the configuration with its validation.
+//!
+//! This crate owns no behaviour: no control law, no model, no I/O beyond reading a config file.
+//! Units are SI throughout (m, rad, s, m/s, rad/s); timestamps are monotonic nanoseconds.
+
+pub mod config;
+pub mod error;
+pub mod messages;
+pub mod params;
+
+pub use error::ConfigError;
+pub use messages::{RobotState, Telemetry, VelocityCommand};
+pub use params::{Preset, Theta};

@@ -1,0 +1,84 @@
+//! Fixed-size, `#[repr(C)]`, `Copy` messages: the wire format between processes.
+//!
+//! Every message carries a monotonic timestamp and a sequence number; a command also carries the
+//! sequence number of the state it answers. Latency monitoring, lock-step and stale-command
+//! checks are built on that pair (see DESIGN.md).
+
+/// The robot's measured state, as odometry reports it.
+///
+/// The pose is the wheel-axle centre (point B of the paper's Fig. 1), not the point of interest
+/// h: the controller owns the distance `a` and computes h itself.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RobotState {
+    /// Monotonic time of the measurement [ns].
+    pub timestamp_ns: u64,
+    /// Sequence number, incremented by one per published state.
+    pub seq: u64,
+    /// Axle-centre x [m].
+    pub x: f64,
+    /// Axle-centre y [m].
+    pub y: f64,
+    /// Heading psi [rad], unwrapped (not reduced to (-pi, pi]).
+    pub psi: f64,
+    /// Measured linear velocity u [m/s].
+    pub u: f64,
+    /// Measured angular velocity w (omega) [rad/s].
+    pub w: f64,
+}
+
+/// A velocity command for the robot's own velocity loops: the paper's v_ref = [u_ref, w_ref].
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct VelocityCommand {
+    /// Monotonic time at which the command was computed [ns].
+    pub timestamp_ns: u64,
+    /// Sequence number of this command.
+    pub seq: u64,
+    /// Sequence number of the [`RobotState`] this command answers.
+    pub state_seq: u64,
+    /// Commanded linear velocity u_ref [m/s].
+    pub u_ref: f64,
+    /// Commanded angular velocity w_ref [rad/s].
+    pub w_ref: f64,
+}
+
+impl VelocityCommand {
+    /// A command that stops the robot.
+    pub const fn zero(timestamp_ns: u64, seq: u64, state_seq: u64) -> Self {
+        Self { timestamp_ns, seq, state_seq, u_ref: 0.0, w_ref: 0.0 }
+    }
+}
+
+/// Telemetry flag: the parameter update law is running (t >= adaptation start).
+pub const TELEMETRY_ADAPTING: u32 = 1;
+
+/// What the controller computed for one state: for recording, plotting and monitoring.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Telemetry {
+    /// Monotonic time of the step [ns] (same as the command's).
+    pub timestamp_ns: u64,
+    /// Sequence number of the state this step answered.
+    pub state_seq: u64,
+    /// Controller compute time for the step [ns] (0 where not measured, e.g. in-process runs).
+    pub compute_ns: u64,
+    /// Trajectory time t since tracking started [s].
+    pub t: f64,
+    /// Desired point h_d = [x_d, y_d] [m].
+    pub h_d: [f64; 2],
+    /// Point of interest h = [x, y] at distance a ahead of the axle [m].
+    pub h: [f64; 2],
+    /// Kinematic controller output v_c = [u_c, w_c] (eq. 4) [m/s, rad/s].
+    pub v_c: [f64; 2],
+    /// Velocity error v~ = v_c - v [m/s, rad/s].
+    pub v_tilde: [f64; 2],
+    /// Parameter estimate theta^ (theta^_1 .. theta^_6), units as in [`crate::Theta`].
+    pub theta_hat: [f64; 6],
+    /// Distance error ||h_d - h|| [m].
+    pub dist_error: f64,
+    /// Bit set of `TELEMETRY_*` flags.
+    pub flags: u32,
+    /// Explicit padding so the layout has no implicit holes.
+    pub _pad: u32,
+}
