@@ -93,7 +93,7 @@ impl Trajectory {
             radii[0]
         } else {
             let k = ((t - first) / every).floor() as u64;
-            radii[if k % 2 == 0 { 1 } else { 0 }]
+            radii[if k.is_multiple_of(2) { 1 } else { 0 }]
         }
     }
 

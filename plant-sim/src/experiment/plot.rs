@@ -1,9 +1,195 @@
-//! PNG plots like the paper's figures (placeholder while the plotting module is written).
-use super::output::OutputError;
-use super::RunResult;
+//! PNG plots like the paper's figures: reference and actual paths (Figs. 4, 8, 9), distance error
+//! of every run on one chart (Figs. 5, 10), and theta^ over time (Figs. 6, 7).
+//!
+//! Text is drawn with the DejaVu Sans font kept in the repository (`assets/fonts`) through
+//! plotters' ab_glyph backend, so plotting needs no system font library.
+
+use std::path::{Path, PathBuf};
+use std::sync::Once;
+
+use plotters::prelude::*;
+use plotters::style::FontStyle;
 use shared_types::config::Scenario;
-use std::path::Path;
-/// Writes all plots.
-pub fn write_all(_dir: &Path, _s: &Scenario, _r: &[RunResult]) -> Result<(), OutputError> {
-    Ok(())
+
+use super::output::OutputError;
+use super::{RunResult, Sample};
+
+static FONT: &[u8] = include_bytes!("../../../assets/fonts/DejaVuSans.ttf");
+static REGISTER: Once = Once::new();
+
+const PALETTE: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+];
+
+/// At most this many points per drawn series (long runs are decimated for drawing only).
+const MAX_POINTS: usize = 4000;
+
+fn register_font() {
+    REGISTER.call_once(|| {
+        // The font is compiled in; failing to parse it is a build defect, reported at draw time.
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
+    });
+}
+
+fn decimated(samples: &[Sample]) -> impl Iterator<Item = &Sample> {
+    let stride = samples.len().div_ceil(MAX_POINTS).max(1);
+    samples.iter().step_by(stride)
+}
+
+fn plot_err(path: PathBuf) -> impl Fn(String) -> OutputError {
+    move |message| OutputError::Plot { path: path.clone(), message }
+}
+
+fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
+    if !lo.is_finite() || !hi.is_finite() {
+        return (0.0, 1.0);
+    }
+    let pad = ((hi - lo) * 0.05).max(1e-3);
+    (lo - pad, hi + pad)
+}
+
+/// Writes every plot of `results` into `dir` and returns the files.
+pub fn write_all(dir: &Path, scenario: &Scenario, results: &[RunResult]) -> Result<Vec<PathBuf>, OutputError> {
+    register_font();
+    let mut files = vec![];
+    for r in results {
+        files.push(paths(dir, scenario, r)?);
+        files.push(theta(dir, scenario, r)?);
+    }
+    files.push(distance_error(dir, scenario, results)?);
+    Ok(files)
+}
+
+fn paths(dir: &Path, scenario: &Scenario, r: &RunResult) -> Result<PathBuf, OutputError> {
+    let path = dir.join(format!("{}_path.png", r.name));
+    let e = plot_err(path.clone());
+    let pts: Vec<&Sample> = decimated(&r.samples).collect();
+    let (x0, x1) = range(pts.iter().flat_map(|s| [s.x, s.x_d]));
+    let (y0, y1) = range(pts.iter().flat_map(|s| [s.y, s.y_d]));
+    // equal scale on both axes
+    let span = (x1 - x0).max(y1 - y0) / 2.0;
+    let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+    let root = BitMapBackend::new(&path, (800, 800)).into_drawing_area();
+    root.fill(&WHITE).map_err(|x| e(x.to_string()))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(format!("{}: {} - reference and actual paths", scenario.name, r.name), ("sans-serif", 22))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d(cx - span..cx + span, cy - span..cy + span)
+        .map_err(|x| e(x.to_string()))?;
+    chart
+        .configure_mesh()
+        .x_desc("x [m]")
+        .y_desc("y [m]")
+        .label_style(("sans-serif", 15))
+        .draw()
+        .map_err(|x| e(x.to_string()))?;
+    chart
+        .draw_series(LineSeries::new(pts.iter().map(|s| (s.x_d, s.y_d)), BLACK.stroke_width(1)))
+        .map_err(|x| e(x.to_string()))?
+        .label("reference h_d")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
+    chart
+        .draw_series(LineSeries::new(pts.iter().map(|s| (s.x, s.y)), PALETTE[0].stroke_width(2)))
+        .map_err(|x| e(x.to_string()))?
+        .label("robot h")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], PALETTE[0].stroke_width(2)));
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 15))
+        .draw()
+        .map_err(|x| e(x.to_string()))?;
+    root.present().map_err(|x| e(x.to_string()))?;
+    Ok(path.clone())
+}
+
+fn distance_error(dir: &Path, scenario: &Scenario, results: &[RunResult]) -> Result<PathBuf, OutputError> {
+    let path = dir.join("distance_error.png");
+    let e = plot_err(path.clone());
+    let (_, y1) = range(results.iter().flat_map(|r| decimated(&r.samples).map(|s| s.dist_error)));
+    let root = BitMapBackend::new(&path, (1100, 600)).into_drawing_area();
+    root.fill(&WHITE).map_err(|x| e(x.to_string()))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(format!("{}: distance error ||h_d - h||", scenario.name), ("sans-serif", 22))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..scenario.duration_s, 0.0..y1)
+        .map_err(|x| e(x.to_string()))?;
+    chart
+        .configure_mesh()
+        .x_desc("t [s]")
+        .y_desc("distance error [m]")
+        .label_style(("sans-serif", 15))
+        .draw()
+        .map_err(|x| e(x.to_string()))?;
+    for (i, r) in results.iter().enumerate() {
+        let c = PALETTE[i % PALETTE.len()];
+        chart
+            .draw_series(LineSeries::new(decimated(&r.samples).map(|s| (s.t, s.dist_error)), c.stroke_width(2)))
+            .map_err(|x| e(x.to_string()))?
+            .label(r.name.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 15))
+        .draw()
+        .map_err(|x| e(x.to_string()))?;
+    root.present().map_err(|x| e(x.to_string()))?;
+    Ok(path.clone())
+}
+
+const THETA_UNITS: [&str; 6] = ["s", "s", "s m/rad^2", "-", "s/m", "-"];
+
+fn theta(dir: &Path, scenario: &Scenario, r: &RunResult) -> Result<PathBuf, OutputError> {
+    let path = dir.join(format!("{}_theta.png", r.name));
+    let e = plot_err(path.clone());
+    let root = BitMapBackend::new(&path, (1200, 900)).into_drawing_area();
+    root.fill(&WHITE).map_err(|x| e(x.to_string()))?;
+    let root = root
+        .titled(
+            &format!("{}: {} - parameter estimates theta^ (dashed: plant's true value)", scenario.name, r.name),
+            ("sans-serif", 22),
+        )
+        .map_err(|x| e(x.to_string()))?;
+    let panels = root.split_evenly((3, 2));
+    let end = scenario.duration_s;
+    for (i, area) in panels.iter().enumerate() {
+        let truth = r.theta_true_final[i];
+        let (y0, y1) = range(decimated(&r.samples).map(|s| s.theta_hat[i]).chain([truth]));
+        let mut chart = ChartBuilder::on(area)
+            .margin(10)
+            .x_label_area_size(35)
+            .y_label_area_size(75)
+            .build_cartesian_2d(0.0..end, y0..y1)
+            .map_err(|x| e(x.to_string()))?;
+        chart
+            .configure_mesh()
+            .x_desc("t [s]")
+            .y_desc(format!("theta^_{} [{}]", i + 1, THETA_UNITS[i]))
+            .label_style(("sans-serif", 13))
+            .draw()
+            .map_err(|x| e(x.to_string()))?;
+        let c = PALETTE[i % PALETTE.len()];
+        chart
+            .draw_series(LineSeries::new(decimated(&r.samples).map(|s| (s.t, s.theta_hat[i])), c.stroke_width(2)))
+            .map_err(|x| e(x.to_string()))?;
+        chart
+            .draw_series(DashedLineSeries::new([(0.0, truth), (end, truth)], 6, 4, BLACK.into()))
+            .map_err(|x| e(x.to_string()))?;
+    }
+    root.present().map_err(|x| e(x.to_string()))?;
+    Ok(path.clone())
 }
