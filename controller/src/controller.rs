@@ -99,6 +99,12 @@ impl Controller {
         self.start_ns.is_some()
     }
 
+    /// A zero command (stop) with the next sequence number, answering the last state seen.
+    pub fn stop_command(&mut self, now_ns: u64) -> VelocityCommand {
+        self.seq += 1;
+        VelocityCommand::zero(now_ns, self.seq, self.telemetry.state_seq)
+    }
+
     /// One control step at monotonic time `now_ns` for the measured `state`.
     ///
     /// Trajectory time t counts from the first call. Returns the command answering `state`.

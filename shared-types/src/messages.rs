@@ -3,6 +3,12 @@
 //! Every message carries a monotonic timestamp and a sequence number; a command also carries the
 //! sequence number of the state it answers. Latency monitoring, lock-step and stale-command
 //! checks are built on that pair (see DESIGN.md).
+//!
+//! With the `ipc` feature the messages are iceoryx2 payloads (`ZeroCopySend`, with stable type
+//! names so that every process agrees on them).
+
+#[cfg(feature = "ipc")]
+use iceoryx2::prelude::ZeroCopySend;
 
 /// The robot's measured state, as odometry reports it.
 ///
@@ -10,6 +16,7 @@
 /// h: the controller owns the distance `a` and computes h itself.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("pioneer::RobotState"))]
 pub struct RobotState {
     /// Monotonic time of the measurement [ns].
     pub timestamp_ns: u64,
@@ -30,6 +37,7 @@ pub struct RobotState {
 /// A velocity command for the robot's own velocity loops: the paper's v_ref = [u_ref, w_ref].
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("pioneer::VelocityCommand"))]
 pub struct VelocityCommand {
     /// Monotonic time at which the command was computed [ns].
     pub timestamp_ns: u64,
@@ -56,6 +64,7 @@ pub const TELEMETRY_ADAPTING: u32 = 1;
 /// What the controller computed for one state: for recording, plotting and monitoring.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("pioneer::Telemetry"))]
 pub struct Telemetry {
     /// Monotonic time of the step [ns] (same as the command's).
     pub timestamp_ns: u64,

@@ -8,6 +8,7 @@
 mod check;
 mod controller;
 mod plant;
+mod runtime;
 mod trajectory;
 
 use std::path::Path;
@@ -19,6 +20,7 @@ pub use controller::{
     KinematicGains, Projection, UpdateLaw,
 };
 pub use plant::{DeadZoneConfig, DisturbanceConfig, Limits, LoadConfig, NoiseConfig, PlantConfig, RampConfig};
+pub use runtime::{RuntimeConfig, WaitMode};
 pub use trajectory::TrajectoryConfig;
 
 use crate::params::{preset, preset_names, Theta};
@@ -159,6 +161,9 @@ pub struct Scenario {
     /// Runs; none means one run named `default` with the settings as written.
     #[serde(default)]
     pub runs: Vec<RunConfig>,
+    /// Settings of the processes (ignored by the in-process runner).
+    #[serde(default)]
+    pub runtime: RuntimeConfig,
 }
 
 impl Default for Scenario {
@@ -175,6 +180,7 @@ impl Default for Scenario {
             trajectory: TrajectoryConfig::default(),
             windows: vec![Window { from_s: 60.0, to_s: 100.0 }, Window { from_s: 170.0, to_s: 200.0 }],
             runs: vec![],
+            runtime: RuntimeConfig::default(),
         }
     }
 }
@@ -224,6 +230,7 @@ impl Scenario {
             ));
         }
         self.trajectory.validate("trajectory")?;
+        self.runtime.validate("runtime")?;
         for (i, w) in self.windows.iter().enumerate() {
             check::non_negative(&format!("windows[{i}].from_s"), w.from_s)?;
             check::finite(&format!("windows[{i}].to_s"), w.to_s)?;
@@ -295,6 +302,29 @@ impl Scenario {
                 ResolvedRun { name: r.name.clone(), plant, controller }
             })
             .collect()
+    }
+
+    /// The run named `name`, or the first run when `name` is None.
+    pub fn run_named(&self, name: Option<&str>) -> Result<ResolvedRun, ConfigError> {
+        let runs = self.resolved_runs();
+        match name {
+            None => Ok(runs.into_iter().next().expect("at least one run")),
+            Some(n) => {
+                let known = runs.iter().map(|r| r.name.clone()).collect::<Vec<_>>().join(", ");
+                runs.into_iter().find(|r| r.name == n).ok_or_else(|| {
+                    ConfigError::invalid(
+                        "--run",
+                        format!("\"{n}\""),
+                        format!("must name a run of the scenario: {known}"),
+                    )
+                })
+            }
+        }
+    }
+
+    /// The process period [s]: `runtime.period_s`, else `control_period_s`.
+    pub fn process_period_s(&self) -> f64 {
+        self.runtime.period_s.unwrap_or(self.control_period_s)
     }
 
     /// Number of control periods in a run.

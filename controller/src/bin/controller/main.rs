@@ -1,0 +1,78 @@
+//! `controller run`: the adaptive controller as a process. It wakes on each new robot state
+//! (`<robot>/state`, through the `<robot>/state/ready` event, or by busy-polling), computes one
+//! step, and publishes the command answering that state on `<robot>/cmd` and a telemetry sample
+//! on `<robot>/telemetry`. If states stop, it says so and publishes a zero command.
+//! `controller nodes` lists the processes connected to a robot.
+
+mod control_loop;
+mod telemetry_log;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use runtime::cli::{positive_ms, CommonArgs};
+
+/// The adaptive dynamic trajectory-tracking controller (Martins et al. 2008) on iceoryx2.
+#[derive(Parser, Debug)]
+#[command(version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run the controller.
+    Run(RunArgs),
+    /// List the processes (iceoryx2 nodes) connected to a robot, alive or dead.
+    Nodes {
+        /// Robot id.
+        #[arg(long, default_value = "pioneer")]
+        robot: String,
+    },
+}
+
+/// Options of `controller run`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct RunArgs {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Report loss and publish a zero command when no state came within this time [ms]
+    /// (default: runtime.state_timeout_s, else 3 state periods).
+    #[arg(long, value_parser = positive_ms)]
+    state_timeout_ms: Option<f64>,
+    /// Spin on the state subscriber (lowest latency; takes a whole core).
+    #[arg(long)]
+    busy_poll: bool,
+    /// Record every step's telemetry into this CSV file.
+    #[arg(long)]
+    log: Option<PathBuf>,
+}
+
+fn main() -> ExitCode {
+    match Cli::parse().command {
+        Command::Run(args) => {
+            runtime::logging::init(args.common.json);
+            match control_loop::run(args) {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => {
+                    tracing::error!("{e}");
+                    ExitCode::from(2)
+                }
+            }
+        }
+        Command::Nodes { robot } => match runtime::Bus::open(&robot, "nodes-query").and_then(|b| b.peers()) {
+            Ok(peers) => {
+                for p in peers.iter().filter(|p| !p.name.ends_with("/nodes-query")) {
+                    println!("{}\t{}", p.name, if p.alive { "alive" } else { "dead" });
+                }
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("controller nodes: error: {e}");
+                ExitCode::from(2)
+            }
+        },
+    }
+}

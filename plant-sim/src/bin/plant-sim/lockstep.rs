@@ -1,0 +1,85 @@
+//! Lock-step: state k is published only after the command answering state k-1 arrived; simulated
+//! time advances one period per exchange, as fast as the two processes go. The same `Plant` and
+//! `Controller` steps as the in-process runner, with the same timestamps (k * period), give the
+//! same numbers bit for bit.
+
+use std::time::{Duration, Instant};
+
+use plant_sim::Plant;
+use runtime::Bus;
+use shared_types::config::WaitMode;
+use tracing::{info, warn};
+
+use crate::state_log::StateLog;
+use crate::Settings;
+
+pub fn run(bus: &Bus, s: &Settings, stop: &runtime::shutdown::Stop) -> Result<(), Box<dyn std::error::Error>> {
+    let run = &s.loaded.run;
+    let mut plant = Plant::new(&run.plant, run.controller.a)?;
+    let state_pub = bus.state_publisher()?;
+    let state_ready = bus.state_ready_notifier()?;
+    let cmd_sub = bus.command_subscriber()?;
+    let cmd_ready = bus.command_ready_listener()?;
+    let mut log = s.log.as_deref().map(|p| StateLog::create(p, run.controller.a)).transpose()?;
+
+    let duration = s.duration_s.unwrap_or(s.loaded.scenario.duration_s);
+    let n = (duration / s.period_s).round() as u64;
+    let period_ns = (s.period_s * 1e9).round() as u64;
+
+    info!(robot = bus.robot(), periods = n, "lock-step: waiting for a controller");
+    while bus.state_subscriber_count()? == 0 || bus.command_publisher_count()? == 0 {
+        if stop.requested() {
+            return Ok(());
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let started = Instant::now();
+    'run: for k in 0..=n {
+        let now_ns = k * period_ns;
+        let state = plant.measure(now_ns);
+        let true_state = *plant.true_state();
+        state_pub.send(state)?;
+        state_ready.notify()?;
+        let waiting_since = Instant::now();
+        let mut warned = false;
+        let cmd = loop {
+            if let Some(c) = std::iter::from_fn(|| cmd_sub.receive().transpose()).find(|c| match c {
+                Ok(c) => c.state_seq == state.seq,
+                Err(_) => true,
+            }) {
+                break c?;
+            }
+            if stop.requested() {
+                break 'run;
+            }
+            if !warned && waiting_since.elapsed() > Duration::from_secs(5) {
+                warn!(state = state.seq, "lock-step: no answer to state {} for 5 s; still waiting", state.seq);
+                warned = true;
+            }
+            match s.wait {
+                WaitMode::Event => {
+                    cmd_ready.wait(Duration::from_millis(100))?;
+                }
+                WaitMode::BusyPoll => std::hint::spin_loop(),
+            }
+        };
+        if let Some(l) = &mut log {
+            l.row(now_ns as f64 * 1e-9, state.seq, &true_state, &cmd)?;
+        }
+        if k < n {
+            plant.step(s.period_s, &cmd);
+        }
+    }
+    if let Some(l) = log {
+        l.close()?;
+    }
+    let wall = started.elapsed().as_secs_f64();
+    info!(
+        periods = n,
+        wall_s = wall,
+        real_time_factor = duration / wall,
+        "lock-step run done: {duration} s simulated in {wall:.3} s ({:.0}x real time)",
+        duration / wall
+    );
+    Ok(())
+}

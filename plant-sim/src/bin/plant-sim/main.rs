@@ -1,0 +1,106 @@
+//! `plant-sim run`: the simulated robot as a process. It publishes the robot state on
+//! `<robot>/state` at a fixed rate (absolute deadlines, missed ticks counted) and applies the
+//! latest command from `<robot>/cmd`, enforcing the robot's velocity and acceleration limits and
+//! stopping the robot when commands stop. `--lockstep` instead advances one period per answered
+//! state, as fast as the processes go, giving the in-process runner's results bit for bit.
+
+mod lockstep;
+mod realtime;
+mod state_log;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use runtime::cli::{positive_ms, CommonArgs};
+use shared_types::config::WaitMode;
+
+/// The simulated Pioneer: the paper's dynamic model as a process on iceoryx2.
+#[derive(Parser, Debug)]
+#[command(version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run the simulated robot (real time by default).
+    Run(RunArgs),
+}
+
+/// Options of `plant-sim run`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct RunArgs {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// State period [ms] (default: runtime.period_s, else the scenario's control period;
+    /// 1 ms = 1 kHz at most).
+    #[arg(long, value_parser = positive_ms)]
+    period_ms: Option<f64>,
+    /// Stop the robot when no fresh command came within this time [ms] (default: 3 periods).
+    #[arg(long, value_parser = positive_ms)]
+    command_timeout_ms: Option<f64>,
+    /// Spin on the command subscriber instead of sleeping on the command event.
+    #[arg(long)]
+    busy_poll: bool,
+    /// Lock-step: publish state k only after the command answering state k-1 arrived, as fast
+    /// as possible, for the scenario's duration; then exit.
+    #[arg(long)]
+    lockstep: bool,
+    /// Stop after this much time [s] (simulated in lock-step; default there: the scenario's
+    /// duration; default in real time: run until Ctrl-C).
+    #[arg(long)]
+    duration_s: Option<f64>,
+    /// Record every period (true state and the command applied) into this CSV file.
+    #[arg(long)]
+    log: Option<PathBuf>,
+}
+
+/// Settings resolved from the scenario and the flags.
+pub struct Settings {
+    pub loaded: runtime::cli::Loaded,
+    pub period_s: f64,
+    pub command_timeout_s: f64,
+    pub wait: WaitMode,
+    pub duration_s: Option<f64>,
+    pub log: Option<PathBuf>,
+    pub summary_every_s: f64,
+}
+
+fn main() -> ExitCode {
+    let Command::Run(args) = Cli::parse().command;
+    runtime::logging::init(args.common.json);
+    match run(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
+    let loaded = args.common.load()?;
+    let rt = loaded.scenario.runtime;
+    let period_s = args.period_ms.unwrap_or(loaded.scenario.process_period_s());
+    if !(0.001 - 1e-12..=1.0).contains(&period_s) {
+        return Err(format!("--period-ms = {} is invalid: must be within [1, 1000] ms", period_s * 1e3).into());
+    }
+    let settings = Settings {
+        command_timeout_s: args.command_timeout_ms.or(rt.command_timeout_s).unwrap_or(3.0 * period_s),
+        wait: if args.busy_poll { WaitMode::BusyPoll } else { rt.wait },
+        duration_s: args.duration_s,
+        log: args.log.clone(),
+        summary_every_s: rt.summary_every_s,
+        period_s,
+        loaded,
+    };
+    let stop = runtime::shutdown::Stop::on_signals()?;
+    let bus = runtime::Bus::open(&args.common.robot, "plant-sim")?;
+    if args.lockstep {
+        lockstep::run(&bus, &settings, &stop)
+    } else {
+        realtime::run(&bus, &settings, &stop)
+    }
+}

@@ -1,0 +1,409 @@
+//! The iceoryx2 services of one robot, and the ports the processes use.
+//!
+//! Service names are built here, and only here, from the robot id: `<robot>/state`,
+//! `<robot>/cmd`, `<robot>/telemetry`, plus the wake-up events `<robot>/state/ready` and
+//! `<robot>/cmd/ready`. Two robots, or two tests in parallel, never share a service.
+//!
+//! Options, chosen on purpose:
+//! - Every service has exactly one publisher (`max_publishers = 1`): one robot source (the
+//!   simulator or the bridge) and one controller. A second controller is refused with
+//!   [`BusError::AlreadyPublished`], not silently mixed into the command stream.
+//! - Safe overflow everywhere: the latest value wins and a publisher never blocks on a slow or
+//!   dead subscriber (a real-time loop must not wait for a recorder).
+//! - `state`: history 1 (a late joiner gets the current state at once), subscriber buffers up
+//!   to 64 (the controller asks for 1: it answers the newest state; recorders take more).
+//! - `cmd`: history 0, so a command never outlives the controller that sent it: a restarted
+//!   plant or bridge must not act on an old command. Buffers up to 8.
+//! - `telemetry`: history 0, buffers up to 256 for recorders.
+//! - Events: plain notify/wake-up; the payload travels over pub/sub.
+//!
+//! Dead nodes (a peer killed with -9) leave their resources behind; [`Bus::open`] removes them
+//! before creating ports, so that a restarted process reconnects (and a restarted controller is
+//! not refused by the publisher slot of its dead predecessor). [`Bus::cleanup_dead_nodes`] does
+//! it again on demand and tells how many died.
+
+use std::time::Duration;
+
+use iceoryx2::node::{NodeDetails, NodeView};
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+use shared_types::{RobotState, Telemetry, VelocityCommand};
+
+type Svc = ipc::Service;
+
+/// Why a bus operation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum BusError {
+    /// The robot id cannot name services.
+    #[error("invalid robot id `{0}`: use 1 to 48 ASCII letters, digits, '-' or '_'")]
+    RobotId(String),
+    /// Another process already publishes this stream.
+    #[error("robot `{robot}` already has a {stream} publisher (is another {who} running for it?); refusing to start a second one")]
+    AlreadyPublished {
+        /// The robot id.
+        robot: String,
+        /// Which stream.
+        stream: &'static str,
+        /// What kind of process would publish it.
+        who: &'static str,
+    },
+    /// Any other iceoryx2 failure, with what we were doing.
+    #[error("iceoryx2: {context}: {message}")]
+    Iceoryx {
+        /// What we were doing.
+        context: String,
+        /// iceoryx2's error.
+        message: String,
+    },
+}
+
+fn iox<E: core::fmt::Debug>(context: impl Into<String>) -> impl FnOnce(E) -> BusError {
+    move |e| BusError::Iceoryx { context: context.into(), message: format!("{e:?}") }
+}
+
+/// The names of one robot's services.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ServiceNames {
+    /// Robot states (plant-sim or bridge -> controller, recorders).
+    pub state: String,
+    /// "A new state was published" event.
+    pub state_ready: String,
+    /// Velocity commands (controller -> plant-sim or bridge).
+    pub command: String,
+    /// "A new command was published" event.
+    pub command_ready: String,
+    /// Controller telemetry (controller -> recorders, tools).
+    pub telemetry: String,
+}
+
+impl ServiceNames {
+    /// The names for `robot`, which must be a valid id.
+    pub fn for_robot(robot: &str) -> Result<Self, BusError> {
+        let valid = !robot.is_empty()
+            && robot.len() <= 48
+            && robot.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+        if !valid {
+            return Err(BusError::RobotId(robot.to_string()));
+        }
+        Ok(Self {
+            state: format!("{robot}/state"),
+            state_ready: format!("{robot}/state/ready"),
+            command: format!("{robot}/cmd"),
+            command_ready: format!("{robot}/cmd/ready"),
+            telemetry: format!("{robot}/telemetry"),
+        })
+    }
+}
+
+/// A process's connection to one robot's services.
+pub struct Bus {
+    node: Node<Svc>,
+    robot: String,
+    names: ServiceNames,
+}
+
+/// Whether a node of this robot is alive.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Peer {
+    /// The node name, `<robot>/<role>`.
+    pub name: String,
+    /// Alive (false: died without cleaning up).
+    pub alive: bool,
+}
+
+macro_rules! publisher_port {
+    ($name:ident, $t:ty, $doc:literal) => {
+        #[doc = $doc]
+        pub struct $name(Publisher<Svc, $t, ()>);
+
+        impl $name {
+            /// Publishes one message (zero-copy: written straight into shared memory).
+            pub fn send(&self, value: $t) -> Result<(), BusError> {
+                let sample = self.0.loan_uninit().map_err(iox(concat!("loan ", stringify!($t))))?;
+                sample.write_payload(value).send().map_err(iox(concat!("send ", stringify!($t))))?;
+                Ok(())
+            }
+        }
+    };
+}
+
+macro_rules! subscriber_port {
+    ($name:ident, $t:ty, $doc:literal) => {
+        #[doc = $doc]
+        pub struct $name(Subscriber<Svc, $t, ()>);
+
+        impl $name {
+            /// The next buffered message, if any.
+            pub fn receive(&self) -> Result<Option<$t>, BusError> {
+                Ok(self.0.receive().map_err(iox(concat!("receive ", stringify!($t))))?.map(|s| *s))
+            }
+
+            /// Drains the buffer and returns the newest message and how many were drained.
+            pub fn latest(&self) -> Result<(Option<$t>, u32), BusError> {
+                let mut last = None;
+                let mut n = 0;
+                while let Some(v) = self.receive()? {
+                    last = Some(v);
+                    n += 1;
+                }
+                Ok((last, n))
+            }
+        }
+    };
+}
+
+publisher_port!(StatePublisher, RobotState, "Publishes robot states.");
+publisher_port!(CommandPublisher, VelocityCommand, "Publishes velocity commands (one per robot).");
+publisher_port!(TelemetryPublisher, Telemetry, "Publishes controller telemetry.");
+subscriber_port!(StateSubscriber, RobotState, "Receives robot states.");
+subscriber_port!(CommandSubscriber, VelocityCommand, "Receives velocity commands.");
+subscriber_port!(TelemetrySubscriber, Telemetry, "Receives controller telemetry.");
+
+/// Wakes the peers waiting on an event.
+pub struct Wakeup(Notifier<Svc>);
+
+impl Wakeup {
+    /// Wakes every listener.
+    pub fn notify(&self) -> Result<(), BusError> {
+        self.0.notify().map_err(iox("notify"))?;
+        Ok(())
+    }
+}
+
+/// Waits on an event.
+pub struct WakeupListener(Listener<Svc>);
+
+impl WakeupListener {
+    /// Blocks until notified or `timeout` passed; returns whether a notification came.
+    /// Pending notifications are drained, so the next wait blocks again.
+    pub fn wait(&self, timeout: Duration) -> Result<bool, BusError> {
+        match self.0.timed_wait(|_| {}, timeout) {
+            Ok(n) => Ok(n > 0),
+            // a signal (Ctrl-C) interrupted the wait: the caller checks its stop flag
+            Err(ListenerWaitError::InterruptSignal) => Ok(false),
+            Err(e) => Err(iox("wait for event")(e)),
+        }
+    }
+
+    /// Drains pending notifications without blocking.
+    pub fn drain(&self) -> Result<(), BusError> {
+        match self.0.try_wait(|_| {}) {
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
+            Err(e) => Err(iox("drain event")(e)),
+        }
+    }
+}
+
+impl Bus {
+    /// Joins the services of `robot` as `<robot>/<role>`, after removing dead nodes' resources.
+    pub fn open(robot: &str, role: &str) -> Result<Self, BusError> {
+        let names = ServiceNames::for_robot(robot)?;
+        let node_name = NodeName::new(&format!("{robot}/{role}")).map_err(iox("node name"))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            // built-in defaults: no config-file lookup (and no warning about a missing one)
+            .config(&Config::default())
+            // ctrlc owns SIGINT/SIGTERM (iceoryx2-notes.md)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Svc>()
+            .map_err(iox("create node"))?;
+        let bus = Self { node, robot: robot.to_string(), names };
+        let dead = bus.cleanup_dead_nodes();
+        if dead > 0 {
+            tracing::info!(robot, dead, "removed the resources of dead processes");
+        }
+        Ok(bus)
+    }
+
+    /// The robot id.
+    pub fn robot(&self) -> &str {
+        &self.robot
+    }
+
+    /// The service names.
+    pub fn names(&self) -> &ServiceNames {
+        &self.names
+    }
+
+    /// Removes the resources of dead nodes (of any robot); returns how many were cleaned.
+    pub fn cleanup_dead_nodes(&self) -> u64 {
+        self.node.try_cleanup_dead_nodes().cleanups
+    }
+
+    /// The nodes of this robot that iceoryx2 knows, alive or dead.
+    pub fn peers(&self) -> Result<Vec<Peer>, BusError> {
+        let prefix = format!("{}/", self.robot);
+        let mut out = vec![];
+        let name_of = |d: &Option<NodeDetails>| d.as_ref().map(|d| d.name().to_string());
+        Node::<Svc>::list(self.node.config(), |state| {
+            let (name, alive) = match &state {
+                NodeState::Alive(v) => (name_of(v.details()), true),
+                NodeState::Dead(v) => (name_of(v.details()), false),
+                _ => (None, false),
+            };
+            if let Some(n) = name.filter(|n| n.starts_with(&prefix)) {
+                out.push(Peer { name: n, alive });
+            }
+            CallbackProgression::Continue
+        })
+        .map_err(iox("list nodes"))?;
+        Ok(out)
+    }
+
+    fn service_name(name: &str) -> Result<ServiceName, BusError> {
+        ServiceName::new(name).map_err(iox(format!("service name {name}")))
+    }
+
+    fn pubsub<T: core::fmt::Debug + ZeroCopySend>(
+        &self,
+        name: &str,
+        history: usize,
+        max_buffer: usize,
+    ) -> Result<publish_subscribe::PortFactory<Svc, T, ()>, BusError> {
+        let service_name = Self::service_name(name)?;
+        // open_or_create can lose a race with a peer creating the same service: retry briefly
+        let mut last = None;
+        for _ in 0..50 {
+            match self
+                .node
+                .service_builder(&service_name)
+                .publish_subscribe::<T>()
+                .max_publishers(1)
+                .max_subscribers(8)
+                .history_size(history)
+                .subscriber_max_buffer_size(max_buffer)
+                .enable_safe_overflow(true)
+                .open_or_create()
+            {
+                Ok(f) => return Ok(f),
+                Err(e) => last = Some(e),
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        Err(iox(format!("open service {name}"))(last))
+    }
+
+    fn event(&self, name: &str) -> Result<event::PortFactory<Svc>, BusError> {
+        let service_name = Self::service_name(name)?;
+        let mut last = None;
+        for _ in 0..50 {
+            match self.node.service_builder(&service_name).event().max_notifiers(4).max_listeners(8).open_or_create() {
+                Ok(f) => return Ok(f),
+                Err(e) => last = Some(e),
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        Err(iox(format!("open event {name}"))(last))
+    }
+
+    fn publisher<T: core::fmt::Debug + ZeroCopySend>(
+        &self,
+        factory: &publish_subscribe::PortFactory<Svc, T, ()>,
+        stream: &'static str,
+        who: &'static str,
+    ) -> Result<Publisher<Svc, T, ()>, BusError> {
+        match factory.publisher_builder().create() {
+            Ok(p) => Ok(p),
+            Err(PublisherCreateError::ExceedsMaxSupportedPublishers) => {
+                Err(BusError::AlreadyPublished { robot: self.robot.clone(), stream, who })
+            }
+            Err(e) => Err(iox(format!("create {stream} publisher"))(e)),
+        }
+    }
+
+    /// The robot-state publisher (the simulator or the bridge).
+    pub fn state_publisher(&self) -> Result<StatePublisher, BusError> {
+        let f = self.pubsub::<RobotState>(&self.names.state, 1, 64)?;
+        Ok(StatePublisher(self.publisher(&f, "state", "simulator or bridge")?))
+    }
+
+    /// A robot-state subscriber keeping at most `buffer` unread states (1: only the newest).
+    pub fn state_subscriber(&self, buffer: usize) -> Result<StateSubscriber, BusError> {
+        let f = self.pubsub::<RobotState>(&self.names.state, 1, 64)?;
+        Ok(StateSubscriber(
+            f.subscriber_builder().buffer_size(buffer).create().map_err(iox("create state subscriber"))?,
+        ))
+    }
+
+    /// The command publisher: refused when another controller holds it.
+    pub fn command_publisher(&self) -> Result<CommandPublisher, BusError> {
+        let f = self.pubsub::<VelocityCommand>(&self.names.command, 0, 8)?;
+        Ok(CommandPublisher(self.publisher(&f, "command", "controller")?))
+    }
+
+    /// A command subscriber.
+    pub fn command_subscriber(&self) -> Result<CommandSubscriber, BusError> {
+        let f = self.pubsub::<VelocityCommand>(&self.names.command, 0, 8)?;
+        Ok(CommandSubscriber(f.subscriber_builder().buffer_size(8).create().map_err(iox("create command subscriber"))?))
+    }
+
+    /// The telemetry publisher.
+    pub fn telemetry_publisher(&self) -> Result<TelemetryPublisher, BusError> {
+        let f = self.pubsub::<Telemetry>(&self.names.telemetry, 0, 256)?;
+        Ok(TelemetryPublisher(self.publisher(&f, "telemetry", "controller")?))
+    }
+
+    /// A telemetry subscriber buffering up to 256 samples.
+    pub fn telemetry_subscriber(&self) -> Result<TelemetrySubscriber, BusError> {
+        let f = self.pubsub::<Telemetry>(&self.names.telemetry, 0, 256)?;
+        Ok(TelemetrySubscriber(
+            f.subscriber_builder().buffer_size(256).create().map_err(iox("create telemetry subscriber"))?,
+        ))
+    }
+
+    /// Notifier for "a new state was published".
+    pub fn state_ready_notifier(&self) -> Result<Wakeup, BusError> {
+        Ok(Wakeup(self.event(&self.names.state_ready)?.notifier_builder().create().map_err(iox("create notifier"))?))
+    }
+
+    /// Listener for "a new state was published".
+    pub fn state_ready_listener(&self) -> Result<WakeupListener, BusError> {
+        Ok(WakeupListener(
+            self.event(&self.names.state_ready)?.listener_builder().create().map_err(iox("create listener"))?,
+        ))
+    }
+
+    /// Notifier for "a new command was published".
+    pub fn command_ready_notifier(&self) -> Result<Wakeup, BusError> {
+        Ok(Wakeup(self.event(&self.names.command_ready)?.notifier_builder().create().map_err(iox("create notifier"))?))
+    }
+
+    /// Listener for "a new command was published".
+    pub fn command_ready_listener(&self) -> Result<WakeupListener, BusError> {
+        Ok(WakeupListener(
+            self.event(&self.names.command_ready)?.listener_builder().create().map_err(iox("create listener"))?,
+        ))
+    }
+
+    /// How many subscribers the state service has (the plant waits for one in lock-step).
+    pub fn state_subscriber_count(&self) -> Result<usize, BusError> {
+        let f = self.pubsub::<RobotState>(&self.names.state, 1, 64)?;
+        Ok(f.dynamic_config().number_of_subscribers())
+    }
+
+    /// How many publishers the command service has (0: no controller connected).
+    pub fn command_publisher_count(&self) -> Result<usize, BusError> {
+        let f = self.pubsub::<VelocityCommand>(&self.names.command, 0, 8)?;
+        Ok(f.dynamic_config().number_of_publishers())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn service_names_come_from_the_robot_id() {
+        let n = ServiceNames::for_robot("pioneer-2").unwrap();
+        assert_eq!(n.state, "pioneer-2/state");
+        assert_eq!(n.command, "pioneer-2/cmd");
+        assert_eq!(n.telemetry, "pioneer-2/telemetry");
+        for bad in ["", "a/b", "with space", &"x".repeat(49)] {
+            assert!(matches!(ServiceNames::for_robot(bad), Err(BusError::RobotId(_))), "{bad:?}");
+        }
+    }
+}

@@ -1,0 +1,21 @@
+//! The process runtime shared by `plant-sim run`, `controller run` and the bridge.
+//!
+//! - [`bus`]: the iceoryx2 services of one robot, named from its id, with their options chosen
+//!   in one place, and concrete (non-generic) ports so that iceoryx2's generic code is
+//!   instantiated once, here, not in every binary.
+//! - [`clock`]: the monotonic clock shared by all processes, and an absolute-deadline ticker that
+//!   does not drift and counts missed ticks.
+//! - [`monitor`]: latency histograms (p50/p90/p99/p99.9/max) and rate-limited warnings.
+//! - [`logging`]: `tracing-subscriber` setup (RUST_LOG filtering; human or JSON lines).
+//! - [`shutdown`]: the Ctrl-C / SIGTERM stop flag.
+//!
+//! Nothing here knows about control laws or models.
+
+pub mod bus;
+pub mod cli;
+pub mod clock;
+pub mod logging;
+pub mod monitor;
+pub mod shutdown;
+
+pub use bus::{Bus, BusError};
