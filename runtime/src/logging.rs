@@ -1,6 +1,8 @@
 //! Logging through `tracing`: filtered by `RUST_LOG` (default `info`), human-readable on stderr,
 //! or JSON lines for machines. iceoryx2's own messages come through the same subscriber.
 
+use std::io::IsTerminal;
+
 use tracing_subscriber::EnvFilter;
 
 /// Installs the global subscriber.
@@ -10,6 +12,7 @@ pub fn init(json: bool) {
     if json {
         builder.json().flatten_event(true).init();
     } else {
-        builder.with_target(false).init();
+        // colours only on a terminal: piped logs stay greppable
+        builder.with_target(false).with_ansi(std::io::stderr().is_terminal()).init();
     }
 }

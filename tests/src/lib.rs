@@ -64,3 +64,132 @@ impl Drop for TempDir {
         let _ = std::fs::remove_dir_all(&self.0);
     }
 }
+
+/// A spawned process that is always reaped: killed (-9) and waited for when dropped, so a
+/// failing test leaves nothing running. Its stderr goes to a file that tests read.
+pub struct Proc {
+    /// The child.
+    pub child: std::process::Child,
+    /// Where its stderr goes.
+    pub stderr_path: PathBuf,
+    /// A label for messages.
+    pub name: String,
+}
+
+impl Proc {
+    /// Spawns `bin args...` with stderr into `dir/<name>.stderr` and stdout discarded.
+    pub fn spawn(name: &str, bin: &Path, args: &[&str], dir: &Path) -> Proc {
+        let stderr_path = dir.join(format!("{name}.stderr"));
+        let err = std::fs::File::create(&stderr_path).expect("stderr file");
+        let child = Command::new(bin)
+            .args(args)
+            .env("RUST_LOG", "info")
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::null())
+            .stderr(err)
+            .spawn()
+            .unwrap_or_else(|e| panic!("spawn {}: {e}", bin.display()));
+        Proc { child, stderr_path, name: name.to_string() }
+    }
+
+    /// What it wrote to stderr so far.
+    pub fn stderr(&self) -> String {
+        std::fs::read_to_string(&self.stderr_path).unwrap_or_default()
+    }
+
+    /// Sends a signal.
+    pub fn signal(&self, sig: i32) {
+        // SAFETY: signalling our own child.
+        unsafe { libc::kill(self.child.id() as libc::pid_t, sig) };
+    }
+
+    /// Ctrl-C.
+    pub fn interrupt(&self) {
+        self.signal(libc::SIGINT);
+    }
+
+    /// kill -9, and reap.
+    pub fn kill9(&mut self) {
+        self.signal(libc::SIGKILL);
+        let _ = self.child.wait();
+    }
+
+    /// Whether it is still running.
+    pub fn alive(&mut self) -> bool {
+        matches!(self.child.try_wait(), Ok(None))
+    }
+
+    /// Waits up to `limit` for the exit; `None` if still running.
+    pub fn wait_exit(&mut self, limit: std::time::Duration) -> Option<std::process::ExitStatus> {
+        let t = std::time::Instant::now();
+        while t.elapsed() < limit {
+            if let Ok(Some(st)) = self.child.try_wait() {
+                return Some(st);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        None
+    }
+
+    /// Waits up to `limit` until stderr contains `needle`; panics with the stderr otherwise.
+    pub fn wait_for(&self, needle: &str, limit: std::time::Duration) {
+        let t = std::time::Instant::now();
+        while t.elapsed() < limit {
+            if self.stderr().contains(needle) {
+                return;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+        panic!("{} did not print `{needle}` within {limit:?}; stderr:\n{}", self.name, self.stderr());
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if self.alive() {
+            self.kill9();
+        }
+    }
+}
+
+/// A CSV file read into a header and rows of fields.
+pub struct Csv {
+    /// Column names.
+    pub header: Vec<String>,
+    /// Rows.
+    pub rows: Vec<Vec<String>>,
+}
+
+impl Csv {
+    /// Reads `path` (panics with the path on failure).
+    pub fn read(path: &Path) -> Csv {
+        let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("read {}: {e}", path.display()));
+        let mut lines = text.lines();
+        let header: Vec<String> = lines.next().unwrap_or_default().split(',').map(str::to_string).collect();
+        let mut rows: Vec<Vec<String>> = lines.map(|l| l.split(',').map(str::to_string).collect()).collect();
+        // the log of a running process may end in a partly written row
+        if !text.ends_with('\n') || rows.last().is_some_and(|r| r.len() != header.len()) {
+            rows.pop();
+        }
+        Csv { header, rows }
+    }
+
+    /// Index of a column.
+    pub fn col(&self, name: &str) -> usize {
+        self.header.iter().position(|h| h == name).unwrap_or_else(|| panic!("no column {name} in {:?}", self.header))
+    }
+
+    /// A column parsed as f64.
+    pub fn f64s(&self, name: &str) -> Vec<f64> {
+        let i = self.col(name);
+        self.rows
+            .iter()
+            .map(|r| r[i].parse().unwrap_or_else(|_| panic!("{name}: `{}` is not a number", r[i])))
+            .collect()
+    }
+}
+
+/// A robot id unique to this test process and `name`, so parallel runs never share services.
+pub fn robot_id(name: &str) -> String {
+    format!("t{}-{name}", std::process::id())
+}

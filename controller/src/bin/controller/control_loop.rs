@@ -53,6 +53,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     let (mut handled, mut lost, mut err_sum, mut err_n) = (0u64, 0u64, 0.0f64, 0u64);
     let (mut total_err, mut total_n) = (0.0f64, 0u64);
     let mut summary = Every::new(monotonic_ns(), (scenario.runtime.summary_every_s * 1e9) as u64);
+    let mut flush = Every::new(monotonic_ns(), 1_000_000_000);
 
     while !stop.requested() {
         match wait {
@@ -117,6 +118,11 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
             cmd_pub.send(ctl.stop_command(now))?;
             cmd_ready.notify()?;
             timed_out = true;
+        }
+        if flush.due(now) {
+            if let Some(l) = &mut log {
+                l.flush()?;
+            }
         }
         if summary.due(now) {
             if err_n > 0 || handled > 0 {

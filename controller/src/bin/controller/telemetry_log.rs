@@ -50,6 +50,11 @@ impl TelemetryLog {
         .map_err(|e| format!("cannot write log: {e}"))
     }
 
+    /// Pushes buffered rows to the file (about once a second: a killed process loses at most that).
+    pub fn flush(&mut self) -> Result<(), String> {
+        self.0.flush().map_err(|e| format!("cannot flush log: {e}"))
+    }
+
     /// Flushes to disk.
     pub fn close(mut self) -> Result<(), String> {
         self.0.flush().map_err(|e| format!("cannot flush log: {e}"))

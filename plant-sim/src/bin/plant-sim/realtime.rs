@@ -61,6 +61,7 @@ pub fn run(bus: &Bus, s: &Settings, stop: &runtime::shutdown::Stop) -> Result<()
     let mut miss_warn = RateLimit::new(1_000_000_000);
     let mut stale_warn = RateLimit::new(1_000_000_000);
     let mut stopping_since: Option<u64> = None;
+    let mut flush = Every::new(start, 1_000_000_000);
 
     loop {
         if stop.requested() && stopping_since.is_none() {
@@ -174,6 +175,11 @@ pub fn run(bus: &Bus, s: &Settings, stop: &runtime::shutdown::Stop) -> Result<()
             }
         }
 
+        if flush.due(monotonic_ns()) {
+            if let Some(l) = &mut log {
+                l.flush()?;
+            }
+        }
         if summary.due(monotonic_ns()) {
             info!(
                 "state->command latency {} | period jitter {} | states {} answered {} unanswered {} stale {} missed ticks {}",

@@ -51,6 +51,12 @@ impl StateLog {
         self.w.write_record(None::<&[u8]>).map_err(|e| format!("cannot write log: {e}"))
     }
 
+    /// Pushes buffered rows to the file (called about once a second, so that the log of a
+    /// running or killed process lags by at most that).
+    pub fn flush(&mut self) -> Result<(), String> {
+        self.w.flush().map_err(|e| format!("cannot flush log: {e}"))
+    }
+
     /// Flushes everything to disk.
     pub fn close(mut self) -> Result<(), String> {
         self.w.flush().map_err(|e| format!("cannot flush log: {e}"))

@@ -1,0 +1,258 @@
+//! `loop-bench`: measures, in one run on this machine, the state-to-command round trip through
+//! the real `controller` process (busy-poll and event modes) next to a bare iceoryx2 echo of the
+//! same payloads (the baseline), and the lock-step real-time factor of the 20-hour scenario.
+//!
+//! The harness plays the robot: it stamps a `RobotState`, publishes it, and waits for the
+//! `VelocityCommand` answering it; the round trip is the time until that command is received.
+//! The baseline child (`loop-bench echo`) answers each state at once without computing anything.
+//! With two cores the harness runs on CPU 0 and the peer on CPU 1 (busy-pollers sharing a core
+//! starve each other). Run it with `cargo run --release -p system-tests --bin loop-bench`.
+
+use std::os::unix::process::CommandExt;
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use clap::{Parser, Subcommand};
+use runtime::clock::monotonic_ns;
+use runtime::monitor::Latency;
+use runtime::Bus;
+use shared_types::{RobotState, VelocityCommand};
+
+#[derive(Parser, Debug)]
+#[command(about = "Round-trip latency of the controller process vs a bare iceoryx2 echo; lock-step real-time factor")]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Cmd>,
+    /// Round trips measured per configuration.
+    #[arg(long, default_value_t = 20_000)]
+    samples: u32,
+    /// Round trips discarded first.
+    #[arg(long, default_value_t = 2_000)]
+    warmup: u32,
+    /// Skip the 20-hour lock-step run.
+    #[arg(long)]
+    no_lockstep: bool,
+}
+
+#[derive(Subcommand, Debug)]
+enum Cmd {
+    /// The bare baseline: answer every state with a command at once.
+    Echo {
+        #[arg(long)]
+        robot: String,
+        #[arg(long)]
+        busy_poll: bool,
+    },
+}
+
+fn pin_self(cpu: usize) {
+    // SAFETY: a zeroed cpu_set_t is valid; CPU_SET and sched_setaffinity only touch it.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+    }
+}
+
+/// CPUs of the machine, read once before any pinning narrows what this process sees.
+fn cores() -> usize {
+    static CORES: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
+fn spawn_pinned(mut cmd: Command) -> Child {
+    if cores() >= 2 {
+        // SAFETY: pre_exec runs in the forked child before exec; it only calls async-signal-safe
+        // sched_setaffinity.
+        unsafe {
+            cmd.pre_exec(|| {
+                pin_self(1);
+                Ok(())
+            });
+        }
+    }
+    cmd.stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("spawn peer")
+}
+
+fn echo(robot: &str, busy: bool) -> Result<(), Box<dyn std::error::Error>> {
+    let stop = runtime::shutdown::Stop::on_signals()?;
+    let bus = Bus::open(robot, "echo")?;
+    let cmd_pub = bus.command_publisher()?;
+    let cmd_ready = bus.command_ready_notifier()?;
+    let state_sub = bus.state_subscriber(1)?;
+    let state_ready = bus.state_ready_listener()?;
+    let mut seq = 0;
+    while !stop.requested() {
+        if !busy {
+            state_ready.wait(Duration::from_millis(100))?;
+        }
+        while let Some(s) = state_sub.receive()? {
+            seq += 1;
+            cmd_pub.send(VelocityCommand {
+                timestamp_ns: monotonic_ns(),
+                seq,
+                state_seq: s.seq,
+                u_ref: s.u,
+                w_ref: s.w,
+            })?;
+            cmd_ready.notify()?;
+        }
+    }
+    Ok(())
+}
+
+/// Plays the robot against whatever answers on `robot`; returns the round-trip histogram.
+fn measure(robot: &str, busy: bool, warmup: u32, samples: u32) -> Result<Latency, Box<dyn std::error::Error>> {
+    let bus = Bus::open(robot, "bench-robot")?;
+    let state_pub = bus.state_publisher()?;
+    let state_ready = bus.state_ready_notifier()?;
+    let cmd_sub = bus.command_subscriber()?;
+    let cmd_ready = bus.command_ready_listener()?;
+    let t = Instant::now();
+    while bus.state_subscriber_count()? == 0 || bus.command_publisher_count()? == 0 {
+        if t.elapsed() > Duration::from_secs(30) {
+            return Err("the peer did not connect within 30 s".into());
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    let mut hist = Latency::new();
+    for i in 1..=(warmup + samples) as u64 {
+        let t0 = monotonic_ns();
+        state_pub.send(RobotState { timestamp_ns: t0, seq: i, x: 0.0, y: 0.0, psi: 0.0, u: 0.1, w: 0.0 })?;
+        state_ready.notify()?;
+        let deadline = t0 + 2_000_000_000;
+        'answer: loop {
+            while let Some(c) = cmd_sub.receive()? {
+                if c.state_seq == i {
+                    break 'answer;
+                }
+            }
+            if monotonic_ns() > deadline {
+                return Err(format!("no answer to state {i} within 2 s").into());
+            }
+            if !busy {
+                cmd_ready.wait(Duration::from_millis(10))?;
+            }
+        }
+        let rtt = monotonic_ns() - t0;
+        if i > warmup as u64 {
+            hist.record_ns(rtt);
+        }
+    }
+    Ok(hist)
+}
+
+fn sibling(name: &str) -> PathBuf {
+    std::env::current_exe().expect("exe").parent().expect("dir").join(name)
+}
+
+fn stop_child(mut c: Child) {
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(c.id() as libc::pid_t, libc::SIGINT) };
+    let t = Instant::now();
+    while t.elapsed() < Duration::from_secs(5) {
+        if let Ok(Some(_)) = c.try_wait() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = c.kill();
+    let _ = c.wait();
+}
+
+fn row(name: &str, h: &Latency) {
+    let us = |q: f64| h.quantile_ns(q) as f64 / 1e3;
+    println!(
+        "{name:<34} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>10.1}",
+        us(0.5),
+        us(0.9),
+        us(0.99),
+        us(0.999),
+        h.max_ns() as f64 / 1e3
+    );
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let cli = Cli::parse();
+    if let Some(Cmd::Echo { robot, busy_poll }) = &cli.command {
+        if cores() >= 2 {
+            pin_self(1);
+        }
+        return echo(robot, *busy_poll);
+    }
+    if cores() >= 2 {
+        pin_self(0);
+    }
+    let controller = sibling("controller");
+    if !controller.exists() {
+        return Err(
+            format!("{} not found: build the workspace first (cargo build --release)", controller.display()).into()
+        );
+    }
+    println!("state -> command round trip, {} samples after {} warm-up, {} cores", cli.samples, cli.warmup, cores());
+    println!("{:<34} {:>9} {:>9} {:>9} {:>9} {:>10}", "configuration [us]", "p50", "p90", "p99", "p99.9", "max");
+    for busy in [true, false] {
+        let mode = if busy { "busy-poll" } else { "event" };
+        let robot = format!("bench{}-echo-{mode}", std::process::id());
+        let mut cmd = Command::new(std::env::current_exe()?);
+        cmd.args(["echo", "--robot", &robot]);
+        if busy {
+            cmd.arg("--busy-poll");
+        }
+        let child = spawn_pinned(cmd);
+        let base = measure(&robot, busy, cli.warmup, cli.samples);
+        stop_child(child);
+        let base = base?;
+
+        let robot = format!("bench{}-ctl-{mode}", std::process::id());
+        let mut cmd = Command::new(&controller);
+        cmd.args(["run", "--robot", &robot]);
+        if busy {
+            cmd.arg("--busy-poll");
+        }
+        let child = spawn_pinned(cmd);
+        let ours = measure(&robot, busy, cli.warmup, cli.samples);
+        stop_child(child);
+        let ours = ours?;
+        row(&format!("bare iceoryx2 echo, {mode}"), &base);
+        row(&format!("controller process, {mode}"), &ours);
+        println!(
+            "{:<34} {:>9.2}x (target <= 1.3x at p50)",
+            format!("ratio at p50, {mode}"),
+            ours.quantile_ns(0.5) as f64 / base.quantile_ns(0.5) as f64
+        );
+    }
+
+    if !cli.no_lockstep {
+        let scenario = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/paper-longterm.toml");
+        let s = shared_types::config::Scenario::load(&scenario)?;
+        for busy in [true] {
+            let robot = format!("bench{}-lockstep", std::process::id());
+            let mut c = Command::new(&controller);
+            c.args(["run", "--robot", &robot, "--config"]).arg(&scenario);
+            let mut p = Command::new(sibling("plant-sim"));
+            p.args(["run", "--lockstep", "--robot", &robot, "--config"]).arg(&scenario);
+            if busy {
+                c.arg("--busy-poll");
+                p.arg("--busy-poll");
+            }
+            let ctl = spawn_pinned(c);
+            let t = Instant::now();
+            let st = p.stdout(Stdio::null()).stderr(Stdio::null()).status()?;
+            let wall = t.elapsed().as_secs_f64();
+            stop_child(ctl);
+            if !st.success() {
+                return Err(format!("lock-step plant-sim failed: {st}").into());
+            }
+            println!(
+                "lock-step paper-longterm ({} s simulated, {}): {wall:.2} s wall, real-time factor {:.0}x (target > 5000x)",
+                s.duration_s,
+                if busy { "busy-poll" } else { "event" },
+                s.duration_s / wall
+            );
+        }
+    }
+    Ok(())
+}
