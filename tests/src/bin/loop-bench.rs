@@ -228,31 +228,26 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if !cli.no_lockstep {
         let scenario = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/paper-longterm.toml");
         let s = shared_types::config::Scenario::load(&scenario)?;
-        for busy in [true] {
-            let robot = format!("bench{}-lockstep", std::process::id());
-            let mut c = Command::new(&controller);
-            c.args(["run", "--robot", &robot, "--config"]).arg(&scenario);
-            let mut p = Command::new(sibling("plant-sim"));
-            p.args(["run", "--lockstep", "--robot", &robot, "--config"]).arg(&scenario);
-            if busy {
-                c.arg("--busy-poll");
-                p.arg("--busy-poll");
-            }
-            let ctl = spawn_pinned(c);
-            let t = Instant::now();
-            let st = p.stdout(Stdio::null()).stderr(Stdio::null()).status()?;
-            let wall = t.elapsed().as_secs_f64();
-            stop_child(ctl);
-            if !st.success() {
-                return Err(format!("lock-step plant-sim failed: {st}").into());
-            }
-            println!(
-                "lock-step paper-longterm ({} s simulated, {}): {wall:.2} s wall, real-time factor {:.0}x (target > 5000x)",
-                s.duration_s,
-                if busy { "busy-poll" } else { "event" },
-                s.duration_s / wall
-            );
+        // busy-poll on both sides: the event wake-up (~90 us across cores) would dominate
+        let robot = format!("bench{}-lockstep", std::process::id());
+        let mut c = Command::new(&controller);
+        c.args(["run", "--robot", &robot, "--busy-poll", "--config"]).arg(&scenario);
+        let mut p = Command::new(sibling("plant-sim"));
+        p.args(["run", "--lockstep", "--busy-poll", "--robot", &robot, "--config"]).arg(&scenario);
+        let ctl = spawn_pinned(c);
+        let t = Instant::now();
+        let st = p.stdout(Stdio::null()).stderr(Stdio::null()).status();
+        let wall = t.elapsed().as_secs_f64();
+        stop_child(ctl);
+        let st = st?;
+        if !st.success() {
+            return Err(format!("lock-step plant-sim failed: {st}").into());
         }
+        println!(
+            "lock-step paper-longterm ({} s simulated, busy-poll): {wall:.2} s wall, real-time factor {:.0}x (target > 5000x)",
+            s.duration_s,
+            s.duration_s / wall
+        );
     }
     Ok(())
 }
