@@ -101,9 +101,7 @@ fn real_time_closed_loop_tracks_within_1_2x_of_the_in_process_run() {
     assert!(t.iter().filter(|t| **t <= 30.0).count() >= 250, "too few steps in 30 s: {}", t.len());
     let ipc = mean_where(&t, &e, 0.0, 30.0);
 
-    let mut s = Scenario::default();
-    s.duration_s = 30.0;
-    s.windows.clear();
+    let s = Scenario { duration_s: 30.0, windows: vec![], ..Default::default() };
     let inproc = run_scenario(&s, &workspace_root()).unwrap().remove(0);
     let reference = inproc.samples.iter().map(|x| x.dist_error).sum::<f64>() / inproc.samples.len() as f64;
     let ratio = ipc / reference;
