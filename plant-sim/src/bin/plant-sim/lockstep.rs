@@ -5,22 +5,19 @@
 
 use std::time::{Duration, Instant};
 
-use plant_sim::Plant;
 use runtime::Bus;
 use shared_types::config::WaitMode;
 use tracing::{info, warn};
 
-use crate::state_log::StateLog;
-use crate::Settings;
+use crate::{Parts, Settings};
 
-pub fn run(bus: &Bus, s: &Settings, stop: &runtime::shutdown::Stop) -> Result<(), Box<dyn std::error::Error>> {
-    let run = &s.loaded.run;
-    let mut plant = Plant::new(&run.plant, run.controller.a)?;
-    let state_pub = bus.state_publisher()?;
-    let state_ready = bus.state_ready_notifier()?;
-    let cmd_sub = bus.command_subscriber()?;
-    let cmd_ready = bus.command_ready_listener()?;
-    let mut log = s.log.as_deref().map(|p| StateLog::create(p, run.controller.a)).transpose()?;
+pub fn run(
+    bus: &Bus,
+    parts: Parts,
+    s: &Settings,
+    stop: &runtime::shutdown::Stop,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let Parts { mut plant, state_pub, state_ready, cmd_sub, cmd_ready, mut log } = parts;
 
     let duration = s.duration_s.unwrap_or(s.loaded.scenario.duration_s);
     let n = (duration / s.period_s).round() as u64;

@@ -68,6 +68,30 @@ pub struct Settings {
     pub summary_every_s: f64,
 }
 
+/// What both loops start from: the plant, its ports on the bus, and the optional log.
+pub struct Parts {
+    pub plant: plant_sim::Plant,
+    pub state_pub: runtime::bus::StatePublisher,
+    pub state_ready: runtime::bus::Wakeup,
+    pub cmd_sub: runtime::bus::CommandSubscriber,
+    pub cmd_ready: runtime::bus::WakeupListener,
+    pub log: Option<state_log::StateLog>,
+}
+
+impl Parts {
+    fn new(bus: &runtime::Bus, s: &Settings) -> Result<Self, Box<dyn std::error::Error>> {
+        let run = &s.loaded.run;
+        Ok(Self {
+            plant: plant_sim::Plant::new(&run.plant, run.controller.a)?,
+            state_pub: bus.state_publisher()?,
+            state_ready: bus.state_ready_notifier()?,
+            cmd_sub: bus.command_subscriber()?,
+            cmd_ready: bus.command_ready_listener()?,
+            log: s.log.as_deref().map(|p| state_log::StateLog::create(p, run.controller.a)).transpose()?,
+        })
+    }
+}
+
 fn main() -> ExitCode {
     let Command::Run(args) = Cli::parse().command;
     runtime::logging::init(args.common.json);
@@ -98,9 +122,10 @@ fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     };
     let stop = runtime::shutdown::Stop::on_signals()?;
     let bus = runtime::Bus::open(&args.common.robot, "plant-sim")?;
+    let parts = Parts::new(&bus, &settings)?;
     if args.lockstep {
-        lockstep::run(&bus, &settings, &stop)
+        lockstep::run(&bus, parts, &settings, &stop)
     } else {
-        realtime::run(&bus, &settings, &stop)
+        realtime::run(&bus, parts, &settings, &stop)
     }
 }

@@ -7,7 +7,6 @@
 
 use std::time::Duration;
 
-use plant_sim::Plant;
 use runtime::clock::{monotonic_ns, Ticker};
 use runtime::monitor::{Every, Latency, RateLimit};
 use runtime::Bus;
@@ -15,8 +14,7 @@ use shared_types::config::WaitMode;
 use shared_types::VelocityCommand;
 use tracing::{debug, info, warn};
 
-use crate::state_log::StateLog;
-use crate::Settings;
+use crate::{Parts, Settings};
 
 /// Counters of one summary interval.
 #[derive(Default)]
@@ -28,14 +26,13 @@ struct Counts {
     missed_ticks: u64,
 }
 
-pub fn run(bus: &Bus, s: &Settings, stop: &runtime::shutdown::Stop) -> Result<(), Box<dyn std::error::Error>> {
-    let run = &s.loaded.run;
-    let mut plant = Plant::new(&run.plant, run.controller.a)?;
-    let state_pub = bus.state_publisher()?;
-    let state_ready = bus.state_ready_notifier()?;
-    let cmd_sub = bus.command_subscriber()?;
-    let cmd_ready = bus.command_ready_listener()?;
-    let mut log = s.log.as_deref().map(|p| StateLog::create(p, run.controller.a)).transpose()?;
+pub fn run(
+    bus: &Bus,
+    parts: Parts,
+    s: &Settings,
+    stop: &runtime::shutdown::Stop,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let Parts { mut plant, state_pub, state_ready, cmd_sub, cmd_ready, mut log } = parts;
 
     let period_ns = (s.period_s * 1e9).round() as u64;
     let timeout_ns = (s.command_timeout_s * 1e9).round() as u64;
