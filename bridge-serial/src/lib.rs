@@ -1,7 +1,19 @@
-//! The hardware bridge: speaks the Pioneer ARIA client protocol to the robot's microcontroller
-//! (P2OS / AROS / ARCOS) over RS-232 or TCP, and exchanges `RobotState` / `VelocityCommand`
-//! with the controller.
+//! The Pioneer robot link: the ARIA client protocol spoken to the robot's microcontroller
+//! (P2OS / AROS / ARCOS) over RS-232, or over TCP as the Pioneer simulators do.
+//! `../shared/reference/aria-protocol.md` is the spec; section numbers below refer to it.
 //!
-//! Not implemented yet (issue 4). The planned layout: `packet.rs` (framing and checksum),
-//! `sip.rs` (server information packets), `units.rs`, `link.rs` (the sans-IO link state machine),
-//! `watchdog.rs`, and thin transports for serial, TCP and pseudo-terminals.
+//! The library does no I/O (sans-IO, in the style of quinn-proto): bytes and `now` go in,
+//! packets, events and the next deadline come out.
+//! - [`packet`]: framing, checksum, the streaming decoder that resynchronises on `FA FB`.
+//! - [`command`]: the client command table, encodings, the server's lenient argument decoder.
+//! - [`sip`]: server packets: standard SIP, SYNC2 identity, CONFIGpac, ENCODERpac, IOpac.
+//! - [`units`]: conversion factors by subclass, the 15-bit odometry unwrap.
+//! - [`link`]: the client link state machine (sync, open, keep-alive, loss, reconnect, close).
+//! - [`server`]: the firmware side of the protocol, for the emulator around the plant model.
+
+pub mod command;
+pub mod link;
+pub mod packet;
+pub mod server;
+pub mod sip;
+pub mod units;

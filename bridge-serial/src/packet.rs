@@ -1,0 +1,314 @@
+//! Packet framing (aria-protocol.md section 2): `FA FB COUNT ID payload CKS_HI CKS_LO`, where
+//! COUNT counts the bytes after itself (ID + payload + 2) and the checksum covers ID..payload.
+//!
+//! [`Decoder`] is a streaming parser: feed it whatever the transport read (split anywhere,
+//! with garbage between packets); it resynchronises on the next `FA FB`, drops packets with a
+//! bad checksum or an impossible COUNT, counts each kind of defect, and never panics. It does
+//! not allocate: packets are fixed-size values.
+
+/// The two header bytes.
+pub const HEADER: [u8; 2] = [0xFA, 0xFB];
+/// Smallest valid COUNT: an ID and a checksum.
+pub const MIN_COUNT: u8 = 3;
+/// Largest COUNT accepted on receive (the AROS manual's maximum; ARIA and our encoder keep
+/// to 200, see [`MAX_SEND_COUNT`]).
+pub const MAX_COUNT: u8 = 249;
+/// Largest COUNT we send.
+pub const MAX_SEND_COUNT: u8 = 200;
+
+/// The checksum of section 2.1: big-endian 16-bit words summed modulo 0x10000, a lone last
+/// byte XORed into the low byte.
+pub fn checksum(body: &[u8]) -> u16 {
+    let mut c: u16 = 0;
+    let mut pairs = body.chunks_exact(2);
+    for p in &mut pairs {
+        c = c.wrapping_add(u16::from_be_bytes([p[0], p[1]]));
+    }
+    if let [last] = pairs.remainder() {
+        c ^= *last as u16;
+    }
+    c
+}
+
+/// One whole packet, header and checksum included.
+#[derive(Clone, Copy)]
+pub struct Packet {
+    buf: [u8; 3 + MAX_COUNT as usize],
+    len: usize,
+}
+
+impl PartialEq for Packet {
+    fn eq(&self, other: &Self) -> bool {
+        self.bytes() == other.bytes()
+    }
+}
+
+impl core::fmt::Debug for Packet {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "Packet(")?;
+        for (i, b) in self.bytes().iter().enumerate() {
+            write!(f, "{}{b:02X}", if i == 0 { "" } else { " " })?;
+        }
+        write!(f, ")")
+    }
+}
+
+/// The payload does not fit in one packet.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("payload of {0} bytes does not fit in one packet (COUNT would exceed {MAX_SEND_COUNT})")]
+pub struct TooLong(pub usize);
+
+impl Packet {
+    /// A packet with `id` and `payload`, framed and checksummed.
+    pub fn new(id: u8, payload: &[u8]) -> Result<Packet, TooLong> {
+        let count = 1 + payload.len() + 2;
+        if count > MAX_SEND_COUNT as usize {
+            return Err(TooLong(payload.len()));
+        }
+        let mut p = Packet { buf: [0; 3 + MAX_COUNT as usize], len: 3 + count };
+        p.buf[..2].copy_from_slice(&HEADER);
+        p.buf[2] = count as u8;
+        p.buf[3] = id;
+        p.buf[4..4 + payload.len()].copy_from_slice(payload);
+        let c = checksum(&p.buf[3..4 + payload.len()]);
+        p.buf[4 + payload.len()..p.len].copy_from_slice(&c.to_be_bytes());
+        Ok(p)
+    }
+
+    /// The packet ID (command number or SIP type).
+    pub fn id(&self) -> u8 {
+        self.buf[3]
+    }
+
+    /// The bytes between the ID and the checksum.
+    pub fn payload(&self) -> &[u8] {
+        &self.buf[4..self.len - 2]
+    }
+
+    /// The whole frame, as sent on the wire.
+    pub fn bytes(&self) -> &[u8] {
+        &self.buf[..self.len]
+    }
+}
+
+/// A payload under construction (little-endian integers, NUL-terminated strings).
+#[derive(Clone, Copy)]
+pub struct Payload {
+    buf: [u8; MAX_SEND_COUNT as usize],
+    len: usize,
+    overflow: bool,
+}
+
+impl Default for Payload {
+    fn default() -> Self {
+        Self { buf: [0; MAX_SEND_COUNT as usize], len: 0, overflow: false }
+    }
+}
+
+impl Payload {
+    /// Appends raw bytes.
+    pub fn bytes(&mut self, b: &[u8]) -> &mut Self {
+        let room = self.buf.len() - 3;
+        if self.len + b.len() > room {
+            self.overflow = true;
+        } else {
+            self.buf[self.len..self.len + b.len()].copy_from_slice(b);
+            self.len += b.len();
+        }
+        self
+    }
+    /// Appends a byte.
+    pub fn u8(&mut self, v: u8) -> &mut Self {
+        self.bytes(&[v])
+    }
+    /// Appends a signed byte.
+    pub fn i8(&mut self, v: i8) -> &mut Self {
+        self.bytes(&v.to_le_bytes())
+    }
+    /// Appends a little-endian u16.
+    pub fn u16(&mut self, v: u16) -> &mut Self {
+        self.bytes(&v.to_le_bytes())
+    }
+    /// Appends a little-endian i16.
+    pub fn i16(&mut self, v: i16) -> &mut Self {
+        self.bytes(&v.to_le_bytes())
+    }
+    /// Appends a little-endian i32.
+    pub fn i32(&mut self, v: i32) -> &mut Self {
+        self.bytes(&v.to_le_bytes())
+    }
+    /// Appends a little-endian u32.
+    pub fn u32(&mut self, v: u32) -> &mut Self {
+        self.bytes(&v.to_le_bytes())
+    }
+    /// Appends a NUL-terminated string.
+    pub fn cstr(&mut self, s: &[u8]) -> &mut Self {
+        self.bytes(s).u8(0)
+    }
+    /// Frames the payload as packet `id`.
+    pub fn packet(&self, id: u8) -> Result<Packet, TooLong> {
+        if self.overflow {
+            return Err(TooLong(self.len + 1));
+        }
+        Packet::new(id, &self.buf[..self.len])
+    }
+}
+
+/// A little-endian reader over a payload that reports running off the end instead of panicking.
+#[derive(Debug, Clone, Copy)]
+pub struct Reader<'a> {
+    data: &'a [u8],
+    pos: usize,
+}
+
+impl<'a> Reader<'a> {
+    /// Reads `data` from the start.
+    pub fn new(data: &'a [u8]) -> Self {
+        Self { data, pos: 0 }
+    }
+    /// Bytes left.
+    pub fn remaining(&self) -> usize {
+        self.data.len() - self.pos
+    }
+    /// Current offset.
+    pub fn offset(&self) -> usize {
+        self.pos
+    }
+    fn take<const N: usize>(&mut self) -> Option<[u8; N]> {
+        let b = self.data.get(self.pos..self.pos + N)?;
+        self.pos += N;
+        b.try_into().ok()
+    }
+    /// A byte.
+    pub fn u8(&mut self) -> Option<u8> {
+        self.take::<1>().map(|b| b[0])
+    }
+    /// A signed byte.
+    pub fn i8(&mut self) -> Option<i8> {
+        self.take::<1>().map(|b| b[0] as i8)
+    }
+    /// A little-endian u16.
+    pub fn u16(&mut self) -> Option<u16> {
+        self.take::<2>().map(u16::from_le_bytes)
+    }
+    /// A little-endian i16.
+    pub fn i16(&mut self) -> Option<i16> {
+        self.take::<2>().map(i16::from_le_bytes)
+    }
+    /// A little-endian i32.
+    pub fn i32(&mut self) -> Option<i32> {
+        self.take::<4>().map(i32::from_le_bytes)
+    }
+    /// A little-endian u32.
+    pub fn u32(&mut self) -> Option<u32> {
+        self.take::<4>().map(u32::from_le_bytes)
+    }
+    /// A NUL-terminated string (the NUL consumed, not returned); `None` without a NUL.
+    pub fn cstr(&mut self) -> Option<&'a [u8]> {
+        let rest = &self.data[self.pos..];
+        let n = rest.iter().position(|&b| b == 0)?;
+        self.pos += n + 1;
+        Some(&rest[..n])
+    }
+}
+
+/// What the decoder has seen.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct DecodeStats {
+    /// Good packets.
+    pub packets: u64,
+    /// Packets dropped for a checksum mismatch.
+    pub bad_checksum: u64,
+    /// Headers with an impossible COUNT (below 3 or above 249).
+    pub bad_length: u64,
+    /// Bytes skipped while looking for a header.
+    pub garbage_bytes: u64,
+}
+
+/// The streaming packet decoder.
+pub struct Decoder {
+    buf: [u8; 1024],
+    len: usize,
+    stats: DecodeStats,
+}
+
+impl Default for Decoder {
+    fn default() -> Self {
+        Self { buf: [0; 1024], len: 0, stats: DecodeStats::default() }
+    }
+}
+
+impl Decoder {
+    /// A decoder with an empty buffer.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Counters so far.
+    pub fn stats(&self) -> DecodeStats {
+        self.stats
+    }
+
+    /// Forgets buffered bytes (e.g. after the transport was reopened); keeps the counters.
+    pub fn reset(&mut self) {
+        self.len = 0;
+    }
+
+    fn drop_front(&mut self, n: usize) {
+        self.buf.copy_within(n..self.len, 0);
+        self.len -= n;
+    }
+
+    /// Feeds `data` and calls `on_packet` for every good packet in it, in order.
+    pub fn feed(&mut self, mut data: &[u8], mut on_packet: impl FnMut(&Packet)) {
+        while !data.is_empty() {
+            let n = data.len().min(self.buf.len() - self.len);
+            self.buf[self.len..self.len + n].copy_from_slice(&data[..n]);
+            self.len += n;
+            data = &data[n..];
+            self.parse(&mut on_packet);
+        }
+    }
+
+    fn parse(&mut self, on_packet: &mut impl FnMut(&Packet)) {
+        loop {
+            // find the header
+            let start = (0..self.len).find(|&i| self.buf[i] == HEADER[0]).unwrap_or(self.len);
+            if start > 0 {
+                self.stats.garbage_bytes += start as u64;
+                self.drop_front(start);
+            }
+            if self.len < 3 {
+                return;
+            }
+            if self.buf[1] != HEADER[1] {
+                self.stats.garbage_bytes += 1;
+                self.drop_front(1);
+                continue;
+            }
+            let count = self.buf[2];
+            if !(MIN_COUNT..=MAX_COUNT).contains(&count) {
+                self.stats.bad_length += 1;
+                self.drop_front(1);
+                continue;
+            }
+            let total = 3 + count as usize;
+            if self.len < total {
+                return;
+            }
+            let body = &self.buf[3..total - 2];
+            let sent = u16::from_be_bytes([self.buf[total - 2], self.buf[total - 1]]);
+            if checksum(body) != sent {
+                self.stats.bad_checksum += 1;
+                // the bad "packet" may have swallowed the start of a good one: rescan after FA
+                self.drop_front(1);
+                continue;
+            }
+            let mut p = Packet { buf: [0; 3 + MAX_COUNT as usize], len: total };
+            p.buf[..total].copy_from_slice(&self.buf[..total]);
+            self.stats.packets += 1;
+            self.drop_front(total);
+            on_packet(&p);
+        }
+    }
+}
