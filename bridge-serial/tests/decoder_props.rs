@@ -1,0 +1,135 @@
+//! Property tests of the framing: round trips, and garbage, bit flips, truncation and split
+//! reads never panic and the decoder resynchronises on the next good packet.
+
+use bridge_serial::command::{self, decode_arg, Arg};
+use bridge_serial::packet::{Decoder, Packet};
+use bridge_serial::sip::{ConfigPac, Sip, SipTail};
+use proptest::prelude::*;
+
+fn decode_all(chunks: &[&[u8]]) -> (Vec<Packet>, Decoder) {
+    let mut d = Decoder::new();
+    let mut out = vec![];
+    for c in chunks {
+        d.feed(c, |p| out.push(*p));
+    }
+    (out, d)
+}
+
+fn packet() -> impl Strategy<Value = Packet> {
+    (any::<u8>(), prop::collection::vec(any::<u8>(), 0..190))
+        .prop_map(|(id, payload)| Packet::new(id, &payload).unwrap())
+}
+
+proptest! {
+    #[test]
+    fn packets_round_trip_through_any_split(ps in prop::collection::vec(packet(), 1..8), cut in any::<prop::sample::Index>()) {
+        let bytes: Vec<u8> = ps.iter().flat_map(|p| p.bytes().to_vec()).collect();
+        let at = cut.index(bytes.len() + 1);
+        let (out, d) = decode_all(&[&bytes[..at], &bytes[at..]]);
+        prop_assert_eq!(&out, &ps);
+        prop_assert_eq!(d.stats().bad_checksum + d.stats().bad_length + d.stats().garbage_bytes, 0);
+    }
+
+    #[test]
+    fn byte_by_byte_feeding_gives_the_same_packets(ps in prop::collection::vec(packet(), 1..5)) {
+        let bytes: Vec<u8> = ps.iter().flat_map(|p| p.bytes().to_vec()).collect();
+        let chunks: Vec<&[u8]> = bytes.chunks(1).collect();
+        let (out, _) = decode_all(&chunks);
+        prop_assert_eq!(out, ps);
+    }
+
+    #[test]
+    fn garbage_before_and_between_never_hides_a_good_packet(
+        junk in prop::collection::vec(any::<u8>(), 0..600), p in packet(), junk2 in prop::collection::vec(any::<u8>(), 0..50),
+    ) {
+        // the good packet follows the junk; whatever the junk, it must come out last
+        let mut bytes = junk.clone();
+        bytes.extend_from_slice(p.bytes());
+        let (out, _) = decode_all(&[&bytes]);
+        prop_assert!(out.last() == Some(&p), "lost the good packet after {} junk bytes", junk.len());
+        // and junk after it does not panic
+        let mut d = Decoder::new();
+        d.feed(&bytes, |_| {});
+        d.feed(&junk2, |_| {});
+    }
+
+    #[test]
+    fn a_bit_flip_drops_only_the_damaged_packet(p1 in packet(), p2 in packet(), bit in any::<prop::sample::Index>()) {
+        let mut damaged = p1.bytes().to_vec();
+        let b = bit.index(damaged.len() * 8);
+        damaged[b / 8] ^= 1 << (b % 8);
+        // a flipped COUNT makes the decoder wait for more bytes: the stream goes on (SIPs keep
+        // coming), so follow with enough copies of p2 to complete any bogus length
+        let copies = 260 / p2.bytes().len() + 2;
+        let mut bytes = damaged;
+        for _ in 0..copies {
+            bytes.extend_from_slice(p2.bytes());
+        }
+        let (out, _) = decode_all(&[&bytes]);
+        // every copy of p2 survives; the damaged p1 is gone
+        prop_assert_eq!(out.iter().filter(|p| **p == p2).count(), copies, "{:?}", out);
+        prop_assert!(!out.contains(&p1) || p1 == p2);
+    }
+
+    #[test]
+    fn truncation_never_panics_and_the_next_packet_resyncs(p in packet(), keep in any::<prop::sample::Index>(), next in packet()) {
+        let cut = keep.index(p.bytes().len());
+        let mut bytes = p.bytes()[..cut].to_vec();
+        let copies = 260 / next.bytes().len() + 2;
+        for _ in 0..copies {
+            bytes.extend_from_slice(next.bytes());
+        }
+        let (out, _) = decode_all(&[&bytes]);
+        // the truncated packet waits for bytes, fails its checksum, and the decoder rescans:
+        // every following packet is recovered
+        prop_assert_eq!(out.iter().filter(|x| **x == next).count(), copies);
+    }
+
+    #[test]
+    fn random_payloads_never_panic_any_decoder(payload in prop::collection::vec(any::<u8>(), 0..190), id in any::<u8>()) {
+        let p = Packet::new(id, &payload).unwrap();
+        let _ = Sip::decode(&Packet::new(0x32, &payload).unwrap());
+        let _ = ConfigPac::decode(&Packet::new(0x20, &payload).unwrap());
+        let _ = bridge_serial::sip::Identity::decode(&Packet::new(2, &payload).unwrap());
+        let _ = bridge_serial::sip::IoPac::decode(&Packet::new(0xF0, &payload).unwrap());
+        let _ = decode_arg(p.payload());
+    }
+
+    #[test]
+    fn integer_commands_round_trip(v in -65535i32..=65535, id in any::<u8>()) {
+        let p = command::int(id, v);
+        prop_assert_eq!(decode_arg(p.payload()), Arg::Int(v));
+    }
+
+    #[test]
+    fn sips_round_trip(x in any::<u16>(), y in any::<u16>(), th in -2048i16..2048, l in any::<i16>(), r in any::<i16>(),
+                       flags in any::<u16>(), n in 0u8..16, tail in any::<bool>(), rot in any::<i16>()) {
+        let mut s = Sip { x, y, th, l_vel: l, r_vel: r, flags, sonar_count: n, battery: 120, io: Some([1, 2, 3, 4, 5]), ..Default::default() };
+        for i in 0..n as usize { s.sonars[i] = (i as u8, 1000 + i as u16); }
+        if tail { s.tail = Some(SipTail { rot_vel_x10: rot, temperature: -3, state_of_charge: 77, ..Default::default() }); }
+        let back = Sip::decode(&s.encode().unwrap()).unwrap();
+        prop_assert_eq!(back, s);
+    }
+}
+
+#[test]
+fn config_round_trips_and_a_truncated_one_leaves_zeros() {
+    let c = bridge_serial::server::ServerConfig::p3dx("emu", "p3dx-sh").config;
+    let p = c.encode().unwrap();
+    assert_eq!(ConfigPac::decode(&p).unwrap(), c);
+    // Soar-style: only up to TRANSVELMAX is needed; cut the packet there
+    let cut = Packet::new(0x20, &p.payload()[..40]).unwrap();
+    let d = ConfigPac::decode(&cut).unwrap();
+    assert_eq!(d.robot_type.as_str(), "Pioneer");
+    assert_eq!(d.charge_threshold, 0);
+    assert!(p.bytes()[2] as usize <= 200, "COUNT <= 200");
+}
+
+#[test]
+fn impossible_lengths_are_counted_not_trusted() {
+    let (out, d) = decode_all(&[&[0xFA, 0xFB, 0x02, 0x00, 0x00], &[0xFA, 0xFB, 0xFF, 1, 2, 3]]);
+    assert!(out.is_empty());
+    assert_eq!(d.stats().bad_length, 2);
+    let (_, d) = decode_all(&[&[0xFA, 0xFB, 0x03, 0x00, 0x12, 0x34]]);
+    assert_eq!(d.stats().bad_checksum, 1);
+}
