@@ -10,6 +10,7 @@
 //! - [`units`]: conversion factors by subclass, the 15-bit odometry unwrap.
 //! - [`link`]: the client link state machine (sync, open, keep-alive, loss, reconnect, close).
 //! - [`server`]: the firmware side of the protocol, for the emulator around the plant model.
+//! - [`watchdog`]: the bridge's command watchdog, stale-command filter and limits.
 
 pub mod command;
 pub mod link;
@@ -17,3 +18,4 @@ pub mod packet;
 pub mod server;
 pub mod sip;
 pub mod units;
+pub mod watchdog;

@@ -137,6 +137,8 @@ impl LinkState {
 }
 
 /// What happened on the link.
+// Events live in a preallocated queue; boxing the large variant would allocate per connect.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum LinkEvent {
     /// The driver must (re)open the transport now; sync starts right after.

@@ -93,6 +93,16 @@ impl Plant {
         self.model.theta
     }
 
+    /// The limits in force.
+    pub fn limits(&self) -> shared_types::config::Limits {
+        self.model.limits
+    }
+
+    /// Changes the limits (the firmware emulator applies the client's SETV/SETA/SETRV/SETRA).
+    pub fn set_limits(&mut self, limits: shared_types::config::Limits) {
+        self.model.limits = limits;
+    }
+
     /// Simulated time [s].
     pub fn time(&self) -> f64 {
         self.t

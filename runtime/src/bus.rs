@@ -31,7 +31,7 @@ use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
-use shared_types::{RobotState, Telemetry, VelocityCommand};
+use shared_types::{Diagnostics, RobotState, Telemetry, VelocityCommand};
 
 type Svc = ipc::Service;
 
@@ -78,6 +78,8 @@ pub struct ServiceNames {
     pub command_ready: String,
     /// Controller telemetry (controller -> recorders, tools).
     pub telemetry: String,
+    /// Robot-link diagnostics (bridge -> tools).
+    pub diagnostics: String,
 }
 
 impl ServiceNames {
@@ -95,6 +97,7 @@ impl ServiceNames {
             command: format!("{robot}/cmd"),
             command_ready: format!("{robot}/cmd/ready"),
             telemetry: format!("{robot}/telemetry"),
+            diagnostics: format!("{robot}/diagnostics"),
         })
     }
 }
@@ -159,6 +162,8 @@ macro_rules! subscriber_port {
 publisher_port!(StatePublisher, RobotState, "Publishes robot states.");
 publisher_port!(CommandPublisher, VelocityCommand, "Publishes velocity commands (one per robot).");
 publisher_port!(TelemetryPublisher, Telemetry, "Publishes controller telemetry.");
+publisher_port!(DiagnosticsPublisher, Diagnostics, "Publishes robot-link diagnostics.");
+subscriber_port!(DiagnosticsSubscriber, Diagnostics, "Receives robot-link diagnostics.");
 subscriber_port!(StateSubscriber, RobotState, "Receives robot states.");
 subscriber_port!(CommandSubscriber, VelocityCommand, "Receives velocity commands.");
 subscriber_port!(TelemetrySubscriber, Telemetry, "Receives controller telemetry.");
@@ -352,6 +357,20 @@ impl Bus {
         let f = self.pubsub::<Telemetry>(&self.names.telemetry, 0, 256)?;
         Ok(TelemetrySubscriber(
             f.subscriber_builder().buffer_size(256).create().map_err(iox("create telemetry subscriber"))?,
+        ))
+    }
+
+    /// The diagnostics publisher (the bridge).
+    pub fn diagnostics_publisher(&self) -> Result<DiagnosticsPublisher, BusError> {
+        let f = self.pubsub::<Diagnostics>(&self.names.diagnostics, 1, 64)?;
+        Ok(DiagnosticsPublisher(self.publisher(&f, "diagnostics", "bridge")?))
+    }
+
+    /// A diagnostics subscriber.
+    pub fn diagnostics_subscriber(&self) -> Result<DiagnosticsSubscriber, BusError> {
+        let f = self.pubsub::<Diagnostics>(&self.names.diagnostics, 1, 64)?;
+        Ok(DiagnosticsSubscriber(
+            f.subscriber_builder().buffer_size(64).create().map_err(iox("create diagnostics subscriber"))?,
         ))
     }
 

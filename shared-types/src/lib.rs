@@ -10,5 +10,5 @@ pub mod messages;
 pub mod params;
 
 pub use error::ConfigError;
-pub use messages::{RobotState, Telemetry, VelocityCommand};
+pub use messages::{Diagnostics, RobotState, Telemetry, VelocityCommand};
 pub use params::{Preset, Theta};

@@ -91,3 +91,45 @@ pub struct Telemetry {
     /// Explicit padding so the layout has no implicit holes.
     pub _pad: u32,
 }
+
+/// Diagnostics flag: motors enabled (SIP FLAGS bit 0).
+pub const DIAG_MOTORS_ENABLED: u32 = 1;
+/// Diagnostics flag: e-stop pressed.
+pub const DIAG_ESTOP: u32 = 1 << 1;
+/// Diagnostics flag: a wheel is stalled.
+pub const DIAG_STALLED: u32 = 1 << 2;
+/// Diagnostics flag: a bumper is pressed.
+pub const DIAG_BUMPED: u32 = 1 << 3;
+/// Diagnostics flag: the bridge's command watchdog has stopped the robot.
+pub const DIAG_WATCHDOG_STOP: u32 = 1 << 4;
+
+/// The robot link's health, published by the bridge with every SIP and on link changes.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("pioneer::Diagnostics"))]
+pub struct Diagnostics {
+    /// Monotonic time [ns].
+    pub timestamp_ns: u64,
+    /// Battery voltage [V].
+    pub battery_v: f64,
+    /// Raw STALL AND BUMPERS bits of the last SIP.
+    pub stall_bumpers: u32,
+    /// `DIAG_*` flags.
+    pub flags: u32,
+    /// Link state: 0 idle, 1 syncing, 2 draining, 3 opening, 4 connected, 5 backoff.
+    pub link_state: u32,
+    /// Explicit padding.
+    pub _pad: u32,
+    /// Good packets received.
+    pub packets: u64,
+    /// Packets dropped for a bad checksum.
+    pub bad_checksum: u64,
+    /// Headers with an impossible length.
+    pub bad_length: u64,
+    /// Bytes skipped while resynchronising.
+    pub garbage_bytes: u64,
+    /// Times the link was lost.
+    pub link_losses: u64,
+    /// Commands dropped because they answered a stale state.
+    pub stale_commands: u64,
+}

@@ -4,7 +4,9 @@
 //! stopping the robot when commands stop. `--lockstep` instead advances one period per answered
 //! state, as fast as the processes go, giving the in-process runner's results bit for bit.
 
+mod arcos;
 mod lockstep;
+mod pty;
 mod realtime;
 mod state_log;
 
@@ -27,6 +29,9 @@ struct Cli {
 enum Command {
     /// Run the simulated robot (real time by default).
     Run(RunArgs),
+    /// Run the robot-firmware emulator: the ARIA server side around the model, on a
+    /// pseudo-terminal (--pty PATH) or TCP (--tcp ADDR), for bridge-serial and other clients.
+    Arcos(arcos::ArcosArgs),
 }
 
 /// Options of `plant-sim run`.
@@ -93,9 +98,17 @@ impl Parts {
 }
 
 fn main() -> ExitCode {
-    let Command::Run(args) = Cli::parse().command;
-    runtime::logging::init(args.common.json);
-    match run(args) {
+    let result = match Cli::parse().command {
+        Command::Run(args) => {
+            runtime::logging::init(args.common.json);
+            run(args)
+        }
+        Command::Arcos(args) => {
+            runtime::logging::init(args.json);
+            arcos::run(args)
+        }
+    };
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             tracing::error!("{e}");

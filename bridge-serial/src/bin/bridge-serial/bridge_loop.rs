@@ -1,0 +1,290 @@
+//! The bridge's loop: drive the sans-IO link with the transport's bytes and the clock, turn
+//! SIPs into robot states, and commands into setpoints through the command guard.
+
+use std::time::Duration;
+
+use bridge_serial::link::{Link, LinkConfig, LinkEvent, LinkState, MotionLimits};
+use bridge_serial::units::{Odometry, Units};
+use bridge_serial::watchdog::{CommandGuard, Limits, Verdict};
+use runtime::clock::monotonic_ns;
+use runtime::monitor::{Every, Latency, RateLimit};
+use shared_types::messages::{DIAG_BUMPED, DIAG_ESTOP, DIAG_MOTORS_ENABLED, DIAG_STALLED, DIAG_WATCHDOG_STOP};
+use shared_types::{Diagnostics, RobotState};
+use tracing::{debug, info, warn};
+
+use crate::transport::{Spec, Transport};
+use crate::RunArgs;
+
+fn link_state_code(s: LinkState) -> u32 {
+    match s {
+        LinkState::Idle => 0,
+        LinkState::Syncing { .. } => 1,
+        LinkState::Draining { .. } => 2,
+        LinkState::AwaitConfig { .. } => 3,
+        LinkState::Connected => 4,
+        LinkState::Backoff { .. } => 5,
+    }
+}
+
+pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
+    let loaded = args.common.load()?;
+    let lim = loaded.run.plant.limits;
+    let spec = match (&args.tcp, &args.serial, &args.pty) {
+        (Some(a), _, _) => Spec::Tcp(a.clone()),
+        (_, Some(p), _) | (_, _, Some(p)) => Spec::Serial(p.clone(), args.baud),
+        _ => unreachable!("clap requires one of --tcp, --serial, --pty"),
+    };
+    let cfg = LinkConfig {
+        link_lost_ns: (args.link_lost_ms * 1e9) as u64,
+        use_vel2: args.vel2,
+        limits: MotionLimits {
+            trans_vel_max: (lim.u_max * 1000.0).round() as u16,
+            trans_accel: (lim.du_max * 1000.0).round() as u16,
+            trans_decel: (lim.du_max * 1000.0).round() as u16,
+            rot_vel_max: lim.w_max.to_degrees().round() as u16,
+            rot_accel: lim.dw_max.to_degrees().round() as u16,
+            rot_decel: lim.dw_max.to_degrees().round() as u16,
+        },
+        ..LinkConfig::default()
+    };
+    let limits = Limits { u_max: lim.u_max, w_max: lim.w_max, du_max: lim.du_max, dw_max: lim.dw_max };
+    let mut guard = CommandGuard::new(limits, (args.command_timeout_ms * 1e9) as u64);
+
+    let stop = runtime::shutdown::Stop::on_signals()?;
+    let bus = runtime::Bus::open(&args.common.robot, "bridge-serial")?;
+    let state_pub = bus.state_publisher()?;
+    let state_ready = bus.state_ready_notifier()?;
+    let diag_pub = bus.diagnostics_publisher()?;
+    let cmd_sub = bus.command_subscriber()?;
+    let cmd_ready = bus.command_ready_listener()?;
+    info!(robot = bus.robot(), link = %spec, "bridge-serial starting");
+
+    let mut link = Link::new(cfg);
+    let mut transport: Option<Transport> = None;
+    let mut odometry = Odometry::new(Units::for_subclass("p3dx-sh").expect("known"));
+    let mut units = link.units();
+    let mut seq = 0u64;
+    let mut last_sip_ns = 0u64;
+    let mut buf = [0u8; 512];
+    let mut latency = Latency::new();
+    let mut summary = Every::new(monotonic_ns(), 5_000_000_000);
+    let mut open_warn = RateLimit::new(5_000_000_000);
+    let mut stale_warn = RateLimit::new(1_000_000_000);
+    let mut diag = Diagnostics::default();
+    let mut sips = 0u64;
+    // SIP arrival of the state the last accepted command answered, until it is on the wire
+    let mut answered_sip: Option<u64> = None;
+    let mut answered_seq = 0u64;
+    link.start(monotonic_ns());
+
+    while !stop.requested() {
+        let now = monotonic_ns();
+        if link.poll_timeout().is_some_and(|t| now >= t) {
+            link.handle_timeout(now);
+        }
+        while let Some(ev) = link.poll_event() {
+            match ev {
+                LinkEvent::Reopen => {
+                    transport = None;
+                    match Transport::open(&spec) {
+                        Ok(t) => {
+                            info!(link = %spec, "transport open; syncing");
+                            transport = Some(t);
+                        }
+                        Err(e) => {
+                            if let Some(held) = open_warn.allow(now) {
+                                warn!(link = %spec, held_back = held, "cannot open the robot link: {e}; retrying");
+                            }
+                            link.handle_transport_lost(now);
+                        }
+                    }
+                }
+                LinkEvent::Connected { identity, units: u, units_known, config } => {
+                    units = u;
+                    odometry = Odometry::new(u);
+                    if !units_known {
+                        warn!(
+                            subclass = identity.subclass.as_str(),
+                            fallback = u.subclass,
+                            "unknown robot subclass: using fallback units"
+                        );
+                    }
+                    info!(
+                        name = identity.name.as_str(),
+                        class = identity.class.as_str(),
+                        subclass = identity.subclass.as_str(),
+                        dist_conv = u.dist_conv,
+                        watchdog_ms = config.map(|c| c.watchdog_ms),
+                        sip_cycle_ms = config.map(|c| c.sip_cycle_ms),
+                        "robot connected"
+                    );
+                }
+                LinkEvent::Sip(sip) => {
+                    let t = monotonic_ns();
+                    let (x, y, psi) = odometry.update(sip.x, sip.y, sip.th);
+                    let u = (sip.l_vel as f64 + sip.r_vel as f64) / 2.0 * units.vel_conv / 1000.0;
+                    let w = match sip.tail {
+                        Some(tail) => (tail.rot_vel_x10 as f64 / 10.0).to_radians(),
+                        None => (sip.r_vel as f64 - sip.l_vel as f64) / 2.0 * units.vel_conv * units.diff_conv,
+                    };
+                    seq += 1;
+                    state_pub.send(RobotState { timestamp_ns: t, seq, x, y, psi, u, w })?;
+                    state_ready.notify()?;
+                    last_sip_ns = t;
+                    sips += 1;
+                    diag.battery_v = sip.tail.map_or(sip.battery as f64, |t| t.battery_x10 as f64) / 10.0;
+                    diag.stall_bumpers = sip.stall_bumpers as u32;
+                    diag.flags = (if sip.motors_enabled() { DIAG_MOTORS_ENABLED } else { 0 })
+                        | (if sip.estop() { DIAG_ESTOP } else { 0 })
+                        | (if sip.stalled() { DIAG_STALLED } else { 0 })
+                        | (if sip.bumped() { DIAG_BUMPED } else { 0 })
+                        | (if guard.stopped() { DIAG_WATCHDOG_STOP } else { 0 });
+                    debug!(seq, x, y, psi, u, w, "SIP");
+                }
+                LinkEvent::Lost { silent_ns } => {
+                    warn!(
+                        silent_ms = silent_ns as f64 / 1e6,
+                        "robot link lost: no packet for {:.0} ms; reconnecting",
+                        silent_ns as f64 / 1e6
+                    );
+                    transport = None;
+                    odometry.reset();
+                }
+                LinkEvent::SyncFailed { step } => {
+                    if let Some(held) = open_warn.allow(now) {
+                        warn!(step, held_back = held, "no answer to SYNC{step}; retrying with backoff");
+                    }
+                    transport = None;
+                }
+                LinkEvent::WasOpen => info!("the robot was still open from an earlier session: closing and resyncing"),
+            }
+        }
+
+        // commands from the controller
+        while let Some(cmd) = cmd_sub.receive()? {
+            let at = monotonic_ns();
+            match guard.command(at, cmd.u_ref, cmd.w_ref, cmd.state_seq, seq) {
+                Verdict::Send(u, w) => {
+                    if link.state() == LinkState::Connected {
+                        link.set_keepalive(true);
+                    }
+                    link.set_velocity(at, (u * 1000.0).round() as i32, w.to_degrees().round() as i32);
+                    if cmd.state_seq == seq && last_sip_ns > 0 {
+                        answered_sip = Some(last_sip_ns);
+                        answered_seq = seq;
+                    }
+                }
+                Verdict::Stale { answers, current } => {
+                    if let Some(held) = stale_warn.allow(at) {
+                        warn!(
+                            answers,
+                            current,
+                            held_back = held,
+                            "dropped a command answering state {answers}: state {current} is current"
+                        );
+                    }
+                }
+            }
+        }
+        if let Some(silent) = guard.check(monotonic_ns()) {
+            warn!(
+                silent_ms = silent as f64 / 1e6,
+                timeout_ms = args.command_timeout_ms * 1e3,
+                "no fresh command for {:.0} ms (timeout {:.0} ms): stopping the robot",
+                silent as f64 / 1e6,
+                args.command_timeout_ms * 1e3
+            );
+            link.set_velocity(monotonic_ns(), 0, 0);
+            // no keep-alive while commands are stale: the firmware watchdog is the next layer
+            link.set_keepalive(false);
+        }
+
+        // write what the link wants to send
+        if let Some(t) = transport.as_mut() {
+            while let Some(p) = link.poll_transmit() {
+                if let Err(e) = t.write_all(p.bytes()) {
+                    warn!("write to the robot failed: {e}");
+                    link.handle_transport_lost(monotonic_ns());
+                    transport = None;
+                    break;
+                }
+            }
+            if let Some(sip_at) = answered_sip.take() {
+                latency.record_ns(monotonic_ns().saturating_sub(sip_at));
+            }
+        } else {
+            while link.poll_transmit().is_some() {}
+        }
+
+        // wait: for the controller's answer right after a state, else for robot bytes
+        let now = monotonic_ns();
+        let until_timer = link.poll_timeout().map_or(10_000_000, |t| t.saturating_sub(now)).min(10_000_000);
+        // a state is out and unanswered: sleep on the command event, and handle the answer
+        // as soon as it comes rather than after a read of the robot link
+        let awaiting = seq > answered_seq && now < last_sip_ns + 20_000_000;
+        if awaiting && cmd_ready.wait(Duration::from_nanos(until_timer.clamp(100_000, 20_000_000)))? {
+            continue;
+        }
+        if let Some(t) = transport.as_mut() {
+            match t.read_timeout(&mut buf, Duration::from_nanos(until_timer.clamp(100_000, 5_000_000))) {
+                Ok(n) if n > 0 => link.handle_input(monotonic_ns(), &buf[..n]),
+                Ok(_) => {}
+                Err(e) => {
+                    warn!("robot link closed: {e}");
+                    link.handle_transport_lost(monotonic_ns());
+                    transport = None;
+                    odometry.reset();
+                }
+            }
+        } else {
+            std::thread::sleep(Duration::from_nanos(until_timer.clamp(100_000, 10_000_000)));
+        }
+
+        let now = monotonic_ns();
+        if summary.due(now) {
+            let d = link.decode_stats();
+            let l = link.stats();
+            diag = Diagnostics {
+                timestamp_ns: now,
+                link_state: link_state_code(link.state()),
+                packets: d.packets,
+                bad_checksum: d.bad_checksum,
+                bad_length: d.bad_length,
+                garbage_bytes: d.garbage_bytes,
+                link_losses: l.losses,
+                stale_commands: guard.stale_count(),
+                ..diag
+            };
+            diag_pub.send(diag)?;
+            info!(
+                "link {} | SIP->command {} | SIPs {} | packets {} bad checksum {} bad length {} garbage {} | losses {} stale commands {}",
+                link.state().name(),
+                latency.summary_us(),
+                sips,
+                d.packets,
+                d.bad_checksum,
+                d.bad_length,
+                d.garbage_bytes,
+                l.losses,
+                guard.stale_count()
+            );
+            latency.reset();
+            sips = 0;
+            let dead = bus.cleanup_dead_nodes();
+            if dead > 0 {
+                warn!(dead, "a peer process died: removed its stale iceoryx2 resources");
+            }
+        }
+    }
+
+    // clean close: zero velocity, motors off, CLOSE
+    link.close(monotonic_ns());
+    if let Some(t) = transport.as_mut() {
+        while let Some(p) = link.poll_transmit() {
+            let _ = t.write_all(p.bytes());
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    info!("bridge-serial stopped: robot link closed");
+    Ok(())
+}

@@ -1,0 +1,68 @@
+//! `bridge-serial run`: drives a Pioneer (or its emulator) from the controller. Subscribes to
+//! `<robot>/cmd` and sends VEL + RVEL (or VEL2) over the ARIA link, clamped and rate-limited to
+//! the robot's limits whatever it is sent; publishes a `RobotState` on `<robot>/state` for every
+//! SIP (axle-centre pose in metres and radians, as plant-sim does) and `Diagnostics` on
+//! `<robot>/diagnostics`. No fresh command within the timeout -> the robot is stopped.
+
+mod bridge_loop;
+mod transport;
+
+use std::process::ExitCode;
+
+use clap::{ArgGroup, Parser, Subcommand};
+use runtime::cli::{positive_ms, CommonArgs};
+
+/// The Pioneer robot link: ARIA protocol over serial, TCP or a pseudo-terminal, on iceoryx2.
+#[derive(Parser, Debug)]
+#[command(version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run the bridge.
+    Run(RunArgs),
+}
+
+/// Options of `bridge-serial run`.
+#[derive(clap::Args, Debug, Clone)]
+#[command(group(ArgGroup::new("link").required(true).args(["tcp", "serial", "pty"])))]
+pub struct RunArgs {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Robot (or simulator) over TCP, host:port (MobileSim/AMRISim: localhost:8101).
+    #[arg(long)]
+    tcp: Option<String>,
+    /// Robot over RS-232: the serial device (8N1, no flow control).
+    #[arg(long)]
+    serial: Option<String>,
+    /// Robot emulator over a pseudo-terminal path (opened like a serial port).
+    #[arg(long)]
+    pty: Option<String>,
+    /// Baud rate of the serial link (the controller boots at 9600).
+    #[arg(long, default_value_t = 9600)]
+    baud: u32,
+    /// Send VEL2 (wheel speeds) instead of VEL + RVEL.
+    #[arg(long)]
+    vel2: bool,
+    /// Stop the robot when no fresh command came within this time [ms].
+    #[arg(long, value_parser = positive_ms, default_value = "300")]
+    command_timeout_ms: f64,
+    /// Declare the link lost after this long without any packet from the robot [ms].
+    #[arg(long, value_parser = positive_ms, default_value = "1000")]
+    link_lost_ms: f64,
+}
+
+fn main() -> ExitCode {
+    let Command::Run(args) = Cli::parse().command;
+    runtime::logging::init(args.common.json);
+    match bridge_loop::run(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e}");
+            ExitCode::from(2)
+        }
+    }
+}
