@@ -19,3 +19,12 @@ pub mod server;
 pub mod sip;
 pub mod units;
 pub mod watchdog;
+
+/// Pushes onto a queue preallocated at its working size, dropping the oldest entry when full,
+/// so the state machines never allocate after setup.
+pub(crate) fn push_bounded<T>(q: &mut std::collections::VecDeque<T>, v: T) {
+    if q.len() == q.capacity() {
+        q.pop_front();
+    }
+    q.push_back(v);
+}

@@ -252,18 +252,12 @@ impl Link {
     }
 
     fn send(&mut self, p: Packet, now: u64) {
-        if self.out.len() == self.out.capacity() {
-            self.out.pop_front();
-        }
-        self.out.push_back(p);
+        crate::push_bounded(&mut self.out, p);
         self.last_tx = now;
     }
 
     fn event(&mut self, e: LinkEvent) {
-        if self.events.len() == self.events.capacity() {
-            self.events.pop_front();
-        }
-        self.events.push_back(e);
+        crate::push_bounded(&mut self.events, e);
     }
 
     /// Starts (or restarts) the connection: asks the driver to open the transport and syncs.

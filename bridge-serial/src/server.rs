@@ -198,17 +198,11 @@ impl Server {
     }
 
     fn send(&mut self, p: Packet) {
-        if self.out.len() == self.out.capacity() {
-            self.out.pop_front();
-        }
-        self.out.push_back(p);
+        crate::push_bounded(&mut self.out, p);
     }
 
     fn event(&mut self, e: ServerEvent) {
-        if self.events.len() == self.events.capacity() {
-            self.events.pop_front();
-        }
-        self.events.push_back(e);
+        crate::push_bounded(&mut self.events, e);
     }
 
     /// The client went away (TCP closed): back to wait mode, robot stopped.

@@ -405,6 +405,24 @@ pub fn decode_encoders(p: &Packet) -> Result<(i32, i32), SipError> {
     Ok((need(r.i32(), "ENCODERpac", "left", &r)?, need(r.i32(), "ENCODERpac", "right", &r)?))
 }
 
+/// Reads a count byte and that many values, keeping the first `out.len()` of them.
+fn read_counted<'a, T: Copy>(
+    r: &mut Reader<'a>,
+    count_field: &'static str,
+    field: &'static str,
+    out: &mut [T],
+    read: impl Fn(&mut Reader<'a>) -> Option<T>,
+) -> Result<u8, SipError> {
+    let n = need(r.u8(), "IOpac", count_field, r)?;
+    for i in 0..n as usize {
+        let v = need(read(r), "IOpac", field, r)?;
+        if let Some(slot) = out.get_mut(i) {
+            *slot = v;
+        }
+    }
+    Ok(n.min(out.len() as u8))
+}
+
 /// IOpac (0xF0) contents: digital inputs, digital outputs, analog inputs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct IoPac {
@@ -437,36 +455,14 @@ impl IoPac {
 
     /// Decodes IOpac (at most 8 of each kind kept).
     pub fn decode(p: &Packet) -> Result<IoPac, SipError> {
-        const W: &str = "IOpac";
         if p.id() != IO_PAC {
             return Err(SipError::WrongType(p.id(), "IOpac (0xF0)"));
         }
         let mut r = Reader::new(p.payload());
         let mut io = IoPac::default();
-        let n = need(r.u8(), W, "nDigIn", &r)?;
-        for i in 0..n as usize {
-            let v = need(r.u8(), W, "digital input", &r)?;
-            if i < 8 {
-                io.dig_in[i] = v;
-            }
-        }
-        io.n_dig_in = n.min(8);
-        let n = need(r.u8(), W, "nDigOut", &r)?;
-        for i in 0..n as usize {
-            let v = need(r.u8(), W, "digital output", &r)?;
-            if i < 8 {
-                io.dig_out[i] = v;
-            }
-        }
-        io.n_dig_out = n.min(8);
-        let n = need(r.u8(), W, "nAn", &r)?;
-        for i in 0..n as usize {
-            let v = need(r.u16(), W, "analog", &r)?;
-            if i < 8 {
-                io.analog[i] = v;
-            }
-        }
-        io.n_analog = n.min(8);
+        io.n_dig_in = read_counted(&mut r, "nDigIn", "digital input", &mut io.dig_in, Reader::u8)?;
+        io.n_dig_out = read_counted(&mut r, "nDigOut", "digital output", &mut io.dig_out, Reader::u8)?;
+        io.n_analog = read_counted(&mut r, "nAn", "analog", &mut io.analog, Reader::u16)?;
         Ok(io)
     }
 }

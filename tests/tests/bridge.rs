@@ -65,6 +65,17 @@ fn in_process_mean(to: f64) -> f64 {
     r.samples.iter().map(|x| x.dist_error).sum::<f64>() / r.samples.len() as f64
 }
 
+/// Emulator on a pty in `dir`, bridge and controller for `robot`, tracking.
+fn start_chain(dir: &TempDir, robot: &str) -> (Proc, Proc, Proc) {
+    let tty = dir.path().join("robot-tty");
+    let e = emulator("emulator", dir.path(), &["--pty", s(&tty)], &[]);
+    e.wait_for("firmware emulator", Duration::from_secs(20));
+    let b = bridge("bridge", robot, dir.path(), &["--pty", s(&tty)], &[]);
+    let c = controller("controller", robot, dir.path(), &[]);
+    c.wait_for("tracking started", Duration::from_secs(20));
+    (e, b, c)
+}
+
 /// Runs controller -> bridge -> emulator for `secs` and checks tracking within 1.5x.
 fn closed_loop(port_emu: &[&str], port_bridge: &[&str], dir: &TempDir, robot: &str, secs: u64) {
     let mut e = emulator("emulator", dir.path(), port_emu, &[]);
@@ -153,15 +164,12 @@ fn a_killed_emulator_is_reported_and_the_bridge_reconnects_when_it_returns() {
     let dir = TempDir::new("bridge-kill-emu");
     let robot = robot_id("killemu");
     let tty = dir.path().join("robot-tty");
-    let mut e = emulator("emulator", dir.path(), &["--pty", s(&tty)], &[]);
-    e.wait_for("firmware emulator", Duration::from_secs(20));
-    let mut b = bridge("bridge", &robot, dir.path(), &["--pty", s(&tty)], &[]);
-    let mut c = controller("controller", &robot, dir.path(), &[]);
-    c.wait_for("tracking started", Duration::from_secs(20));
+    let (mut e, mut b, mut c) = start_chain(&dir, &robot);
     std::thread::sleep(Duration::from_secs(2));
     e.kill9();
-    b.wait_for("robot link", Duration::from_secs(10)); // "robot link lost" or "robot link closed"
-                                                       // no SIP, no state: the controller sees the silence instead of stale states
+    // "robot link lost" or "robot link closed"
+    b.wait_for("robot link", Duration::from_secs(10));
+    // no SIP, no state: the controller sees the silence instead of stale states
     c.wait_for("no state for", Duration::from_secs(10));
     let states_before = Csv::read(&dir.path().join("controller.csv")).rows.len();
     std::thread::sleep(Duration::from_secs(2));
@@ -183,12 +191,7 @@ fn a_killed_controller_stops_the_robot_within_the_watchdog_time() {
     let _g = serial();
     let dir = TempDir::new("bridge-kill-ctl");
     let robot = robot_id("killctlb");
-    let tty = dir.path().join("robot-tty");
-    let mut e = emulator("emulator", dir.path(), &["--pty", s(&tty)], &[]);
-    e.wait_for("firmware emulator", Duration::from_secs(20));
-    let mut b = bridge("bridge", &robot, dir.path(), &["--pty", s(&tty)], &[]);
-    let mut c = controller("controller", &robot, dir.path(), &[]);
-    c.wait_for("tracking started", Duration::from_secs(20));
+    let (mut e, mut b, mut c) = start_chain(&dir, &robot);
     std::thread::sleep(Duration::from_secs(4));
     c.kill9();
     b.wait_for("no fresh command", Duration::from_secs(5));
