@@ -91,6 +91,7 @@ fn closed_loop(port_emu: &[&str], port_bridge: &[&str], dir: &TempDir, robot: &s
     let tel = Csv::read(&dir.path().join("controller.csv"));
     let ours = mean_until(&tel.f64s("t"), &tel.f64s("dist_error"), secs as f64);
     let pure = in_process_mean(secs as f64);
+    eprintln!("through the link: {ours:.4} m, pure simulation: {pure:.4} m, ratio {:.3}", ours / pure);
     assert!(ours <= 1.5 * pure, "through the link {ours:.4} m vs pure simulation {pure:.4} m");
     assert!(ours >= pure / 1.5, "suspiciously better than the simulation: {ours:.4} vs {pure:.4}");
     assert!(b.stderr().contains("bad checksum 0"), "{}", b.stderr());
@@ -155,6 +156,7 @@ fn odometry_survives_the_counter_wrap() {
     sc.duration_s = 12.0;
     let r = run_scenario(&sc, dir.path()).unwrap().remove(0);
     let pure = r.samples.iter().map(|x| x.dist_error).sum::<f64>() / r.samples.len() as f64;
+    eprintln!("across the wrap: {ours:.4} m, pure simulation: {pure:.4} m, ratio {:.3}", ours / pure);
     assert!(ours <= 1.5 * pure && ours >= pure / 1.5, "across the wrap {ours:.4} m vs pure simulation {pure:.4} m");
 }
 

@@ -105,6 +105,7 @@ fn real_time_closed_loop_tracks_within_1_2x_of_the_in_process_run() {
     let inproc = run_scenario(&s, &workspace_root()).unwrap().remove(0);
     let reference = inproc.samples.iter().map(|x| x.dist_error).sum::<f64>() / inproc.samples.len() as f64;
     let ratio = ipc / reference;
+    eprintln!("real time over IPC: {ipc:.4} m, in process: {reference:.4} m, ratio {ratio:.3}");
     assert!(
         (1.0 / 1.2..=1.2).contains(&ratio),
         "over IPC {ipc:.4} m vs in process {reference:.4} m (ratio {ratio:.3})"
