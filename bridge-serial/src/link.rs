@@ -62,6 +62,11 @@ pub struct LinkConfig {
     pub use_vel2: bool,
     /// Units when the subclass is unknown.
     pub fallback_units: Units,
+    /// The serial line's current baud rate (None for TCP): with CONFIG.AUTOBAUD = 2 and a rate
+    /// below `switch_to_baud`, the link asks the robot to switch (HOSTBAUD) as ARIA does.
+    pub serial_baud: Option<u32>,
+    /// The rate to switch to (38400 in every P3 .p file).
+    pub switch_to_baud: u32,
 }
 
 impl Default for LinkConfig {
@@ -85,6 +90,8 @@ impl Default for LinkConfig {
             },
             use_vel2: false,
             fallback_units: Units::for_subclass("p3dx-sh").expect("known model"),
+            serial_baud: None,
+            switch_to_baud: 38400,
         }
     }
 }
@@ -113,6 +120,13 @@ pub enum LinkState {
         /// When to carry on without it.
         deadline: u64,
     },
+    /// HOSTBAUD sent: waiting up to 900 ms for any packet at the new rate, else reverting.
+    SwitchingBaud {
+        /// The rate we came from.
+        from: u32,
+        /// When to give up and revert.
+        deadline: u64,
+    },
     /// SIPs are streaming.
     Connected,
     /// Waiting to reconnect.
@@ -130,6 +144,7 @@ impl LinkState {
             LinkState::Syncing { .. } => "syncing",
             LinkState::Draining { .. } => "draining",
             LinkState::AwaitConfig { .. } => "opening",
+            LinkState::SwitchingBaud { .. } => "switching baud",
             LinkState::Connected => "connected",
             LinkState::Backoff { .. } => "backoff",
         }
@@ -169,6 +184,17 @@ pub enum LinkEvent {
     },
     /// The robot was still open from an earlier session: CLOSE sent, resyncing.
     WasOpen,
+    /// The driver must set the serial line to this baud rate now (after HOSTBAUD went out at
+    /// the old rate, or to revert when the robot stayed silent at the new one).
+    SetBaud {
+        /// The rate.
+        baud: u32,
+    },
+}
+
+/// HOSTBAUD's code for a rate (0=9600 ... 4=115200).
+pub fn hostbaud_code(baud: u32) -> Option<i32> {
+    [9600, 19200, 38400, 57600, 115200].iter().position(|&b| b == baud).map(|c| c as i32)
 }
 
 /// Counters beyond the decoder's.
@@ -205,6 +231,8 @@ pub struct Link {
     keepalive: bool,
     backoff_ns: u64,
     stats: LinkStats,
+    /// The rate to announce with `SetBaud` once HOSTBAUD has been handed to the driver.
+    pending_baud: Option<u32>,
 }
 
 impl Link {
@@ -227,6 +255,7 @@ impl Link {
             keepalive: true,
             backoff_ns: cfg.backoff_initial_ns,
             stats: LinkStats::default(),
+            pending_baud: None,
         }
     }
 
@@ -329,8 +358,23 @@ impl Link {
             LinkState::AwaitConfig { .. } => {
                 if p.id() == CONFIG_PAC {
                     self.config = ConfigPac::decode(p).ok();
-                    self.connected(now);
+                    let autobaud = self.config.is_some_and(|c| c.autobaud == 2);
+                    let target = self.cfg.switch_to_baud;
+                    match (self.cfg.serial_baud, hostbaud_code(target)) {
+                        (Some(from), Some(code)) if autobaud && from < target => {
+                            self.send(command::int(id::HOSTBAUD, code), now);
+                            self.pending_baud = Some(target);
+                            self.send(command::bare(id::PULSE), now);
+                            self.state = LinkState::SwitchingBaud { from, deadline: now + 900 * MS };
+                        }
+                        _ => self.connected(now),
+                    }
                 }
+            }
+            LinkState::SwitchingBaud { .. } => {
+                // anything at the new rate: the switch worked
+                self.cfg.serial_baud = Some(self.cfg.switch_to_baud);
+                self.connected(now);
             }
             LinkState::Connected => {
                 if is_sip {
@@ -348,6 +392,8 @@ impl Link {
 
     fn connected(&mut self, now: u64) {
         self.state = LinkState::Connected;
+        // the silence that counts toward a loss starts with the connection
+        self.last_rx = self.last_rx.max(now);
         self.stats.connects += 1;
         self.backoff_ns = self.cfg.backoff_initial_ns;
         let l = self.cfg.limits;
@@ -440,6 +486,11 @@ impl Link {
                 self.begin_sync(now);
             }
             LinkState::AwaitConfig { deadline } if now >= deadline => self.connected(now),
+            LinkState::SwitchingBaud { from, deadline } if now >= deadline => {
+                // silence at the new rate: revert, as ARIA does, and carry on
+                self.event(LinkEvent::SetBaud { baud: from });
+                self.connected(now);
+            }
             LinkState::Backoff { until } if now >= until => self.start(now),
             LinkState::Connected => {
                 let silent = now.saturating_sub(self.last_rx);
@@ -466,7 +517,9 @@ impl Link {
     pub fn poll_timeout(&self) -> Option<u64> {
         match self.state {
             LinkState::Idle => None,
-            LinkState::Syncing { deadline, .. } | LinkState::AwaitConfig { deadline } => Some(deadline),
+            LinkState::Syncing { deadline, .. }
+            | LinkState::AwaitConfig { deadline }
+            | LinkState::SwitchingBaud { deadline, .. } => Some(deadline),
             LinkState::Draining { until } | LinkState::Backoff { until } => Some(until),
             LinkState::Connected => {
                 let lost = self.last_rx + self.cfg.link_lost_ns;
@@ -485,6 +538,12 @@ impl Link {
     pub fn poll_transmit(&mut self) -> Option<Packet> {
         let p = self.out.pop_front()?;
         self.stats.sent += 1;
+        if p.id() == id::HOSTBAUD {
+            // the switch happens after HOSTBAUD has left at the old rate
+            if let Some(baud) = self.pending_baud.take() {
+                self.event(LinkEvent::SetBaud { baud });
+            }
+        }
         Some(p)
     }
 

@@ -43,6 +43,8 @@ pub enum ServerEvent {
     IgnoredPreSyncClose,
     /// E_STOP received.
     EStop,
+    /// HOSTBAUD: the client asks to continue at this baud rate.
+    HostBaud(u32),
 }
 
 /// Emulator settings.
@@ -339,6 +341,11 @@ impl Server {
                 };
             }
             (id::ENCODER, Some(e)) => self.encoders = e.clamp(0, 2) as u8,
+            (id::HOSTBAUD, Some(code)) => {
+                if let Some(&baud) = [9600u32, 19200, 38400, 57600, 115200].get(code.max(0) as usize) {
+                    self.event(ServerEvent::HostBaud(baud));
+                }
+            }
             (id::IOREQUEST, _) => {
                 let io = IoPac {
                     n_dig_in: 4,

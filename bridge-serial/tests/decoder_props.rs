@@ -42,11 +42,16 @@ proptest! {
     fn garbage_before_and_between_never_hides_a_good_packet(
         junk in prop::collection::vec(any::<u8>(), 0..600), p in packet(), junk2 in prop::collection::vec(any::<u8>(), 0..50),
     ) {
-        // the good packet follows the junk; whatever the junk, it must come out last
+        // the good packet follows the junk. Junk ending in a header with a long COUNT holds the
+        // decoder until that many bytes came (the stream goes on: SIPs keep arriving), then it
+        // fails its checksum and the decoder rescans: every copy of the good packet comes out.
+        let copies = 260 / p.bytes().len() + 2;
         let mut bytes = junk.clone();
-        bytes.extend_from_slice(p.bytes());
+        for _ in 0..copies {
+            bytes.extend_from_slice(p.bytes());
+        }
         let (out, _) = decode_all(&[&bytes]);
-        prop_assert!(out.last() == Some(&p), "lost the good packet after {} junk bytes", junk.len());
+        prop_assert!(out.iter().filter(|x| **x == p).count() >= copies, "lost the good packet after {} junk bytes", junk.len());
         // and junk after it does not panic
         let mut d = Decoder::new();
         d.feed(&bytes, |_| {});

@@ -249,3 +249,41 @@ fn estop_sonar_and_io_requests() {
     let sip = w.events.iter().find_map(|e| if let LinkEvent::Sip(s) = e { Some(*s) } else { None }).unwrap();
     assert!(sip.estop() && sip.flags & 0b1_1110 == 0b1_1110, "flags {:#x}", sip.flags);
 }
+
+#[test]
+fn hostbaud_switch_when_the_robot_offers_autobaud_and_revert_when_it_goes_silent() {
+    // the robot says AUTOBAUD = 2 and we are a serial link at 9600: switch to 38400
+    for answers in [true, false] {
+        let mut cfg = ServerConfig::p3dx("emu", "p3dx-sh");
+        cfg.config.autobaud = 2;
+        let mut w = World::new(LinkConfig { serial_baud: Some(9600), ..Default::default() });
+        w.server = Server::new(cfg);
+        w.link.start(0);
+        w.run(50);
+        // after CONFIG + HOSTBAUD the robot is silent (wrong rate) or answers
+        w.downlink = answers;
+        w.run(1000);
+        w.downlink = true;
+        w.run(300);
+        assert!(w.server_events.contains(&ServerEvent::HostBaud(38400)), "{:?}", w.server_events);
+        let bauds: Vec<u32> = w
+            .events
+            .iter()
+            .filter_map(|e| if let LinkEvent::SetBaud { baud } = e { Some(*baud) } else { None })
+            .collect();
+        if answers {
+            assert_eq!(bauds, vec![38400]);
+        } else {
+            assert_eq!(bauds, vec![38400, 9600], "reverted after 900 ms of silence");
+        }
+        assert_eq!(w.link.state(), LinkState::Connected);
+    }
+    // over TCP (no serial rate) nothing is switched
+    let mut cfg = ServerConfig::p3dx("emu", "p3dx-sh");
+    cfg.config.autobaud = 2;
+    let mut w = World::new(LinkConfig::default());
+    w.server = Server::new(cfg);
+    w.link.start(0);
+    w.run(500);
+    assert!(!w.events.iter().any(|e| matches!(e, LinkEvent::SetBaud { .. })));
+}

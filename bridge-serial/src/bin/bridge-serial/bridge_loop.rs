@@ -20,7 +20,7 @@ fn link_state_code(s: LinkState) -> u32 {
         LinkState::Idle => 0,
         LinkState::Syncing { .. } => 1,
         LinkState::Draining { .. } => 2,
-        LinkState::AwaitConfig { .. } => 3,
+        LinkState::AwaitConfig { .. } | LinkState::SwitchingBaud { .. } => 3,
         LinkState::Connected => 4,
         LinkState::Backoff { .. } => 5,
     }
@@ -37,6 +37,10 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     let cfg = LinkConfig {
         link_lost_ns: (args.link_lost_ms * 1e9) as u64,
         use_vel2: args.vel2,
+        serial_baud: match &spec {
+            Spec::Serial(_, baud) if !args.no_hostbaud => Some(*baud),
+            _ => None,
+        },
         limits: MotionLimits {
             trans_vel_max: (lim.u_max * 1000.0).round() as u16,
             trans_accel: (lim.du_max * 1000.0).round() as u16,
@@ -157,6 +161,14 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
                     transport = None;
                 }
                 LinkEvent::WasOpen => info!("the robot was still open from an earlier session: closing and resyncing"),
+                LinkEvent::SetBaud { baud } => {
+                    info!(baud, "switching the serial line to {baud} baud (HOSTBAUD)");
+                    if let Some(t) = transport.as_mut() {
+                        if let Err(e) = t.set_baud(baud) {
+                            warn!(baud, "cannot change the baud rate: {e}");
+                        }
+                    }
+                }
             }
         }
 

@@ -44,6 +44,10 @@ pub struct RunArgs {
     /// Baud rate of the serial link (the controller boots at 9600).
     #[arg(long, default_value_t = 9600)]
     baud: u32,
+    /// Never switch the serial rate, even when the robot offers AUTOBAUD (by default, below
+    /// 38400 baud the bridge sends HOSTBAUD and switches, reverting after 900 ms of silence).
+    #[arg(long)]
+    no_hostbaud: bool,
     /// Send VEL2 (wheel speeds) instead of VEL + RVEL.
     #[arg(long)]
     vel2: bool,

@@ -84,6 +84,14 @@ impl Transport {
         }
     }
 
+    /// Changes the local baud rate (after HOSTBAUD); a no-op on TCP.
+    pub fn set_baud(&mut self, baud: u32) -> io::Result<()> {
+        match self {
+            Transport::Tcp(_) => Ok(()),
+            Transport::Serial(p) => serialport::SerialPort::set_baud_rate(p, baud).map_err(io::Error::other),
+        }
+    }
+
     /// Writes a whole packet.
     pub fn write_all(&mut self, bytes: &[u8]) -> io::Result<()> {
         match self {

@@ -47,6 +47,10 @@ pub struct ArcosArgs {
     /// Do not halt when the client goes silent (AMRISim's behaviour; the real firmware halts).
     #[arg(long)]
     no_watchdog: bool,
+    /// Offer AUTOBAUD = 2 in CONFIG, so that clients switch the rate with HOSTBAUD (a pty
+    /// ignores rates; the request is logged).
+    #[arg(long)]
+    autobaud: bool,
     /// Record the true state and the wheel setpoint every SIP cycle into this CSV.
     #[arg(long)]
     log: Option<PathBuf>,
@@ -135,6 +139,9 @@ pub fn run(args: ArcosArgs) -> Result<(), Box<dyn std::error::Error>> {
     };
     let mut cfg = ServerConfig::p3dx(&args.name, subclass);
     cfg.watchdog = !args.no_watchdog;
+    if args.autobaud {
+        cfg.config.autobaud = 2;
+    }
     let cycle_s = cfg.config.sip_cycle_ms as f64 / 1000.0;
     let mut server = Server::new(cfg);
     let stop = runtime::shutdown::Stop::on_signals()?;
@@ -210,6 +217,7 @@ pub fn run(args: ArcosArgs) -> Result<(), Box<dyn std::error::Error>> {
                     ServerEvent::Closed => info!("session closed: back to wait mode, robot stopped"),
                     ServerEvent::IgnoredPreSyncClose => info!("ignored a CLOSE before sync"),
                     ServerEvent::EStop => warn!("E_STOP: robot stopped"),
+                    ServerEvent::HostBaud(b) => info!(baud = b, "HOSTBAUD: client switches to {b} baud"),
                 }
             }
         }
