@@ -179,7 +179,7 @@ impl Default for Scenario {
             controller: ControllerConfig::default(),
             trajectory: TrajectoryConfig::default(),
             windows: vec![Window { from_s: 60.0, to_s: 100.0 }, Window { from_s: 170.0, to_s: 200.0 }],
-            runs: vec![],
+            runs: vec![RunConfig { name: "adaptive".into(), ..Default::default() }],
             runtime: RuntimeConfig::default(),
         }
     }

@@ -20,8 +20,16 @@ fn minimal_scenario_takes_the_author_defaults() {
 }
 
 #[test]
-fn built_in_default_is_valid() {
-    Scenario::default().validate().unwrap();
+fn built_in_default_is_valid_and_matches_the_shipped_author_eight() {
+    let d = Scenario::default();
+    d.validate().unwrap();
+    let shipped =
+        Scenario::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/author-eight.toml")).unwrap();
+    assert_eq!(d.resolved_runs(), shipped.resolved_runs());
+    assert_eq!(
+        (d.duration_s, d.control_period_s, &d.trajectory, &d.windows),
+        (shipped.duration_s, shipped.control_period_s, &shipped.trajectory, &shipped.windows)
+    );
 }
 
 #[test]
