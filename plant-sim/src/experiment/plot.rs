@@ -7,6 +7,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::Once;
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 use shared_types::config::Scenario;
@@ -66,6 +67,19 @@ pub fn write_all(dir: &Path, scenario: &Scenario, results: &[RunResult]) -> Resu
     Ok(files)
 }
 
+type Chart<'a> = ChartContext<'a, BitMapBackend<'a>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The series legend, drawn the same way on every chart.
+fn legend(chart: &mut Chart) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 15))
+        .draw()
+        .map_err(|x| x.to_string())
+}
+
 fn paths(dir: &Path, scenario: &Scenario, r: &RunResult) -> Result<PathBuf, OutputError> {
     let path = dir.join(format!("{}_path.png", r.name));
     let e = plot_err(path.clone());
@@ -101,13 +115,7 @@ fn paths(dir: &Path, scenario: &Scenario, r: &RunResult) -> Result<PathBuf, Outp
         .map_err(|x| e(x.to_string()))?
         .label("robot h")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], PALETTE[0].stroke_width(2)));
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 15))
-        .draw()
-        .map_err(|x| e(x.to_string()))?;
+    legend(&mut chart).map_err(|x| e(x.to_string()))?;
     root.present().map_err(|x| e(x.to_string()))?;
     Ok(path.clone())
 }
@@ -140,13 +148,7 @@ fn distance_error(dir: &Path, scenario: &Scenario, results: &[RunResult]) -> Res
             .label(r.name.clone())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 15))
-        .draw()
-        .map_err(|x| e(x.to_string()))?;
+    legend(&mut chart).map_err(|x| e(x.to_string()))?;
     root.present().map_err(|x| e(x.to_string()))?;
     Ok(path.clone())
 }
