@@ -53,8 +53,23 @@ impl Adaptation {
         let gradient = self.gamma.component_mul(&(r.transpose() * v_tilde));
         match self.law {
             UpdateLaw::Gradient => gradient,
-            UpdateLaw::Sigma => gradient - self.sigma.component_mul(theta_hat),
+            UpdateLaw::Sigma | UpdateLaw::Robust => gradient - self.sigma.component_mul(theta_hat),
         }
+    }
+
+    /// Eq. (17)'s rate for an already formed (robust) gradient R^T v~: gamma g - sigma theta^.
+    pub fn rate_from(&self, gradient: &Vec6, theta_hat: &Vec6) -> Vec6 {
+        self.gamma.component_mul(gradient) - self.sigma.component_mul(theta_hat)
+    }
+
+    /// Replaces the projection bounds.
+    pub fn set_bounds(&mut self, bounds: Option<(Vec6, Vec6)>) {
+        self.bounds = bounds;
+    }
+
+    /// The update law.
+    pub fn law(&self) -> UpdateLaw {
+        self.law
     }
 
     /// theta^ <- theta^ + dt theta^', then the projection if configured.

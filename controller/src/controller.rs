@@ -7,15 +7,20 @@
 
 use std::path::Path;
 
-use shared_types::config::{ControllerConfig, DerivativeKind, TrajectoryConfig};
-use shared_types::messages::TELEMETRY_ADAPTING;
+use shared_types::config::{ControllerConfig, DerivativeKind, Limits, Predictor, TrajectoryConfig, UpdateLaw};
+use shared_types::messages::{TELEMETRY_ADAPTING, TELEMETRY_FROZEN, TELEMETRY_SATURATED};
 use shared_types::{ConfigError, RobotState, Telemetry, Theta, VelocityCommand};
 
 use crate::adaptive::Adaptation;
 use crate::derivative::Differentiator;
 use crate::dynamic::DynamicCompensation;
 use crate::kinematic::KinematicLaw;
+use crate::predictor::{predict, Pose};
+use crate::robust::{default_bounds, History, RobustLaw, StepRecord, Update};
 use crate::{Trajectory, TrajectoryError, Vec2, Vec6};
+
+/// A measured acceleration at this fraction of a limit counts as the wheels at the limit.
+const ACCEL_LIMIT_FRACTION: f64 = 0.95;
 
 /// Why a controller could not be built.
 #[derive(Debug, thiserror::Error)]
@@ -34,6 +39,15 @@ pub struct Controller {
     kinematic: KinematicLaw,
     dynamic: DynamicCompensation,
     adaptation: Adaptation,
+    /// The robust law's parts, when `law = "robust"`.
+    robust: Option<RobustLaw>,
+    /// The limits the command is clamped to.
+    limits: Limits,
+    /// The last steps (delay pairing, predictor).
+    history: History,
+    saturated_steps: u64,
+    /// The velocity measured at the previous step.
+    prev_v: Option<Vec2>,
     derivative_kind: DerivativeKind,
     differentiator: Differentiator,
     trajectory: Trajectory,
@@ -59,10 +73,22 @@ impl Controller {
 
     /// Builds a controller from parts (the configuration is assumed validated).
     pub fn with_trajectory(cfg: &ControllerConfig, trajectory: Trajectory, theta0: Theta) -> Self {
+        let mut adaptation = Adaptation::new(&cfg.adaptation);
+        let robust = (cfg.adaptation.law == UpdateLaw::Robust).then(|| RobustLaw::new(cfg.adaptation.robust));
+        if let Some(r) = &robust {
+            if cfg.adaptation.projection.is_none() && r.config().projection {
+                adaptation.set_bounds(Some(default_bounds(&Vec6::from(theta0.0), r.config())));
+            }
+        }
         Self {
             kinematic: KinematicLaw::new(cfg.kinematic, cfg.a),
             dynamic: DynamicCompensation::new(cfg.dynamic),
-            adaptation: Adaptation::new(&cfg.adaptation),
+            adaptation,
+            robust,
+            limits: cfg.limits.unwrap_or_default(),
+            history: History::default(),
+            saturated_steps: 0,
+            prev_v: None,
             derivative_kind: cfg.derivative.kind,
             differentiator: Differentiator::new(&cfg.derivative),
             trajectory,
@@ -114,23 +140,82 @@ impl Controller {
         let dt = self.prev_t.map_or(0.0, |p| t - p);
         self.prev_t = Some(t);
 
-        let psi = state.psi;
-        let v = Vec2::new(state.u, state.w);
-        let h = self.kinematic.point_of_interest(state.x, state.y, psi);
-        let reference = self.trajectory.sample(t);
+        let measured = Pose { x: state.x, y: state.y, psi: state.psi, v: Vec2::new(state.u, state.w) };
+        let h_measured = self.kinematic.point_of_interest(state.x, state.y, state.psi);
+        // with a predictor the law acts at t + D, on the pose the robot will have when its
+        // command arrives
+        let (lead, p) = match self.robust.as_ref().map(|r| *r.config()) {
+            Some(c) if c.predictor != Predictor::None && c.delay_s > 0.0 => {
+                (c.delay_s, predict(measured, t, c.delay_s, &self.history, c.predictor, &self.theta_hat, &self.limits))
+            }
+            _ => (0.0, measured),
+        };
+        let (psi, v) = (p.psi, p.v);
+        let h = self.kinematic.point_of_interest(p.x, p.y, psi);
+        let reference = self.trajectory.sample(t + lead);
         let kin = self.kinematic.command(h, psi, &reference);
 
         let v_c_dot = match self.derivative_kind {
             DerivativeKind::Analytic => self.kinematic.command_rate(h, psi, v, &reference),
             _ => self.differentiator.update(t, kin.v_c),
         };
-        let comp = self.dynamic.compensate(kin.v_c, v_c_dot, v, &self.theta_hat);
+        let s_max = self
+            .robust
+            .filter(|r| r.config().clip_acceleration)
+            .map(|_| Vec2::new(self.limits.du_max, self.limits.dw_max));
+        let comp = self.dynamic.compensate_clipped(kin.v_c, v_c_dot, v, &self.theta_hat, s_max);
+
+        // the robot's own limits, known to the controller: a non-finite command is a stop
+        let lim = &self.limits;
+        let raw = comp.v_ref;
+        let command = if raw.x.is_finite() && raw.y.is_finite() {
+            Vec2::new(raw.x.clamp(-lim.u_max, lim.u_max), raw.y.clamp(-lim.w_max, lim.w_max))
+        } else {
+            Vec2::zeros()
+        };
+        let clamped = command != raw;
+        self.saturated_steps += clamped as u64;
+        // the wheels were at an acceleration limit over the last period: the motion measured now
+        // is not what the regressor assumes
+        let accel_exceeded = self.prev_v.is_some_and(|pv| {
+            let a = (measured.v - pv) / dt.max(1e-9);
+            a.x.abs() >= ACCEL_LIMIT_FRACTION * lim.du_max || a.y.abs() >= ACCEL_LIMIT_FRACTION * lim.dw_max
+        });
+        self.prev_v = Some(measured.v);
 
         let adapting = self.adaptation.active(t) && dt > 0.0;
-        if adapting {
-            let rate = self.adaptation.rate(t, &comp.regressor, comp.v_tilde, &self.theta_hat);
-            self.adaptation.integrate(&mut self.theta_hat, &rate, dt);
+        let mut frozen = false;
+        match &self.robust {
+            Some(robust) => {
+                self.history.push(StepRecord {
+                    t,
+                    regressor: comp.regressor,
+                    v_c: kin.v_c,
+                    command,
+                    saturated: clamped,
+                });
+                if adapting {
+                    let update = match robust.update(t, measured.v, &self.history) {
+                        _ if accel_exceeded && robust.config().freeze_at_accel_limit => Update::Frozen,
+                        u => u,
+                    };
+                    match update {
+                        Update::Gradient(g) => {
+                            let rate = self.adaptation.rate_from(&g, &self.theta_hat);
+                            self.adaptation.integrate(&mut self.theta_hat, &rate, dt);
+                        }
+                        Update::Frozen => frozen = true,
+                    }
+                }
+            }
+            None if adapting => {
+                let rate = self.adaptation.rate(t, &comp.regressor, comp.v_tilde, &self.theta_hat);
+                self.adaptation.integrate(&mut self.theta_hat, &rate, dt);
+            }
+            None => {}
         }
+        let reference_now = if lead > 0.0 { self.trajectory.sample(t) } else { reference };
+        let dist_error = (reference_now.pos - h_measured).norm();
 
         self.seq += 1;
         self.telemetry = Telemetry {
@@ -138,21 +223,24 @@ impl Controller {
             state_seq: state.seq,
             compute_ns: 0,
             t,
-            h_d: reference.pos.into(),
-            h: h.into(),
+            h_d: reference_now.pos.into(),
+            h: h_measured.into(),
             v_c: kin.v_c.into(),
-            v_tilde: comp.v_tilde.into(),
+            v_tilde: (kin.v_c - measured.v).into(),
             theta_hat: self.theta_hat.into(),
-            dist_error: kin.h_tilde.norm(),
-            flags: if adapting { TELEMETRY_ADAPTING } else { 0 },
+            dist_error,
+            flags: if adapting { TELEMETRY_ADAPTING } else { 0 }
+                | if clamped { TELEMETRY_SATURATED } else { 0 }
+                | if frozen { TELEMETRY_FROZEN } else { 0 },
             _pad: 0,
+            saturated_steps: self.saturated_steps,
         };
         VelocityCommand {
             timestamp_ns: now_ns,
             seq: self.seq,
             state_seq: state.seq,
-            u_ref: comp.v_ref.x,
-            w_ref: comp.v_ref.y,
+            u_ref: command.x,
+            w_ref: command.y,
         }
     }
 }

@@ -33,6 +33,8 @@ pub struct CompensationOutput {
     pub regressor: Regressor,
     /// v~ = v_c - v.
     pub v_tilde: Vec2,
+    /// s, the commanded acceleration (zero for kinematic-only).
+    pub s: Vec2,
 }
 
 /// Eq. (8): G(s, u, w) of the 2008 law.
@@ -89,15 +91,32 @@ impl DynamicCompensation {
 
     /// v_ref = R theta^ for desired velocities `v_c` (rate `v_c_dot`), measured `v`.
     pub fn compensate(&self, v_c: Vec2, v_c_dot: Vec2, v: Vec2, theta_hat: &Vec6) -> CompensationOutput {
+        self.compensate_clipped(v_c, v_c_dot, v, theta_hat, None)
+    }
+
+    /// [`compensate`](Self::compensate) with s clipped to `s_max` = [|u'| max, |w'| max] when
+    /// given (the robust law's saturation awareness; the paper's law passes None).
+    pub fn compensate_clipped(
+        &self,
+        v_c: Vec2,
+        v_c_dot: Vec2,
+        v: Vec2,
+        theta_hat: &Vec6,
+        s_max: Option<Vec2>,
+    ) -> CompensationOutput {
         let v_tilde = v_c - v;
+        if self.cfg.form == CompensationForm::KinematicOnly {
+            return CompensationOutput { v_ref: v_c, regressor: Regressor::zeros(), v_tilde, s: Vec2::zeros() };
+        }
+        let mut s = self.s(v_c_dot, v_tilde);
+        if let Some(m) = s_max {
+            s = Vec2::new(s.x.clamp(-m.x, m.x), s.y.clamp(-m.y, m.y));
+        }
         let regressor = match self.cfg.form {
-            CompensationForm::KinematicOnly => {
-                return CompensationOutput { v_ref: v_c, regressor: Regressor::zeros(), v_tilde }
-            }
-            CompensationForm::Paper2008 => regressor_2008(self.s(v_c_dot, v_tilde), v),
-            CompensationForm::Later => regressor_later(self.s(v_c_dot, v_tilde), v, v_c),
+            CompensationForm::Paper2008 => regressor_2008(s, v),
+            _ => regressor_later(s, v, v_c),
         };
-        CompensationOutput { v_ref: regressor * theta_hat, regressor, v_tilde }
+        CompensationOutput { v_ref: regressor * theta_hat, regressor, v_tilde, s }
     }
 }
 

@@ -12,6 +12,8 @@ pub mod controller;
 pub mod derivative;
 pub mod dynamic;
 pub mod kinematic;
+pub mod predictor;
+pub mod robust;
 pub mod trajectory;
 
 pub use controller::{Controller, ControllerError};

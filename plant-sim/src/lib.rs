@@ -11,6 +11,8 @@ pub mod load;
 pub mod model;
 pub mod noise;
 pub mod plant;
+pub mod quantize;
+pub mod servo;
 
 pub use model::{Model, ModelState};
 pub use plant::Plant;

@@ -60,6 +60,11 @@ impl VelocityCommand {
 
 /// Telemetry flag: the parameter update law is running (t >= adaptation start).
 pub const TELEMETRY_ADAPTING: u32 = 1;
+/// Telemetry flag: the command was clamped to the controller's velocity limits (or was
+/// non-finite and became a stop).
+pub const TELEMETRY_SATURATED: u32 = 1 << 1;
+/// Telemetry flag: the robust law skipped the update this step (anti-windup or dead zone).
+pub const TELEMETRY_FROZEN: u32 = 1 << 2;
 
 /// What the controller computed for one state: for recording, plotting and monitoring.
 #[repr(C)]
@@ -90,6 +95,8 @@ pub struct Telemetry {
     pub flags: u32,
     /// Explicit padding so the layout has no implicit holes.
     pub _pad: u32,
+    /// Steps so far whose command was clamped to a limit (`TELEMETRY_SATURATED`).
+    pub saturated_steps: u64,
 }
 
 /// Diagnostics flag: motors enabled (SIP FLAGS bit 0).

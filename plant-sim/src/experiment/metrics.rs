@@ -47,6 +47,8 @@ pub struct Metrics {
     windows: Vec<WindowAcc>,
     theta_half: Option<[f64; 6]>,
     drift: [f64; 6],
+    saturated: u64,
+    peak: [f64; 6],
 }
 
 impl Metrics {
@@ -66,7 +68,24 @@ impl Metrics {
             windows: windows.iter().map(|&window| WindowAcc { window, sum: 0.0, max: 0.0, n: 0 }).collect(),
             theta_half: None,
             drift: [0.0; 6],
+            saturated: 0,
+            peak: [0.0; 6],
         }
+    }
+
+    /// Counts a period whose command the controller had to clamp to a limit.
+    pub fn add_saturated(&mut self, saturated: bool) {
+        self.saturated += saturated as u64;
+    }
+
+    /// The share of periods whose command was clamped, in [0, 1].
+    pub fn saturation_fraction(&self) -> f64 {
+        self.saturated as f64 / self.n.max(1) as f64
+    }
+
+    /// The largest |theta^_i| over the run.
+    pub fn theta_hat_peak(&self) -> [f64; 6] {
+        self.peak
     }
 
     /// Adds the sample at time `t`: distance error `e`, command `v_ref`, estimate `theta_hat`.
@@ -80,6 +99,9 @@ impl Metrics {
         self.sum += e;
         self.n += 1;
         self.max = self.max.max(e);
+        for (p, th) in self.peak.iter_mut().zip(theta_hat) {
+            *p = p.max(th.abs());
+        }
         for w in &mut self.windows {
             if t >= w.window.from_s - 1e-9 && t <= w.window.to_s + 1e-9 {
                 w.sum += e;

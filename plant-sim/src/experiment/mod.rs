@@ -14,6 +14,7 @@ use std::time::Instant;
 use controller::Controller;
 use serde::Serialize;
 use shared_types::config::{ResolvedRun, Scenario};
+use shared_types::messages::TELEMETRY_SATURATED;
 
 use crate::Plant;
 pub use metrics::{Metrics, WindowStats};
@@ -45,6 +46,10 @@ pub struct Sample {
     pub dist_error: f64,
     /// theta^_1 .. theta^_6 after the step.
     pub theta_hat: [f64; 6],
+    /// u as the controller measured it (noise, delay, quantisation) [m/s].
+    pub u_meas: f64,
+    /// w as the controller measured it [rad/s].
+    pub w_meas: f64,
 }
 
 /// Everything a run produced.
@@ -97,6 +102,7 @@ pub fn run_one(scenario: &Scenario, run: &ResolvedRun, base_dir: &Path) -> Resul
         let e = ((tel.h_d[0] - h[0]).powi(2) + (tel.h_d[1] - h[1]).powi(2)).sqrt();
         let v_ref = plant.clamp_command(&cmd);
         metrics.add(tel.t, e, v_ref, &tel.theta_hat);
+        metrics.add_saturated(tel.flags & TELEMETRY_SATURATED != 0);
         if k % log_every == 0 || k == n {
             samples.push(Sample {
                 t: tel.t,
@@ -111,6 +117,8 @@ pub fn run_one(scenario: &Scenario, run: &ResolvedRun, base_dir: &Path) -> Resul
                 w_ref: cmd.w_ref,
                 dist_error: e,
                 theta_hat: tel.theta_hat,
+                u_meas: state.u,
+                w_meas: state.w,
             });
         }
         if k < n {

@@ -10,7 +10,7 @@ use shared_types::config::{CompensationForm, Scenario, UpdateLaw};
 use super::{RunResult, WindowStats};
 
 /// The CSV header, in column order.
-pub const CSV_HEADER: [&str; 17] = [
+pub const CSV_HEADER: [&str; 19] = [
     "t",
     "x_d",
     "y_d",
@@ -28,6 +28,8 @@ pub const CSV_HEADER: [&str; 17] = [
     "theta_hat_4",
     "theta_hat_5",
     "theta_hat_6",
+    "u_meas",
+    "w_meas",
 ];
 
 /// Why results could not be written.
@@ -94,6 +96,10 @@ pub struct RunSummary {
     pub theta_true_final: [f64; 6],
     /// Per parameter, the largest relative change of theta^ over the second half of the run.
     pub theta_hat_drift: [f64; 6],
+    /// The share of control periods whose command the controller clamped to a limit, in [0, 1].
+    pub saturation_fraction: f64,
+    /// The largest |theta^_i| over the run.
+    pub theta_hat_peak: [f64; 6],
     /// Wall-clock time of the run [s].
     pub wall_time_s: f64,
 }
@@ -128,6 +134,8 @@ impl Summary {
                 theta_hat_final: r.samples.last().map(|s| s.theta_hat).unwrap_or([f64::NAN; 6]),
                 theta_true_final: r.theta_true_final,
                 theta_hat_drift: r.metrics.theta_hat_drift(),
+                saturation_fraction: r.metrics.saturation_fraction(),
+                theta_hat_peak: r.metrics.theta_hat_peak(),
                 wall_time_s: r.wall_time_s,
             })
             .collect();
@@ -143,16 +151,26 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError + '_ {
 pub fn write_csv(dir: &Path, r: &RunResult) -> Result<PathBuf, OutputError> {
     let path = dir.join(format!("{}.csv", r.name));
     let csv_err = |source| OutputError::Csv { path: path.clone(), source };
+    create_parent(&path)?;
     let file = File::create(&path).map_err(io_err(&path))?;
     let mut w = csv::Writer::from_writer(BufWriter::new(file));
     w.write_record(CSV_HEADER).map_err(csv_err)?;
     for s in &r.samples {
         let row = [s.t, s.x_d, s.y_d, s.x, s.y, s.psi, s.u, s.w, s.u_ref, s.w_ref, s.dist_error];
-        let fields = row.iter().chain(s.theta_hat.iter()).map(|v| v.to_string());
+        let measured = [s.u_meas, s.w_meas];
+        let fields = row.iter().chain(s.theta_hat.iter()).chain(measured.iter()).map(|v| v.to_string());
         w.write_record(fields).map_err(csv_err)?;
     }
     w.flush().map_err(io_err(&path))?;
     Ok(path)
+}
+
+/// Creates the folder of `path` (a run named `a/b` writes into `a/`).
+pub fn create_parent(path: &Path) -> Result<(), OutputError> {
+    match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => std::fs::create_dir_all(p).map_err(io_err(p)),
+        _ => Ok(()),
+    }
 }
 
 /// Writes `<dir>/summary.json`.

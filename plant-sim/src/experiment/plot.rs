@@ -82,6 +82,7 @@ fn legend(chart: &mut Chart) -> Result<(), String> {
 
 fn paths(dir: &Path, scenario: &Scenario, r: &RunResult) -> Result<PathBuf, OutputError> {
     let path = dir.join(format!("{}_path.png", r.name));
+    super::output::create_parent(&path)?;
     let e = plot_err(path.clone());
     let pts: Vec<&Sample> = decimated(&r.samples).collect();
     let (x0, x1) = range(pts.iter().flat_map(|s| [s.x, s.x_d]));
@@ -157,6 +158,7 @@ const THETA_UNITS: [&str; 6] = ["s", "s", "s m/rad^2", "-", "s/m", "-"];
 
 fn theta(dir: &Path, scenario: &Scenario, r: &RunResult) -> Result<PathBuf, OutputError> {
     let path = dir.join(format!("{}_theta.png", r.name));
+    super::output::create_parent(&path)?;
     let e = plot_err(path.clone());
     let root = BitMapBackend::new(&path, (1200, 900)).into_drawing_area();
     root.fill(&WHITE).map_err(|x| e(x.to_string()))?;

@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::check;
-use super::ParamSource;
+use super::{Limits, ParamSource};
 use crate::ConfigError;
 
 /// The whole cascaded controller.
@@ -23,6 +23,10 @@ pub struct ControllerConfig {
     pub initial_estimate: ParamSource,
     /// Parameter update law.
     pub adaptation: AdaptationConfig,
+    /// The robot's velocity and acceleration limits as the controller knows them. Every command
+    /// is clamped to the velocity limits (and counted when it had to be); the robust law does not
+    /// adapt on such steps. Unset: the scenario's `plant.limits`.
+    pub limits: Option<Limits>,
 }
 
 impl Default for ControllerConfig {
@@ -34,6 +38,7 @@ impl Default for ControllerConfig {
             derivative: DerivativeConfig::default(),
             initial_estimate: ParamSource { divide_by: 1.5, ..ParamSource::preset("p3dx-laser") },
             adaptation: AdaptationConfig::default(),
+            limits: None,
         }
     }
 }
@@ -130,6 +135,9 @@ pub enum UpdateLaw {
     Gradient,
     /// Eq. (17): with sigma-modification, theta^' = gamma R^T v~ - sigma theta^.
     Sigma,
+    /// Eq. (17) made robust to a robot that is not eq. (1): projection, anti-windup, dead zone,
+    /// normalisation and delay pairing, each switchable in `robust` (see `controller::robust`).
+    Robust,
 }
 
 /// Parameter adaptation. `gamma` is the paper's gamma^-1 and `sigma` its gamma^-1 Gamma, already
@@ -148,7 +156,79 @@ pub struct AdaptationConfig {
     /// Per-parameter leakage (gamma^-1 Gamma of eq. 17); ignored by the gradient law.
     pub sigma: [f64; 6],
     /// Optional bounds on each estimate (our extension, off by default; see `controller::adaptive`).
+    /// The robust law projects into bounds around theta^(0) unless these are given.
     pub projection: Option<Projection>,
+    /// The robust law's parts (used when `law = "robust"`).
+    pub robust: RobustConfig,
+}
+
+/// The parts of the robust law, each switchable (controller-reference and `controller::robust`
+/// give the references).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobustConfig {
+    /// Projection into physical bounds (Ioannou & Sun 1996, sec. 8.5.1): theta^_1,2,4,6 within
+    /// [theta^(0)_i / bound_factor, bound_factor theta^(0)_i], theta^_3,5 within
+    /// theta^(0)_i +- bound_offset. An explicit `adaptation.projection` replaces these bounds.
+    pub projection: bool,
+    /// Width of the bounds of the positive parameters (> 1).
+    pub bound_factor: f64,
+    /// Half-width of the bounds of theta^_3 and theta^_5 (near zero, poorly excited).
+    pub bound_offset: f64,
+    /// Anti-windup of the adaptation (Karason & Annaswamy 1994): no update paired with a step whose
+    /// command was clamped to a velocity limit: the actuators could not do what the regressor
+    /// assumes.
+    pub anti_windup: bool,
+    /// Also no update while the measured acceleration is at a limit (off by default: on a
+    /// servo it selects the samples it learns from and biases theta^_4, theta^_6).
+    pub freeze_at_accel_limit: bool,
+    /// Clip the commanded acceleration s of the compensation to the acceleration limits, so that
+    /// the command never asks for what the wheels cannot do and the regressor holds the
+    /// acceleration actually asked for.
+    pub clip_acceleration: bool,
+    /// Dead zone (Peterson & Narendra 1982): no update while ||v~|| is below this [m/s, rad/s
+    /// mixed norm]; 0 turns it off.
+    pub dead_zone: f64,
+    /// Normalisation (Ioannou & Sun 1996, sec. 4.3): the gradient is divided by
+    /// 1 + mu ||R||^2; 0 turns it off.
+    pub normalization: f64,
+    /// Command-to-measurement delay the controller assumes [s] (from `identify`, or known). The
+    /// update pairs the regressor of the step that produced the measured motion with it.
+    pub delay_s: f64,
+    /// Predict the state `delay_s` ahead from the commands in flight (a Smith predictor) and run
+    /// the control law on the prediction (only when `delay_s` > 0).
+    pub predictor: Predictor,
+}
+
+impl Default for RobustConfig {
+    fn default() -> Self {
+        Self {
+            projection: true,
+            bound_factor: 3.0,
+            bound_offset: 0.1,
+            anti_windup: true,
+            freeze_at_accel_limit: false,
+            clip_acceleration: true,
+            dead_zone: 0.0,
+            normalization: 0.0,
+            delay_s: 0.0,
+            predictor: Predictor::Model,
+        }
+    }
+}
+
+/// The model the predictor propagates the state with over the delay.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Predictor {
+    /// No prediction: the law acts on the measured state.
+    #[default]
+    None,
+    /// The robot's velocities follow the commands in flight (a velocity servo along the
+    /// acceleration limits): the model that fits firmware-servoed robots.
+    Servo,
+    /// Eq. (1) with the current estimate theta^.
+    Model,
 }
 
 impl Default for AdaptationConfig {
@@ -160,6 +240,7 @@ impl Default for AdaptationConfig {
             gamma: [1.7, 1.1, 0.5, 0.3, 0.01, 0.5],
             sigma: [0.0005, 0.001, 0.001, 0.00006, 0.001, 0.001],
             projection: None,
+            robust: RobustConfig::default(),
         }
     }
 }
@@ -201,6 +282,15 @@ impl ControllerConfig {
         check::non_negative(&format!("{k}.start_s"), self.adaptation.start_s)?;
         check::all_non_negative(&format!("{k}.gamma"), &self.adaptation.gamma)?;
         check::all_non_negative(&format!("{k}.sigma"), &self.adaptation.sigma)?;
+        let r = &self.adaptation.robust;
+        check::within(&format!("{k}.robust.bound_factor"), r.bound_factor, 1.0, 1e3)?;
+        check::within(&format!("{k}.robust.bound_offset"), r.bound_offset, 0.0, 1e3)?;
+        check::within(&format!("{k}.robust.dead_zone"), r.dead_zone, 0.0, 10.0)?;
+        check::within(&format!("{k}.robust.normalization"), r.normalization, 0.0, 1e6)?;
+        check::within(&format!("{k}.robust.delay_s"), r.delay_s, 0.0, 5.0)?;
+        if let Some(l) = &self.limits {
+            l.validate(&format!("{key}.limits"))?;
+        }
         if let Some(p) = &self.adaptation.projection {
             check::all_finite(&format!("{k}.projection.min"), &p.min)?;
             check::all_finite(&format!("{k}.projection.max"), &p.max)?;

@@ -17,9 +17,12 @@ use serde::{Deserialize, Serialize};
 
 pub use controller::{
     AdaptationConfig, CompensationForm, ControllerConfig, DerivativeConfig, DerivativeKind, DynamicConfig,
-    KinematicGains, Projection, UpdateLaw,
+    KinematicGains, Predictor, Projection, RobustConfig, UpdateLaw,
 };
-pub use plant::{DeadZoneConfig, DisturbanceConfig, Limits, LoadConfig, NoiseConfig, PlantConfig, RampConfig};
+pub use plant::{
+    DeadZoneConfig, DisturbanceConfig, Limits, LoadConfig, NoiseConfig, PlantConfig, PlantModel, Quantization,
+    RampConfig,
+};
 pub use runtime::{RuntimeConfig, WaitMode};
 pub use trajectory::TrajectoryConfig;
 
@@ -127,6 +130,36 @@ pub struct RunConfig {
     /// Overrides `plant.load`.
     #[serde(default)]
     pub load: Option<LoadConfig>,
+    /// Any `[plant]` keys, merged over the scenario's (applied after the overrides above), e.g.
+    /// `plant = { model = "servo", command_delay_s = 0.2 }`.
+    #[serde(default)]
+    pub plant: Option<toml::Table>,
+    /// Any `[controller]` keys, merged over the scenario's, table by table, e.g.
+    /// `controller = { adaptation = { law = "robust" } }`.
+    #[serde(default)]
+    pub controller: Option<toml::Table>,
+}
+
+/// `base` with the keys of `over` merged in, sub-tables merged recursively.
+fn merged<T: Serialize + serde::de::DeserializeOwned>(
+    base: &T,
+    over: &toml::Table,
+    key: &str,
+) -> Result<T, ConfigError> {
+    fn merge(into: &mut toml::Table, over: &toml::Table) {
+        for (k, v) in over {
+            match (into.get_mut(k), v) {
+                (Some(toml::Value::Table(a)), toml::Value::Table(b)) => merge(a, b),
+                _ => {
+                    into.insert(k.clone(), v.clone());
+                }
+            }
+        }
+    }
+    let mut table = toml::Table::try_from(base)
+        .map_err(|e| ConfigError::Parse { origin: key.to_string(), message: e.to_string() })?;
+    merge(&mut table, over);
+    T::deserialize(table).map_err(|e| ConfigError::Parse { origin: key.to_string(), message: e.to_string() })
 }
 
 /// A whole scenario file.
@@ -243,11 +276,13 @@ impl Scenario {
             }
         }
         for (i, r) in self.runs.iter().enumerate() {
-            if r.name.is_empty() || !r.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
+            let segment_ok =
+                |seg: &str| !seg.is_empty() && seg.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+            if !r.name.split('/').all(segment_ok) {
                 return Err(ConfigError::invalid(
                     format!("runs[{i}].name"),
                     format!("\"{}\"", r.name),
-                    "must be non-empty and use only letters, digits, '-' and '_' (it names a file)",
+                    "must be non-empty and use only letters, digits, '-', '_' and '/' between them (it names a file)",
                 ));
             }
             if self.runs[..i].iter().any(|o| o.name == r.name) {
@@ -258,7 +293,7 @@ impl Scenario {
                 ));
             }
         }
-        for (i, run) in self.resolved_runs().iter().enumerate() {
+        for (i, run) in self.try_resolved_runs()?.iter().enumerate() {
             let prefix = if self.runs.is_empty() { String::new() } else { format!("runs[{i}] ({}): ", run.name) };
             run.plant.validate("plant").and_then(|_| run.controller.validate("controller")).map_err(|e| match e {
                 ConfigError::Invalid { key, value, allowed } if !prefix.is_empty() => {
@@ -270,18 +305,26 @@ impl Scenario {
         Ok(())
     }
 
-    /// The runs with their overrides applied (one run `default` when none is listed).
+    /// The runs with their overrides applied (one run `default` when none is listed); the
+    /// scenario must have been validated.
     pub fn resolved_runs(&self) -> Vec<ResolvedRun> {
+        self.try_resolved_runs().expect("a validated scenario resolves")
+    }
+
+    /// The runs with their overrides applied; an override table that does not fit is an error.
+    pub fn try_resolved_runs(&self) -> Result<Vec<ResolvedRun>, ConfigError> {
+        let with_limits = |plant: PlantConfig, mut controller: ControllerConfig| {
+            controller.limits.get_or_insert(plant.limits);
+            (plant, controller)
+        };
         if self.runs.is_empty() {
-            return vec![ResolvedRun {
-                name: "default".into(),
-                plant: self.plant.clone(),
-                controller: self.controller.clone(),
-            }];
+            let (plant, controller) = with_limits(self.plant.clone(), self.controller.clone());
+            return Ok(vec![ResolvedRun { name: "default".into(), plant, controller }]);
         }
         self.runs
             .iter()
-            .map(|r| {
+            .enumerate()
+            .map(|(i, r)| {
                 let mut plant = self.plant.clone();
                 let mut controller = self.controller.clone();
                 if let Some(a) = r.adaptation {
@@ -299,14 +342,21 @@ impl Scenario {
                 if let Some(l) = r.load {
                     plant.load = Some(l);
                 }
-                ResolvedRun { name: r.name.clone(), plant, controller }
+                if let Some(t) = &r.plant {
+                    plant = merged(&plant, t, &format!("runs[{i}] ({}).plant", r.name))?;
+                }
+                if let Some(t) = &r.controller {
+                    controller = merged(&controller, t, &format!("runs[{i}] ({}).controller", r.name))?;
+                }
+                let (plant, controller) = with_limits(plant, controller);
+                Ok(ResolvedRun { name: r.name.clone(), plant, controller })
             })
             .collect()
     }
 
     /// The run named `name`, or the first run when `name` is None.
     pub fn run_named(&self, name: Option<&str>) -> Result<ResolvedRun, ConfigError> {
-        let runs = self.resolved_runs();
+        let runs = self.try_resolved_runs()?;
         match name {
             None => Ok(runs.into_iter().next().expect("at least one run")),
             Some(n) => {

@@ -25,9 +25,22 @@ pub struct PlantConfig {
     pub initial_psi: f64,
     /// Velocity and acceleration limits enforced by the plant whatever it is sent.
     pub limits: Limits,
+    /// How the wheels answer the command: eq. (1) (`paper`) or a firmware velocity servo
+    /// (`servo`).
+    pub model: PlantModel,
+    /// The servo's first-order lag after its acceleration profile [s] (0: none); `servo` only.
+    pub servo_lag_s: f64,
     /// Command delay in whole control periods (0: a command acts during the period after the
     /// state it answers).
     pub delay_periods: u32,
+    /// Command-to-motion delay [s], added to `delay_periods`: a command reaches the wheels this
+    /// long after it was received (serial link, firmware cycle). Resolved to the RK4 substep.
+    pub command_delay_s: f64,
+    /// Measurement delay [s]: the reported state is the one this long ago (odometry latency).
+    /// Resolved to the RK4 substep.
+    pub measurement_delay_s: f64,
+    /// Quantisation of the reported state, as the robot's firmware or a simulator reports it.
+    pub quantize: Quantization,
     /// Seeded measurement noise.
     pub noise: Option<NoiseConfig>,
     /// The firmware's acceleration ramp on the velocity setpoint.
@@ -49,7 +62,12 @@ impl Default for PlantConfig {
             initial_h: [0.2, 0.0],
             initial_psi: 0.0,
             limits: Limits::default(),
+            model: PlantModel::Paper,
+            servo_lag_s: 0.0,
             delay_periods: 0,
+            command_delay_s: 0.0,
+            measurement_delay_s: 0.0,
+            quantize: Quantization::None,
             noise: None,
             ramp: None,
             dead_zone: None,
@@ -57,6 +75,37 @@ impl Default for PlantConfig {
             load: None,
         }
     }
+}
+
+/// How the wheels answer the velocity command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PlantModel {
+    /// Paper eq. (1): the identified dynamics, u' and w' driven by the commands through theta.
+    /// A Pioneer whose wheel loops are soft enough for eq. (1) to describe them (the paper's
+    /// identification experiments).
+    #[default]
+    Paper,
+    /// A firmware velocity servo: the setpoint is reached along the acceleration limits (the
+    /// trapezoidal profile ARCOS/AROS run with SETA/SETRA), then an optional first-order lag
+    /// `servo_lag_s`. It is the kinematic robot MobileSim-like simulators present, and what a robot
+    /// with stiff wheel loops does: theta plays no part.
+    Servo,
+}
+
+/// Resolution of the reported state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Quantization {
+    /// Full floating-point precision.
+    #[default]
+    None,
+    /// Position in whole mm, u in whole mm/s, heading and turn rate in whole degrees (deg/s):
+    /// what MobileSim-like simulators report through ARIA.
+    MmDeg,
+    /// The firmware's SIP units (aria-protocol.md 2.6, p3dx-sh): position in mm, heading in
+    /// 2 pi/4096 angle units, u in mm/s, turn rate in 0.1 deg/s (ROTVEL).
+    Firmware,
 }
 
 /// Velocity and acceleration limits (the author's plant limits by default).
@@ -202,6 +251,9 @@ impl PlantConfig {
         if self.delay_periods > 100 {
             return Err(ConfigError::invalid(format!("{key}.delay_periods"), self.delay_periods, "must be <= 100"));
         }
+        check::within(&format!("{key}.servo_lag_s"), self.servo_lag_s, 0.0, 10.0)?;
+        check::within(&format!("{key}.command_delay_s"), self.command_delay_s, 0.0, 5.0)?;
+        check::within(&format!("{key}.measurement_delay_s"), self.measurement_delay_s, 0.0, 5.0)?;
         if let Some(n) = &self.noise {
             let k = format!("{key}.noise");
             check::non_negative(&format!("{k}.pos_std_m"), n.pos_std_m)?;

@@ -54,6 +54,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     let (mut total_err, mut total_n) = (0.0f64, 0u64);
     let mut summary = Every::new(monotonic_ns(), (scenario.runtime.summary_every_s * 1e9) as u64);
     let mut flush = Every::new(monotonic_ns(), 1_000_000_000);
+    let mut clamped_at_summary = 0u64;
 
     while !stop.requested() {
         match wait {
@@ -126,14 +127,18 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
         }
         if summary.due(now) {
             if err_n > 0 || handled > 0 {
+                let clamped_total = ctl.telemetry().saturated_steps;
                 info!(
-                    "compute {} | state age at wake {} | states {} lost {} | mean distance error {:.4} m",
+                    clamped = clamped_total - clamped_at_summary,
+                    "compute {} | state age at wake {} | states {} lost {} clamped {} | mean distance error {:.4} m",
                     compute.summary_us(),
                     age.summary_us(),
                     handled,
                     lost,
+                    clamped_total - clamped_at_summary,
                     err_sum / err_n.max(1) as f64
                 );
+                clamped_at_summary = clamped_total;
             }
             total_err += err_sum;
             total_n += err_n;
@@ -156,6 +161,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     total_n += err_n;
     info!(
         steps = total_n,
+        clamped = ctl.telemetry().saturated_steps,
         mean_dist_error_m = total_err / total_n.max(1) as f64,
         "controller stopped: sent a final zero command"
     );

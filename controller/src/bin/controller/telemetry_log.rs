@@ -8,7 +8,7 @@ use std::path::Path;
 use shared_types::{Telemetry, VelocityCommand};
 
 /// Header of the telemetry log.
-pub const HEADER: &str = "t,state_seq,x_d,y_d,x,y,dist_error,u_c,w_c,u_ref,w_ref,theta_hat_1,theta_hat_2,theta_hat_3,theta_hat_4,theta_hat_5,theta_hat_6,compute_ns";
+pub const HEADER: &str = "t,state_seq,x_d,y_d,x,y,dist_error,u_c,w_c,u_ref,w_ref,theta_hat_1,theta_hat_2,theta_hat_3,theta_hat_4,theta_hat_5,theta_hat_6,compute_ns,u,w,flags";
 
 /// A buffered CSV file, flushed on close.
 pub struct TelemetryLog(BufWriter<File>);
@@ -27,7 +27,7 @@ impl TelemetryLog {
         let th = &t.theta_hat;
         writeln!(
             self.0,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             t.t,
             t.state_seq,
             t.h_d[0],
@@ -45,7 +45,11 @@ impl TelemetryLog {
             th[3],
             th[4],
             th[5],
-            t.compute_ns
+            t.compute_ns,
+            // the measured velocities: v = v_c - v~
+            t.v_c[0] - t.v_tilde[0],
+            t.v_c[1] - t.v_tilde[1],
+            t.flags
         )
         .map_err(|e| format!("cannot write log: {e}"))
     }
