@@ -7,6 +7,7 @@
 //! and writes the CSV logs, the summary and the plots.
 
 pub mod experiment;
+pub mod identify;
 pub mod load;
 pub mod model;
 pub mod noise;

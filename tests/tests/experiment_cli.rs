@@ -22,7 +22,7 @@ fn writes_csv_summary_and_plots() {
         let mut lines = csv.lines();
         assert_eq!(
             lines.next().unwrap(),
-            "t,x_d,y_d,x,y,psi,u,w,u_ref,w_ref,dist_error,theta_hat_1,theta_hat_2,theta_hat_3,theta_hat_4,theta_hat_5,theta_hat_6"
+            "t,x_d,y_d,x,y,psi,u,w,u_ref,w_ref,dist_error,theta_hat_1,theta_hat_2,theta_hat_3,theta_hat_4,theta_hat_5,theta_hat_6,u_meas,w_meas"
         );
         assert_eq!(lines.count(), 3001, "one row per 0.1 s over 300 s, both ends included");
         for png in ["path", "theta"] {

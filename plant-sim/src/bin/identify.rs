@@ -1,0 +1,122 @@
+//! `identify LOG.csv [--out FILE]`: estimates theta_1..theta_6 of eq. (1) and the
+//! command-to-motion delay from a log of `experiment`, `controller run --log` or
+//! `plant-sim run --log`, prints them with their standard deviations and the fit residual, and
+//! writes a TOML snippet for a scenario's `initial_estimate`.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::Parser;
+use plant_sim::identify::{identify, Identified, Options, Signals};
+
+/// Identifies the robot's eq. (1) parameters theta_1..theta_6 and its command-to-motion delay
+/// from a log (least squares on window-integrated equations; delay by search).
+#[derive(Parser, Debug)]
+#[command(version, about)]
+struct Args {
+    /// The CSV log: needs columns t, u_ref, w_ref and u, w (or u_meas, w_meas, preferred: what the
+    /// controller measured), every control period.
+    log: PathBuf,
+    /// Where to write the TOML snippet. Default: LOG with extension .theta.toml.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Window of the integrated equations [s] (longer averages more noise).
+    #[arg(long, default_value_t = 2.0)]
+    window_s: f64,
+    /// Largest command-to-motion delay searched [s].
+    #[arg(long, default_value_t = 1.0)]
+    max_delay_s: f64,
+    /// A known command-to-motion delay [s] (no search).
+    #[arg(long)]
+    delay_s: Option<f64>,
+}
+
+fn main() -> ExitCode {
+    match run(Args::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("identify: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Reads the columns identification needs; errors name the file, line and column.
+fn read_signals(path: &Path) -> Result<Signals, String> {
+    let mut r = csv::Reader::from_path(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let header = r.headers().map_err(|e| format!("{}: bad header: {e}", path.display()))?.clone();
+    let col = |names: &[&str]| {
+        names.iter().find_map(|n| header.iter().position(|h| h.trim() == *n)).ok_or_else(|| {
+            format!(
+                "{}: no column {} in the header ({})",
+                path.display(),
+                names.join(" or "),
+                header.iter().collect::<Vec<_>>().join(",")
+            )
+        })
+    };
+    let idx = [col(&["t"])?, col(&["u_meas", "u"])?, col(&["w_meas", "w"])?, col(&["u_ref"])?, col(&["w_ref"])?];
+    let mut s = Signals::default();
+    for (row, rec) in r.records().enumerate() {
+        let line = row + 2;
+        let rec = rec.map_err(|e| format!("{}:{line}: {e}", path.display()))?;
+        let mut v = [0.0; 5];
+        for (k, &i) in idx.iter().enumerate() {
+            let field = rec.get(i).unwrap_or("");
+            v[k] = field.trim().parse::<f64>().ok().filter(|x| x.is_finite()).ok_or_else(|| {
+                format!("{}:{line}: column {}: {field:?} is not a finite number", path.display(), &header[i])
+            })?;
+        }
+        s.t.push(v[0]);
+        s.u.push(v[1]);
+        s.w.push(v[2]);
+        s.u_ref.push(v[3]);
+        s.w_ref.push(v[4]);
+    }
+    Ok(s)
+}
+
+fn snippet(log: &Path, id: &Identified) -> String {
+    let mut t = String::new();
+    let _ = writeln!(t, "# identified by `identify` from {}", log.display());
+    let _ = writeln!(t, "# command-to-motion delay {:.2} s (robust law: delay_s = {:.2})", id.delay_s, id.delay_s);
+    let _ = writeln!(t, "# standard deviations: [{}]", id.std.map(|s| format!("{s:.2e}")).join(", "));
+    let _ = writeln!(
+        t,
+        "# residual: u row {:.2e} (of {:.2e}), w row {:.2e} (of {:.2e})",
+        id.u_row.rms, id.u_row.rms_lhs, id.w_row.rms, id.w_row.rms_lhs
+    );
+    let _ = writeln!(t, "initial_estimate = {{ values = [{}] }}", id.theta.map(|v| format!("{v:.6}")).join(", "));
+    t
+}
+
+fn run(args: Args) -> Result<(), String> {
+    let signals = read_signals(&args.log)?;
+    let opt = Options { window_s: args.window_s, max_delay_s: args.max_delay_s, delay_s: args.delay_s };
+    let id = identify(&signals, &opt).map_err(|e| format!("{}: {e}", args.log.display()))?;
+    println!("identified from {} ({} rows, period {:.3} s)", args.log.display(), signals.t.len(), id.period_s);
+    for i in 0..6 {
+        println!("  theta_{} = {:>10.6} +- {:.6}", i + 1, id.theta[i], id.std[i]);
+    }
+    println!("  command-to-motion delay {:.2} s", id.delay_s);
+    for (name, r) in [("u", &id.u_row), ("w", &id.w_row)] {
+        println!(
+            "  {name} row: residual RMS {:.3e} of {:.3e} ({:.2}%), {} windows, {} dropped as outliers",
+            r.rms,
+            r.rms_lhs,
+            100.0 * r.rms / r.rms_lhs,
+            r.used,
+            r.dropped
+        );
+    }
+    for w in &id.warnings {
+        eprintln!("identify: warning: {w}");
+    }
+    let out = args.out.unwrap_or_else(|| args.log.with_extension("theta.toml"));
+    let text = snippet(&args.log, &id);
+    std::fs::write(&out, &text).map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+    print!("{text}");
+    println!("  written to {}", out.display());
+    Ok(())
+}
