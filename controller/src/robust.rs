@@ -93,13 +93,11 @@ impl History {
         found
     }
 
-    /// Steps taken in (from, to), oldest first, as (time, command).
+    /// Steps taken in (from, to), oldest first, as (time, command). Walks only the steps newer
+    /// than `from`.
     pub fn commands_between(&self, from: f64, to: f64) -> impl Iterator<Item = (f64, Vec2)> + '_ {
-        (0..self.len)
-            .rev()
-            .filter_map(move |i| self.back(i))
-            .filter(move |r| r.t > from + 1e-9 && r.t < to - 1e-9)
-            .map(|r| (r.t, r.command))
+        let newer = (0..self.len).take_while(|&i| self.back(i).is_some_and(|r| r.t > from + 1e-9)).count();
+        (0..newer).rev().filter_map(move |i| self.back(i)).filter(move |r| r.t < to - 1e-9).map(|r| (r.t, r.command))
     }
 }
 

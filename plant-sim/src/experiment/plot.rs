@@ -64,6 +64,9 @@ pub fn write_all(dir: &Path, scenario: &Scenario, results: &[RunResult]) -> Resu
         files.push(theta(dir, scenario, r)?);
     }
     files.push(distance_error(dir, scenario, results)?);
+    if let Some(f) = laws(dir, scenario, results)? {
+        files.push(f);
+    }
     Ok(files)
 }
 
@@ -152,6 +155,77 @@ fn distance_error(dir: &Path, scenario: &Scenario, results: &[RunResult]) -> Res
     legend(&mut chart).map_err(|x| e(x.to_string()))?;
     root.present().map_err(|x| e(x.to_string()))?;
     Ok(path.clone())
+}
+
+/// For runs named `<plant>/<law>` (the robustness benchmark): the last window's mean distance
+/// error of every law on every plant, one series per law, on a log scale: `laws.png`.
+fn laws(dir: &Path, scenario: &Scenario, results: &[RunResult]) -> Result<Option<PathBuf>, OutputError> {
+    let split: Vec<(&str, &str, f64)> = results
+        .iter()
+        .filter_map(|r| {
+            let (plant, law) = r.name.split_once('/')?;
+            Some((plant, law, r.metrics.windows().last()?.mean_dist_error_m))
+        })
+        .collect();
+    if split.len() != results.len() || split.is_empty() {
+        return Ok(None);
+    }
+    let mut plants: Vec<&str> = vec![];
+    let mut law_names: Vec<&str> = vec![];
+    for (p, l, _) in &split {
+        if !plants.contains(p) {
+            plants.push(p);
+        }
+        if !law_names.contains(l) {
+            law_names.push(l);
+        }
+    }
+    let path = dir.join("laws.png");
+    let e = plot_err(path.clone());
+    let (lo, hi) = split.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), s| (lo.min(s.2), hi.max(s.2)));
+    let root = BitMapBackend::new(&path, (900, 550)).into_drawing_area();
+    root.fill(&WHITE).map_err(|x| e(x.to_string()))?;
+    let last = scenario.windows.last().map_or(String::new(), |w| format!(" ({:.0}-{:.0} s)", w.from_s, w.to_s));
+    let mut chart = ChartBuilder::on(&root)
+        .caption(format!("{}: mean distance error after adaptation{last}", scenario.name), ("sans-serif", 22))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(-0.5..plants.len() as f64 - 0.5, ((lo * 0.7).max(1e-5)..hi * 1.5).log_scale())
+        .map_err(|x| e(x.to_string()))?;
+    let names = plants.clone();
+    chart
+        .configure_mesh()
+        .x_labels(plants.len())
+        .x_label_formatter(&|x| names.get(x.round() as usize).map_or(String::new(), |n| n.to_string()))
+        .x_desc("robot")
+        .y_desc("distance error [m]")
+        .label_style(("sans-serif", 15))
+        .draw()
+        .map_err(|x| e(x.to_string()))?;
+    for (i, law) in law_names.iter().enumerate() {
+        let c = PALETTE[i % PALETTE.len()];
+        let pts: Vec<(f64, f64)> = plants
+            .iter()
+            .enumerate()
+            .filter_map(|(k, p)| split.iter().find(|s| s.0 == *p && s.1 == *law).map(|s| (k as f64, s.2)))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
+            .map_err(|x| e(x.to_string()))?
+            .label(law.to_string())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        chart.draw_series(pts.iter().map(|&p| Circle::new(p, 5, c.filled()))).map_err(|x| e(x.to_string()))?;
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 15))
+        .draw()
+        .map_err(|x| e(x.to_string()))?;
+    root.present().map_err(|x| e(x.to_string()))?;
+    Ok(Some(path.clone()))
 }
 
 const THETA_UNITS: [&str; 6] = ["s", "s", "s m/rad^2", "-", "s/m", "-"];
