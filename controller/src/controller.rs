@@ -244,3 +244,37 @@ impl Controller {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared_types::messages::TELEMETRY_SATURATED;
+
+    fn controller(limits: Limits) -> Controller {
+        let cfg = ControllerConfig { limits: Some(limits), ..Default::default() };
+        Controller::new(&cfg, &TrajectoryConfig::default(), Path::new(".")).unwrap()
+    }
+
+    #[test]
+    fn commands_are_clamped_to_the_known_limits_and_counted() {
+        let mut c = controller(Limits { u_max: 0.05, w_max: 0.02, ..Default::default() });
+        let mut clamped = 0;
+        for k in 0..50u64 {
+            let s = RobotState { seq: k + 1, x: -0.5, y: 0.3, psi: 1.0, ..Default::default() };
+            let cmd = c.step(k * 100_000_000, &s);
+            assert!(cmd.u_ref.abs() <= 0.05 && cmd.w_ref.abs() <= 0.02, "{cmd:?}");
+            clamped += (c.telemetry().flags & TELEMETRY_SATURATED != 0) as u64;
+        }
+        assert!(clamped > 0);
+        assert_eq!(c.telemetry().saturated_steps, clamped);
+    }
+
+    #[test]
+    fn a_non_finite_command_becomes_a_stop() {
+        let mut c = controller(Limits::default());
+        let s = RobotState { seq: 1, x: f64::NAN, ..Default::default() };
+        let cmd = c.step(0, &s);
+        assert_eq!((cmd.u_ref, cmd.w_ref), (0.0, 0.0));
+        assert_ne!(c.telemetry().flags & TELEMETRY_SATURATED, 0);
+    }
+}

@@ -198,6 +198,7 @@ fn laws(dir: &Path, scenario: &Scenario, results: &[RunResult]) -> Result<Option
         .configure_mesh()
         .x_labels(plants.len())
         .x_label_formatter(&|x| names.get(x.round() as usize).map_or(String::new(), |n| n.to_string()))
+        .y_label_formatter(&|y| format!("{y:.3}"))
         .x_desc("robot")
         .y_desc("distance error [m]")
         .label_style(("sans-serif", 15))
