@@ -73,9 +73,9 @@ fn recovers_theta_within_2_percent_and_the_delay_without_noise() {
     logs(dir.path());
     for (run, delay) in [("clean", 0.0), ("delayed", 0.25)] {
         let r = identify(&dir.path().join(format!("{run}.csv")));
-        for i in 0..6 {
-            let rel = (r.theta[i] - TRUE[i]).abs() / TRUE[i].abs();
-            assert!(rel < 0.02, "{run}: theta_{} = {} vs {} ({:.2}%)", i + 1, r.theta[i], TRUE[i], rel * 100.0);
+        for (i, (got, want)) in r.theta.iter().zip(TRUE).enumerate() {
+            let rel = (got - want).abs() / want.abs();
+            assert!(rel < 0.02, "{run}: theta_{} = {got} vs {want} ({:.2}%)", i + 1, rel * 100.0);
         }
         assert!((r.delay_s - delay).abs() < 0.011, "{run}: delay {} vs {delay}", r.delay_s);
         // the snippet is a valid initial estimate for a scenario
@@ -85,17 +85,10 @@ fn recovers_theta_within_2_percent_and_the_delay_without_noise() {
 
     // with the author's noise: within 10%, or named as poorly excited
     let r = identify(&dir.path().join("noisy.csv"));
-    for i in 0..6 {
-        let rel = (r.theta[i] - TRUE[i]).abs() / TRUE[i].abs();
+    for (i, (got, want)) in r.theta.iter().zip(TRUE).enumerate() {
+        let rel = (got - want).abs() / want.abs();
         let warned = r.stderr.contains(&format!("theta_{} is poorly excited", i + 1));
-        assert!(
-            rel < 0.10 || warned,
-            "noisy: theta_{} = {} vs {} ({:.1}%), not flagged",
-            i + 1,
-            r.theta[i],
-            TRUE[i],
-            rel * 100.0
-        );
+        assert!(rel < 0.10 || warned, "noisy: theta_{} = {got} vs {want} ({:.1}%), not flagged", i + 1, rel * 100.0);
     }
     for i in [0, 3, 5] {
         let rel = (r.theta[i] - TRUE[i]).abs() / TRUE[i].abs();
