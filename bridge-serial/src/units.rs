@@ -65,10 +65,30 @@ pub fn th_to_rad(th: i16) -> f64 {
     th as f64 * ANGLE_CONV
 }
 
-/// Radians -> THPOS normalised to [-2048, 2047].
+/// Radians -> THPOS normalised to [-2048, 2047]; any f64 is accepted (a non-finite heading
+/// reports 0).
 pub fn rad_to_th(rad: f64) -> i16 {
-    let units = (rad / ANGLE_CONV).round() as i64;
+    if !rad.is_finite() {
+        return 0;
+    }
+    // reduce in floating point first: the angle-unit count of a huge heading overflows i64
+    let units = (rad / ANGLE_CONV).round().rem_euclid(4096.0) as i64;
     (((units + 2048).rem_euclid(4096)) - 2048) as i16
+}
+
+#[cfg(test)]
+mod rad_to_th_tests {
+    use super::*;
+
+    #[test]
+    fn any_heading_maps_into_the_counter_range() {
+        for rad in [0.0, 1e20, -1e20, f64::MAX, f64::MIN, f64::INFINITY, f64::NAN, 5e-324, std::f64::consts::PI] {
+            let th = rad_to_th(rad);
+            assert!((-2048..=2047).contains(&th), "{rad} -> {th}");
+        }
+        assert_eq!(rad_to_th(std::f64::consts::FRAC_PI_2), 1024);
+        assert_eq!(rad_to_th(-std::f64::consts::FRAC_PI_2 + 4.0 * std::f64::consts::TAU), -1024);
+    }
 }
 
 /// ARIA's 15-bit odometry unwrap of one counter.

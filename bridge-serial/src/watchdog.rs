@@ -2,7 +2,10 @@
 //! robot may be told, whatever the controller sends.
 //!
 //! - A command watchdog: no fresh command within the timeout (default 300 ms) -> stop.
-//! - Stale commands (answering a state older than the previous one) are dropped.
+//! - Stale commands (answering a state older than the previous one) and commands answering a
+//!   state never published are dropped; a stop is always obeyed.
+//! - A command with any non-finite component is a stop (both components zero, then ramped down
+//!   at the acceleration limits like any other setpoint).
 //! - Limits: every setpoint is clamped to the configured velocity limits and its change per
 //!   second to the acceleration limits, so a jump in the command becomes a ramp on the wheels.
 
@@ -24,7 +27,8 @@ pub struct Limits {
 pub enum Verdict {
     /// Send this setpoint (u [m/s], w [rad/s]), already limited.
     Send(f64, f64),
-    /// Dropped: it answers state `answers` while `current` is the newest published.
+    /// Dropped: it answers state `answers` while `current` is the newest published (older than
+    /// the previous one, or newer than any published).
     Stale {
         /// The state it answers.
         answers: u64,
@@ -72,7 +76,8 @@ impl CommandGuard {
     /// A command (u_ref, w_ref) answering state `answers` arrived at `now`; `current` is the
     /// newest state published.
     pub fn command(&mut self, now: u64, u_ref: f64, w_ref: f64, answers: u64, current: u64) -> Verdict {
-        if answers + 1 < current {
+        let is_stop = u_ref == 0.0 && w_ref == 0.0;
+        if !is_stop && (answers.saturating_add(1) < current || answers > current) {
             self.stale += 1;
             return Verdict::Stale { answers, current };
         }
@@ -84,9 +89,9 @@ impl CommandGuard {
 
     fn limit(&mut self, now: u64, u_ref: f64, w_ref: f64) -> (f64, f64) {
         let l = &self.limits;
-        let finite = |v: f64| if v.is_finite() { v } else { 0.0 };
-        let mut u = finite(u_ref).clamp(-l.u_max, l.u_max);
-        let mut w = finite(w_ref).clamp(-l.w_max, l.w_max);
+        let (u_ref, w_ref) = if u_ref.is_finite() && w_ref.is_finite() { (u_ref, w_ref) } else { (0.0, 0.0) };
+        let mut u = u_ref.clamp(-l.u_max, l.u_max);
+        let mut w = w_ref.clamp(-l.w_max, l.w_max);
         if let Some(t) = self.last_sent_ns {
             let dt = now.saturating_sub(t) as f64 * 1e-9;
             let (pu, pw) = self.last_sent;
@@ -96,6 +101,14 @@ impl CommandGuard {
         self.last_sent = (u, w);
         self.last_sent_ns = Some(now);
         (u, w)
+    }
+
+    /// When the command in force goes stale (the caller wakes then to call [`check`](Self::check)).
+    pub fn deadline(&self) -> Option<u64> {
+        match self.last_cmd_ns {
+            Some(t) if !self.stopped => Some(t.saturating_add(self.timeout_ns).saturating_add(1)),
+            _ => None,
+        }
     }
 
     /// Checks the timeout at `now`: returns the silence [ns] once when the robot must be
@@ -127,7 +140,8 @@ mod tests {
     fn velocities_are_clamped_and_steps_become_ramps() {
         let mut g = guard();
         assert_eq!(g.command(0, 5.0, -9.0, 1, 1), Verdict::Send(0.75, -1.745));
-        assert_eq!(g.command(100 * MS, f64::NAN, 0.0, 2, 2), Verdict::Send(0.75 - 0.03, -1.745 + 0.1745));
+        // one non-finite component stops both, ramped down at the limits
+        assert_eq!(g.command(100 * MS, f64::NAN, 0.5, 2, 2), Verdict::Send(0.75 - 0.03, -1.745 + 0.1745));
         let Verdict::Send(u, _) = g.command(200 * MS, -0.75, 0.0, 3, 3) else { panic!() };
         assert!((u - (0.72 - 0.03)).abs() < 1e-12);
     }
@@ -138,6 +152,9 @@ mod tests {
         assert!(matches!(g.command(0, 0.1, 0.0, 9, 10), Verdict::Send(..)), "one period late is still fresh");
         assert_eq!(g.command(0, 0.1, 0.0, 8, 10), Verdict::Stale { answers: 8, current: 10 });
         assert_eq!(g.stale_count(), 1);
+        assert_eq!(g.command(0, 0.1, 0.0, u64::MAX, 10), Verdict::Stale { answers: u64::MAX, current: 10 });
+        assert_eq!(g.command(0, 0.1, 0.0, 11, 10), Verdict::Stale { answers: 11, current: 10 }, "never published");
+        assert_eq!(g.command(1000 * MS, 0.0, 0.0, 3, 10), Verdict::Send(0.0, 0.0), "a stop is always obeyed");
     }
 
     #[test]
@@ -145,8 +162,10 @@ mod tests {
         let mut g = guard();
         assert_eq!(g.check(10 * MS), None, "no command yet: nothing to time out");
         g.command(0, 0.1, 0.0, 1, 1);
+        assert_eq!(g.deadline(), Some(300 * MS + 1));
         assert_eq!(g.check(300 * MS), None);
         assert_eq!(g.check(301 * MS), Some(301 * MS));
+        assert_eq!(g.deadline(), None);
         assert!(g.stopped());
         assert_eq!(g.check(500 * MS), None, "reported once");
         assert!(matches!(g.command(600 * MS, 0.1, 0.0, 5, 5), Verdict::Send(..)));

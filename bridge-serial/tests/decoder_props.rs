@@ -21,6 +21,9 @@ fn packet() -> impl Strategy<Value = Packet> {
 }
 
 proptest! {
+    // nothing a test run does writes into the repository (no regression files)
+    #![proptest_config(ProptestConfig { failure_persistence: None, ..ProptestConfig::default() })]
+
     #[test]
     fn packets_round_trip_through_any_split(ps in prop::collection::vec(packet(), 1..8), cut in any::<prop::sample::Index>()) {
         let bytes: Vec<u8> = ps.iter().flat_map(|p| p.bytes().to_vec()).collect();
@@ -86,8 +89,12 @@ proptest! {
         }
         let (out, _) = decode_all(&[&bytes]);
         // the truncated packet waits for bytes, fails its checksum, and the decoder rescans:
-        // every following packet is recovered
-        prop_assert_eq!(out.iter().filter(|x| **x == next).count(), copies);
+        // every following packet is recovered. One exception: when the bytes cut off happen to
+        // equal the start of the next packet, the original packet is rebuilt from them and that
+        // one copy of `next` is consumed by it.
+        let count = out.iter().filter(|x| **x == next).count();
+        let rebuilt = p != next && out.contains(&p);
+        prop_assert!(count == copies || (rebuilt && count == copies - 1), "{count} of {copies} copies, rebuilt {rebuilt}");
     }
 
     #[test]

@@ -134,6 +134,9 @@ mod tests {
     }
 
     proptest! {
+    // nothing a test run does writes into the repository (no regression files)
+    #![proptest_config(ProptestConfig { failure_persistence: None, ..ProptestConfig::default() })]
+
         /// Eq. (8): G theta equals the explicit law (7): u_ref = th1 s1 - th3 w^2 + th4 u,
         /// w_ref = th2 s2 + th5 u w + th6 w.
         #[test]

@@ -104,6 +104,9 @@ mod tests {
     }
 
     proptest! {
+    // nothing a test run does writes into the repository (no regression files)
+    #![proptest_config(ProptestConfig { failure_persistence: None, ..ProptestConfig::default() })]
+
         /// The saturated terms never exceed l_x, l_y, however large the error.
         #[test]
         fn tanh_terms_stay_within_l(ex in -1e6f64..1e6, ey in -1e6f64..1e6, psi in -10.0f64..10.0) {

@@ -84,6 +84,9 @@ mod tests {
     }
 
     proptest! {
+    // nothing a test run does writes into the repository (no regression files)
+    #![proptest_config(ProptestConfig { failure_persistence: None, ..ProptestConfig::default() })]
+
         /// Eq. (6): v_ref = [u' 0 -w^2 u 0 0 ; 0 w' 0 0 u w w] theta, with u', w' from eq. (1).
         #[test]
         fn linear_parameterization_matches_eq_1(

@@ -152,11 +152,14 @@ impl Plant {
         self.t
     }
 
-    /// The command clamped to the velocity limits; non-finite components become 0.
+    /// The command clamped to the velocity limits; a command with any non-finite component is
+    /// a stop (both components 0: the robot decelerates at its limits).
     pub fn clamp_command(&self, cmd: &VelocityCommand) -> [f64; 2] {
         let lim = &self.model.limits;
-        let c = |v: f64, max: f64| if v.is_finite() { v.clamp(-max, max) } else { 0.0 };
-        [c(cmd.u_ref, lim.u_max), c(cmd.w_ref, lim.w_max)]
+        if !(cmd.u_ref.is_finite() && cmd.w_ref.is_finite()) {
+            return [0.0, 0.0];
+        }
+        [cmd.u_ref.clamp(-lim.u_max, lim.u_max), cmd.w_ref.clamp(-lim.w_max, lim.w_max)]
     }
 
     /// The true state `measurement_delay_s` ago (the current one without a delay).
@@ -322,6 +325,8 @@ mod tests {
     fn non_finite_commands_stop_the_robot_and_limits_clamp() {
         let p = Plant::new(&PlantConfig::default(), 0.2).unwrap();
         assert_eq!(p.clamp_command(&cmd(f64::NAN, f64::INFINITY)), [0.0, 0.0]);
+        assert_eq!(p.clamp_command(&cmd(f64::NAN, 0.5)), [0.0, 0.0], "one bad component stops both");
+        assert_eq!(p.clamp_command(&cmd(0.3, f64::NEG_INFINITY)), [0.0, 0.0]);
         assert_eq!(p.clamp_command(&cmd(5.0, -5.0)), [0.75, -1.745]);
     }
 

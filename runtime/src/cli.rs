@@ -55,3 +55,43 @@ pub fn positive_ms(s: &str) -> Result<f64, String> {
         Err(format!("`{s}` must be a positive number of milliseconds"))
     }
 }
+
+/// Default safety timeouts in periods: a command (or state) older than this stops the robot.
+/// 2.5 periods tolerate two lost messages and keep kill-to-stop under 3 periods whatever the
+/// phase of the kill.
+pub const TIMEOUT_PERIODS: f64 = 2.5;
+
+/// The timeout `flag` [s] (else `config`, else [`TIMEOUT_PERIODS`] periods); one shorter than
+/// two periods would fire between two healthy messages and is rejected, naming `name`.
+pub fn safety_timeout(name: &str, flag: Option<f64>, config: Option<f64>, period_s: f64) -> Result<f64, String> {
+    let t = flag.or(config).unwrap_or(TIMEOUT_PERIODS * period_s);
+    if !t.is_finite() || t < 2.0 * period_s - 1e-12 {
+        return Err(format!(
+            "{name} = {} ms is invalid: must be at least two periods ({} ms), or messages that arrive on time would stop the robot",
+            fmt_ms(t),
+            fmt_ms(2.0 * period_s)
+        ));
+    }
+    Ok(t)
+}
+
+/// Milliseconds from seconds, with at most 3 decimals and no float noise (300, 0.5, 12.345).
+pub fn fmt_ms(s: f64) -> String {
+    let ms = (s * 1e6).round() / 1e3;
+    format!("{ms}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn timeouts_follow_the_period_and_short_ones_are_refused() {
+        assert_eq!(safety_timeout("--t", None, None, 0.1), Ok(0.25));
+        assert_eq!(safety_timeout("--t", None, None, 0.001), Ok(0.0025));
+        assert_eq!(safety_timeout("--t", Some(0.3), Some(0.5), 0.1), Ok(0.3));
+        let e = safety_timeout("--command-timeout-ms", Some(0.05), None, 0.1).unwrap_err();
+        assert!(e.contains("--command-timeout-ms = 50 ms") && e.contains("two periods (200 ms)"), "{e}");
+        assert_eq!(fmt_ms(0.30000000000000004), "300");
+    }
+}

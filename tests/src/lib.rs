@@ -21,9 +21,12 @@ pub fn scenario_path(name: &str) -> PathBuf {
 pub fn bin(name: &str) -> PathBuf {
     static BUILT: OnceLock<PathBuf> = OnceLock::new();
     let dir = BUILT.get_or_init(|| {
-        // target/<profile>/deps/<test-exe> -> target/<profile>
+        // target/<profile>/deps/<test-exe> (a test) or target/<profile>/<bin> (a bench binary)
         let exe = std::env::current_exe().expect("current exe");
-        let profile_dir = exe.parent().and_then(Path::parent).expect("target/<profile>").to_path_buf();
+        let mut profile_dir = exe.parent().expect("target/<profile>").to_path_buf();
+        if profile_dir.file_name().is_some_and(|n| n == "deps") {
+            profile_dir.pop();
+        }
         let release = profile_dir.file_name().is_some_and(|n| n == "release");
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let mut cmd = Command::new(cargo);
@@ -192,4 +195,28 @@ impl Csv {
 /// A robot id unique to this test process and `name`, so parallel runs never share services.
 pub fn robot_id(name: &str) -> String {
     format!("t{}-{name}", std::process::id())
+}
+
+/// When a killed command source stopped the robot, read from a plant or emulator log (the
+/// `mono_ns` column: when each row's command took effect on the wheels).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StopTimes {
+    /// From the kill to the first zero setpoint on the wheels [ms].
+    pub to_zero_ms: f64,
+    /// From the kill to the robot at rest (|u| < 1 mm/s, |w| < 0.001 rad/s) [ms].
+    pub to_rest_ms: Option<f64>,
+    /// The setpoint stayed zero after that.
+    pub stays_zero: bool,
+}
+
+/// Reads the stop after a kill at `killed_at_ns` (CLOCK_MONOTONIC) from `log`; None when no zero
+/// setpoint followed the kill.
+pub fn stop_times(log: &Csv, killed_at_ns: u64) -> Option<StopTimes> {
+    let (mono, u_ref, w_ref) = (log.f64s("mono_ns"), log.f64s("u_ref"), log.f64s("w_ref"));
+    let (u, w) = (log.f64s("u"), log.f64s("w"));
+    let k = killed_at_ns as f64;
+    let zero = (0..mono.len()).find(|&i| mono[i] >= k && u_ref[i] == 0.0 && w_ref[i] == 0.0)?;
+    let stays_zero = (zero..mono.len()).all(|i| u_ref[i] == 0.0 && w_ref[i] == 0.0);
+    let rest = (zero..mono.len()).find(|&i| u[i].abs() < 1e-3 && w[i].abs() < 1e-3);
+    Some(StopTimes { to_zero_ms: (mono[zero] - k) / 1e6, to_rest_ms: rest.map(|i| (mono[i] - k) / 1e6), stays_zero })
 }

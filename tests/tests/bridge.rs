@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use plant_sim::experiment::run_scenario;
 use shared_types::config::Scenario;
-use system_tests::{bin, robot_id, workspace_root, Csv, Proc, TempDir};
+use system_tests::{bin, robot_id, stop_times, workspace_root, Csv, Proc, TempDir};
 
 static SERIAL: Mutex<()> = Mutex::new(());
 
@@ -195,21 +195,19 @@ fn a_killed_controller_stops_the_robot_within_the_watchdog_time() {
     let robot = robot_id("killctlb");
     let (mut e, mut b, mut c) = start_chain(&dir, &robot);
     std::thread::sleep(Duration::from_secs(4));
+    let killed_at = runtime::clock::monotonic_ns();
     c.kill9();
     b.wait_for("no fresh command", Duration::from_secs(5));
     std::thread::sleep(Duration::from_secs(4));
     assert!(b.alive() && e.alive());
+    // the firmware's wheel setpoint is zero within 300 ms of the kill: the bridge's 250 ms
+    // watchdog on the command's age, then one write over the serial line
     let log = Csv::read(&dir.path().join("emulator.csv"));
-    let (t, u_ref, u) = (log.f64s("t"), log.f64s("u_ref"), log.f64s("u"));
-    let last = u_ref.iter().rposition(|v| *v != 0.0).expect("the robot was driven");
-    // the wheel setpoint fell to zero within the bridge's 300 ms watchdog (+ a SIP cycle)
-    let zero_at = t[last + 1];
-    let driven_until = t[last];
-    assert!(zero_at - driven_until <= 0.1 + 1e-6);
-    let kill_to_zero = u_ref[last + 1..].iter().all(|v| *v == 0.0);
-    assert!(kill_to_zero, "setpoint stays zero after the kill");
-    let rest = t.iter().position(|x| *x >= driven_until + 3.0).expect("3 s after the stop logged");
-    assert!(u[rest].abs() < 0.01, "robot still moving: u = {}", u[rest]);
+    let st = stop_times(&log, killed_at).expect("a zero setpoint after the kill");
+    eprintln!("kill -> zero at the wheels {:.1} ms, -> at rest {:?} ms", st.to_zero_ms, st.to_rest_ms);
+    assert!(st.to_zero_ms <= 300.0, "zero setpoint {:.1} ms after the kill", st.to_zero_ms);
+    assert!(st.stays_zero, "setpoint stays zero after the kill");
+    assert!(st.to_rest_ms.is_some_and(|r| r < 3000.0), "robot at rest within 3 s: {st:?}");
     stop(&mut b);
     stop(&mut e);
 }

@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use plant_sim::experiment::run_scenario;
 use shared_types::config::Scenario;
-use system_tests::{bin, robot_id, scenario_path, workspace_root, Csv, Proc, TempDir};
+use system_tests::{bin, robot_id, scenario_path, stop_times, workspace_root, Csv, Proc, TempDir};
 
 /// The tests share two cores: one at a time keeps the real-time one honest.
 static SERIAL: Mutex<()> = Mutex::new(());
@@ -151,24 +151,20 @@ fn kill_9_of_the_controller_stops_the_robot_and_a_restart_reconnects() {
     let mut c = controller("controller", &robot, dir.path(), &[]);
     c.wait_for("tracking started", Duration::from_secs(20));
     std::thread::sleep(Duration::from_secs(4));
+    let killed_at = runtime::clock::monotonic_ns();
     c.kill9();
     p.wait_for("stopping the robot", Duration::from_secs(10));
     std::thread::sleep(Duration::from_secs(5));
     assert!(p.alive(), "plant must keep running");
 
-    // the log so far: commands stop within the timeout, then the robot decelerates to rest
+    // the log so far: the zero reaches the wheels within 300 ms of the kill, measured from the
+    // kill itself (the 250 ms timeout runs on the command's own age), then the robot decelerates
     let log = Csv::read(&dir.path().join("plant.csv"));
-    let (t, u_ref, u) = (log.f64s("t"), log.f64s("u_ref"), log.f64s("u"));
-    let last = u_ref.iter().rposition(|v| *v != 0.0).expect("the controller drove the robot");
-    let stop_at = t[last] + 0.3 + 0.1; // timeout + one period
-    let first_zero = last + 1;
-    assert!(
-        first_zero < t.len() && t[first_zero] <= stop_at + 1e-6,
-        "zero command applied at {} (> {stop_at})",
-        t[first_zero]
-    );
-    let rest = t.iter().position(|x| *x >= t[last] + 3.0).expect("3 s after the kill are logged");
-    assert!(u[rest].abs() < 0.01, "robot still moving 3 s after the kill: u = {}", u[rest]);
+    let stop = stop_times(&log, killed_at).expect("a zero setpoint after the kill");
+    eprintln!("kill -> zero at the wheels {:.1} ms, -> at rest {:?} ms", stop.to_zero_ms, stop.to_rest_ms);
+    assert!(stop.to_zero_ms <= 300.0, "zero applied {:.1} ms after the kill", stop.to_zero_ms);
+    assert!(stop.stays_zero, "the setpoint stays zero after the stop");
+    assert!(stop.to_rest_ms.is_some_and(|r| r < 3000.0), "robot at rest within 3 s: {stop:?}");
 
     // restart: not refused (the dead publisher's slot is reclaimed), and drives again
     let rows_before = log.rows.len();

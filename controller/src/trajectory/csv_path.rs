@@ -85,6 +85,13 @@ impl Spline {
     }
 }
 
+/// Largest |x|, |y| of a waypoint [m].
+const MAX_POS_M: f64 = 1e5;
+/// Largest |t| of a waypoint [s].
+const MAX_T_S: f64 = 1e7;
+/// Smallest time step between waypoints [s].
+const MIN_DT_S: f64 = 1e-3;
+
 /// The loaded path.
 #[derive(Debug, Clone)]
 pub struct CsvPath {
@@ -135,11 +142,22 @@ impl CsvPath {
                 if !v.is_finite() {
                     return Err(line_err(line, format!("column {} ({name}): `{field}` is not finite", col + 1)));
                 }
+                // physical ranges keep the spline finite: a 100 km workspace, 115 days of path
+                let (lim, unit) = if col == 0 { (MAX_T_S, "s") } else { (MAX_POS_M, "m") };
+                if v.abs() > lim {
+                    return Err(line_err(
+                        line,
+                        format!("column {} ({name}): {v} is outside [-{lim}, {lim}] {unit}", col + 1),
+                    ));
+                }
                 vals[col] = v;
             }
             if let Some(&prev) = ts.last() {
-                if vals[0] <= prev {
-                    return Err(line_err(line, format!("time {} does not increase (previous {prev})", vals[0])));
+                if vals[0] < prev + MIN_DT_S {
+                    return Err(line_err(
+                        line,
+                        format!("time {} does not increase by at least {MIN_DT_S} s (previous {prev})", vals[0]),
+                    ));
                 }
             }
             ts.push(vals[0]);
@@ -157,12 +175,14 @@ impl CsvPath {
         (self.t[0], self.t[self.t.len() - 1])
     }
 
-    /// h_d, h_d', h_d'' at time `t` (no allocation).
+    /// h_d, h_d', h_d'' at time `t` (no allocation). Any f64 is accepted: before the first
+    /// waypoint, or for a NaN time, the reference holds the first waypoint; after the last, the
+    /// last.
     pub fn sample(&self, t: f64) -> RefPoint {
         let n = self.t.len();
         let hold =
             |i: usize| RefPoint { pos: Vec2::new(self.x.y[i], self.y.y[i]), vel: Vec2::zeros(), acc: Vec2::zeros() };
-        if t <= self.t[0] {
+        if t.is_nan() || t <= self.t[0] {
             return hold(0);
         }
         if t >= self.t[n - 1] {
@@ -185,6 +205,23 @@ mod tests {
 
     fn parse(text: &str) -> Result<CsvPath, TrajectoryError> {
         CsvPath::parse(text, Path::new("ref.csv"))
+    }
+
+    #[test]
+    fn any_time_samples_finitely() {
+        let p = parse("t,x,y\n0,0,0\n1,0.5,1\n2,1.0,2\n").unwrap();
+        for t in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, f64::MAX, -f64::MAX, 5e-324, 1.5] {
+            let s = p.sample(t);
+            assert!(s.pos.x.is_finite() && s.vel.x.is_finite() && s.acc.y.is_finite(), "t = {t}: {s:?}");
+        }
+    }
+
+    #[test]
+    fn non_finite_waypoints_are_refused_with_their_line() {
+        for bad in ["1,-1e309,1", "1,nan,1", "1,0.5,inf", "inf,0.5,1", "1,-1e308,1", "1.0000001,0,0"] {
+            let e = parse(&format!("t,x,y\n0,0,0\n1,0,0\n{bad}\n2,1.0,2\n")).unwrap_err().to_string();
+            assert!(e.contains("ref.csv:4:"), "{bad}: {e}");
+        }
     }
 
     #[test]
@@ -228,7 +265,7 @@ mod tests {
         let e = parse("t,x,y\n0,0,0\n1,0\n").unwrap_err().to_string();
         assert_eq!(e, "ref.csv:3: expected 3 fields (t,x,y), found 2");
         let e = parse("0,0,0\n# comment\n1,0,0\n1,1,1\n").unwrap_err().to_string();
-        assert_eq!(e, "ref.csv:4: time 1 does not increase (previous 1)");
+        assert_eq!(e, "ref.csv:4: time 1 does not increase by at least 0.001 s (previous 1)");
         let e = parse("0,0,0\n1,inf,0\n").unwrap_err().to_string();
         assert_eq!(e, "ref.csv:2: column 2 (x): `inf` is not finite");
         let e = parse("time,x,y\n0,0,0\n").unwrap_err().to_string();

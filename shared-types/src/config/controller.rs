@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::check;
+use super::check::{self, range};
 use super::{Limits, ParamSource};
 use crate::ConfigError;
 
@@ -259,15 +259,16 @@ impl ControllerConfig {
     pub(crate) fn validate(&self, key: &str) -> Result<(), ConfigError> {
         check::within(&format!("{key}.a"), self.a, 1e-3, 2.0)?;
         let k = format!("{key}.kinematic");
-        check::positive(&format!("{k}.kx"), self.kinematic.kx)?;
-        check::positive(&format!("{k}.ky"), self.kinematic.ky)?;
-        check::positive(&format!("{k}.lx"), self.kinematic.lx)?;
-        check::positive(&format!("{k}.ly"), self.kinematic.ly)?;
+        let (lo, hi) = range::GAIN;
+        let g = &self.kinematic;
+        for (name, v) in [("kx", g.kx), ("ky", g.ky), ("lx", g.lx), ("ly", g.ly)] {
+            check::within(&format!("{k}.{name}"), v, lo, hi)?;
+        }
         let k = format!("{key}.dynamic");
-        check::positive(&format!("{k}.ku"), self.dynamic.ku)?;
-        check::positive(&format!("{k}.kw"), self.dynamic.kw)?;
-        check::positive(&format!("{k}.lu"), self.dynamic.lu)?;
-        check::positive(&format!("{k}.lw"), self.dynamic.lw)?;
+        let d = &self.dynamic;
+        for (name, v) in [("ku", d.ku), ("kw", d.kw), ("lu", d.lu), ("lw", d.lw)] {
+            check::within(&format!("{k}.{name}"), v, lo, hi)?;
+        }
         check::within(&format!("{key}.derivative.tau_s"), self.derivative.tau_s, 1e-4, 10.0)?;
         let theta = self.initial_estimate.resolve(&format!("{key}.initial_estimate"))?;
         if theta.get(1) <= 0.0 || theta.get(2) <= 0.0 {
@@ -279,9 +280,9 @@ impl ControllerConfig {
             ));
         }
         let k = format!("{key}.adaptation");
-        check::non_negative(&format!("{k}.start_s"), self.adaptation.start_s)?;
-        check::all_non_negative(&format!("{k}.gamma"), &self.adaptation.gamma)?;
-        check::all_non_negative(&format!("{k}.sigma"), &self.adaptation.sigma)?;
+        check::within(&format!("{k}.start_s"), self.adaptation.start_s, 0.0, range::TIME_S)?;
+        check::all_within(&format!("{k}.gamma"), &self.adaptation.gamma, 0.0, 1e3)?;
+        check::all_within(&format!("{k}.sigma"), &self.adaptation.sigma, 0.0, 10.0)?;
         let r = &self.adaptation.robust;
         check::within(&format!("{k}.robust.bound_factor"), r.bound_factor, 1.0, 1e3)?;
         check::within(&format!("{k}.robust.bound_offset"), r.bound_offset, 0.0, 1e3)?;
@@ -292,8 +293,8 @@ impl ControllerConfig {
             l.validate(&format!("{key}.limits"))?;
         }
         if let Some(p) = &self.adaptation.projection {
-            check::all_finite(&format!("{k}.projection.min"), &p.min)?;
-            check::all_finite(&format!("{k}.projection.max"), &p.max)?;
+            check::all_within(&format!("{k}.projection.min"), &p.min, -range::THETA, range::THETA)?;
+            check::all_within(&format!("{k}.projection.max"), &p.max, -range::THETA, range::THETA)?;
             for i in 0..6 {
                 if p.min[i] > p.max[i] {
                     return Err(ConfigError::invalid(

@@ -75,9 +75,7 @@ impl ParamSource {
             },
             (None, Some(v)) => {
                 let t = Theta(*v);
-                for (i, x) in v.iter().enumerate() {
-                    check::finite(&format!("{key}.values[{i}]"), *x)?;
-                }
+                check::all_within(&format!("{key}.values"), v, -check::range::THETA, check::range::THETA)?;
                 if let Some(i) = t.first_unphysical() {
                     return Err(ConfigError::invalid(
                         format!("{key}.values[{}]", i - 1),
@@ -94,7 +92,7 @@ impl ParamSource {
                 return Err(ConfigError::invalid(key, "neither `preset` nor `values`", "give exactly one of them"))
             }
         };
-        check::positive(&format!("{key}.divide_by"), self.divide_by)?;
+        check::within(&format!("{key}.divide_by"), self.divide_by, 1e-3, 1e3)?;
         Ok(base.divided_by(self.divide_by))
     }
 }
@@ -265,8 +263,8 @@ impl Scenario {
         self.trajectory.validate("trajectory")?;
         self.runtime.validate("runtime")?;
         for (i, w) in self.windows.iter().enumerate() {
-            check::non_negative(&format!("windows[{i}].from_s"), w.from_s)?;
-            check::finite(&format!("windows[{i}].to_s"), w.to_s)?;
+            check::within(&format!("windows[{i}].from_s"), w.from_s, 0.0, check::range::TIME_S)?;
+            check::within(&format!("windows[{i}].to_s"), w.to_s, 0.0, check::range::TIME_S)?;
             if w.to_s <= w.from_s || w.to_s > self.duration_s + 1e-9 {
                 return Err(ConfigError::invalid(
                     format!("windows[{i}].to_s"),

@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::check;
+use super::check::{self, range};
 use super::ParamSource;
 use crate::ConfigError;
 
@@ -232,10 +232,7 @@ impl PlantConfig {
     pub(crate) fn validate(&self, key: &str) -> Result<(), ConfigError> {
         let theta = self.theta.resolve(&format!("{key}.theta"))?;
         if let Some(m) = self.mismatch {
-            check::all_finite(&format!("{key}.mismatch"), &m)?;
-            for (i, f) in m.iter().enumerate() {
-                check::positive(&format!("{key}.mismatch[{i}]"), *f)?;
-            }
+            check::all_within(&format!("{key}.mismatch"), &m, 0.01, 100.0)?;
             if let Some(i) = theta.scaled(m).first_unphysical() {
                 return Err(ConfigError::invalid(
                     format!("{key}.mismatch[{}]", i - 1),
@@ -245,8 +242,8 @@ impl PlantConfig {
             }
         }
         check::within(&format!("{key}.substep_s"), self.substep_s, 1e-5, 1.0)?;
-        check::all_finite(&format!("{key}.initial_h"), &self.initial_h)?;
-        check::finite(&format!("{key}.initial_psi"), self.initial_psi)?;
+        check::all_within(&format!("{key}.initial_h"), &self.initial_h, -range::POS_M, range::POS_M)?;
+        check::within(&format!("{key}.initial_psi"), self.initial_psi, -1e3, 1e3)?;
         self.limits.validate(&format!("{key}.limits"))?;
         if self.delay_periods > 100 {
             return Err(ConfigError::invalid(format!("{key}.delay_periods"), self.delay_periods, "must be <= 100"));
@@ -256,22 +253,22 @@ impl PlantConfig {
         check::within(&format!("{key}.measurement_delay_s"), self.measurement_delay_s, 0.0, 5.0)?;
         if let Some(n) = &self.noise {
             let k = format!("{key}.noise");
-            check::non_negative(&format!("{k}.pos_std_m"), n.pos_std_m)?;
-            check::non_negative(&format!("{k}.psi_std_rad"), n.psi_std_rad)?;
-            check::non_negative(&format!("{k}.u_std"), n.u_std)?;
-            check::non_negative(&format!("{k}.w_std"), n.w_std)?;
+            check::within(&format!("{k}.pos_std_m"), n.pos_std_m, 0.0, 10.0)?;
+            check::within(&format!("{k}.psi_std_rad"), n.psi_std_rad, 0.0, 10.0)?;
+            check::within(&format!("{k}.u_std"), n.u_std, 0.0, 10.0)?;
+            check::within(&format!("{k}.w_std"), n.w_std, 0.0, 10.0)?;
         }
         if let Some(r) = &self.ramp {
-            check::positive(&format!("{key}.ramp.du_max"), r.du_max)?;
-            check::positive(&format!("{key}.ramp.dw_max"), r.dw_max)?;
+            check::positive_at_most(&format!("{key}.ramp.du_max"), r.du_max, range::ACC)?;
+            check::positive_at_most(&format!("{key}.ramp.dw_max"), r.dw_max, range::ACC)?;
         }
         if let Some(d) = &self.dead_zone {
-            check::non_negative(&format!("{key}.dead_zone.u"), d.u)?;
-            check::non_negative(&format!("{key}.dead_zone.w"), d.w)?;
+            check::within(&format!("{key}.dead_zone.u"), d.u, 0.0, range::VEL)?;
+            check::within(&format!("{key}.dead_zone.w"), d.w, 0.0, range::VEL)?;
         }
         if let Some(d) = &self.disturbance {
             let k = format!("{key}.disturbance");
-            check::all_finite(&k, &[d.delta_x, d.delta_y, d.delta_u, d.delta_w])?;
+            check::all_within(&k, &[d.delta_x, d.delta_y, d.delta_u, d.delta_w], -range::VEL, range::VEL)?;
         }
         if let Some(l) = &self.load {
             l.validate(&format!("{key}.load"))?;
@@ -282,10 +279,10 @@ impl PlantConfig {
 
 impl Limits {
     pub(crate) fn validate(&self, key: &str) -> Result<(), ConfigError> {
-        check::positive(&format!("{key}.u_max"), self.u_max)?;
-        check::positive(&format!("{key}.w_max"), self.w_max)?;
-        check::positive(&format!("{key}.du_max"), self.du_max)?;
-        check::positive(&format!("{key}.dw_max"), self.dw_max)?;
+        check::positive_at_most(&format!("{key}.u_max"), self.u_max, range::VEL)?;
+        check::positive_at_most(&format!("{key}.w_max"), self.w_max, range::VEL)?;
+        check::positive_at_most(&format!("{key}.du_max"), self.du_max, range::ACC)?;
+        check::positive_at_most(&format!("{key}.dw_max"), self.dw_max, range::ACC)?;
         Ok(())
     }
 }
@@ -293,13 +290,13 @@ impl Limits {
 impl LoadConfig {
     pub(crate) fn validate(&self, key: &str) -> Result<(), ConfigError> {
         check::within(&format!("{key}.mass_kg"), self.mass_kg, 0.0, 1000.0)?;
-        check::non_negative(&format!("{key}.at_s"), self.at_s)?;
+        check::within(&format!("{key}.at_s"), self.at_s, 0.0, range::TIME_S)?;
         check::within(&format!("{key}.offset_m"), self.offset_m, -2.0, 2.0)?;
-        check::non_negative(&format!("{key}.length_m"), self.length_m)?;
-        check::non_negative(&format!("{key}.width_m"), self.width_m)?;
-        check::positive(&format!("{key}.robot_mass_kg"), self.robot_mass_kg)?;
-        check::positive(&format!("{key}.robot_length_m"), self.robot_length_m)?;
-        check::positive(&format!("{key}.robot_width_m"), self.robot_width_m)?;
+        check::within(&format!("{key}.length_m"), self.length_m, 0.0, 10.0)?;
+        check::within(&format!("{key}.width_m"), self.width_m, 0.0, 10.0)?;
+        check::within(&format!("{key}.robot_mass_kg"), self.robot_mass_kg, 0.1, 1000.0)?;
+        check::within(&format!("{key}.robot_length_m"), self.robot_length_m, 0.01, 10.0)?;
+        check::within(&format!("{key}.robot_width_m"), self.robot_width_m, 0.01, 10.0)?;
         Ok(())
     }
 }

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
-use super::check;
+use super::check::{self, range};
 use crate::ConfigError;
 
 /// A reference trajectory, selected by `kind`.
@@ -97,23 +97,22 @@ impl TrajectoryConfig {
     pub(crate) fn validate(&self, key: &str) -> Result<(), ConfigError> {
         match self {
             TrajectoryConfig::Eight { radius, omega, start } => {
-                check::positive(&format!("{key}.radius"), *radius)?;
-                check::positive(&format!("{key}.omega"), *omega)?;
-                check::all_finite(&format!("{key}.start"), start)?;
+                check::within(&format!("{key}.radius"), *radius, 1e-3, 1e4)?;
+                check::within(&format!("{key}.omega"), *omega, 1e-4, 10.0)?;
+                check::all_within(&format!("{key}.start"), start, -range::POS_M, range::POS_M)?;
             }
             TrajectoryConfig::Circle { center, omega, radii, first_switch_s, switch_every_s } => {
-                check::all_finite(&format!("{key}.center"), center)?;
-                check::finite(&format!("{key}.omega"), *omega)?;
-                check::positive(&format!("{key}.radii[0]"), radii[0])?;
-                check::positive(&format!("{key}.radii[1]"), radii[1])?;
-                check::positive(&format!("{key}.first_switch_s"), *first_switch_s)?;
-                check::positive(&format!("{key}.switch_every_s"), *switch_every_s)?;
+                check::all_within(&format!("{key}.center"), center, -range::POS_M, range::POS_M)?;
+                check::within(&format!("{key}.omega"), *omega, -10.0, 10.0)?;
+                check::all_within(&format!("{key}.radii"), radii, 1e-3, 1e4)?;
+                check::within(&format!("{key}.first_switch_s"), *first_switch_s, 1e-3, range::TIME_S)?;
+                check::within(&format!("{key}.switch_every_s"), *switch_every_s, 1e-3, range::TIME_S)?;
             }
             TrajectoryConfig::Line { start, velocity } => {
-                check::all_finite(&format!("{key}.start"), start)?;
-                check::all_finite(&format!("{key}.velocity"), velocity)?;
+                check::all_within(&format!("{key}.start"), start, -range::POS_M, range::POS_M)?;
+                check::all_within(&format!("{key}.velocity"), velocity, -range::VEL, range::VEL)?;
             }
-            TrajectoryConfig::Point { at } => check::all_finite(&format!("{key}.at"), at)?,
+            TrajectoryConfig::Point { at } => check::all_within(&format!("{key}.at"), at, -range::POS_M, range::POS_M)?,
             TrajectoryConfig::Csv { .. } => {}
         }
         Ok(())

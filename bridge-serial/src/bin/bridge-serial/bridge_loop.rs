@@ -52,7 +52,13 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
         ..LinkConfig::default()
     };
     let limits = Limits { u_max: lim.u_max, w_max: lim.w_max, du_max: lim.du_max, dw_max: lim.dw_max };
-    let mut guard = CommandGuard::new(limits, (args.command_timeout_ms * 1e9) as u64);
+    let command_timeout_s = runtime::cli::safety_timeout(
+        "--command-timeout-ms",
+        args.command_timeout_ms,
+        loaded.scenario.runtime.command_timeout_s,
+        loaded.scenario.process_period_s(),
+    )?;
+    let mut guard = CommandGuard::new(limits, (command_timeout_s * 1e9) as u64);
 
     let stop = runtime::shutdown::Stop::on_signals()?;
     let bus = runtime::Bus::open(&args.common.robot, "bridge-serial")?;
@@ -201,10 +207,10 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
         if let Some(silent) = guard.check(monotonic_ns()) {
             warn!(
                 silent_ms = silent as f64 / 1e6,
-                timeout_ms = args.command_timeout_ms * 1e3,
+                timeout_ms = command_timeout_s * 1e3,
                 "no fresh command for {:.0} ms (timeout {:.0} ms): stopping the robot",
                 silent as f64 / 1e6,
-                args.command_timeout_ms * 1e3
+                command_timeout_s * 1e3
             );
             link.set_velocity(monotonic_ns(), 0, 0);
             // no keep-alive while commands are stale: the firmware watchdog is the next layer
@@ -230,7 +236,15 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
 
         // wait: for the controller's answer right after a state, else for robot bytes
         let now = monotonic_ns();
-        let until_timer = link.poll_timeout().map_or(10_000_000, |t| t.saturating_sub(now)).min(10_000_000);
+        // wake for the link's timers and for the command watchdog's deadline
+        let until_timer = link
+            .poll_timeout()
+            .into_iter()
+            .chain(guard.deadline())
+            .map(|t| t.saturating_sub(now))
+            .min()
+            .unwrap_or(10_000_000)
+            .min(10_000_000);
         // a state is out and unanswered: sleep on the command event, and handle the answer
         // as soon as it comes rather than after a read of the robot link
         let awaiting = seq > answered_seq && now < last_sip_ns + 20_000_000;

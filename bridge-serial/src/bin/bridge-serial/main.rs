@@ -51,9 +51,10 @@ pub struct RunArgs {
     /// Send VEL2 (wheel speeds) instead of VEL + RVEL.
     #[arg(long)]
     vel2: bool,
-    /// Stop the robot when no fresh command came within this time [ms].
-    #[arg(long, value_parser = positive_ms, default_value = "300")]
-    command_timeout_ms: f64,
+    /// Stop the robot when the command in force is older than this [ms] (default: 2.5 SIP
+    /// cycles of the scenario's period, 250 ms at 10 Hz; at least 2).
+    #[arg(long, value_parser = positive_ms)]
+    command_timeout_ms: Option<f64>,
     /// Declare the link lost after this long without any packet from the robot [ms].
     #[arg(long, value_parser = positive_ms, default_value = "1000")]
     link_lost_ms: f64,

@@ -21,7 +21,12 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     let loaded = args.common.load()?;
     let scenario = &loaded.scenario;
     let period_s = scenario.process_period_s();
-    let state_timeout_s = args.state_timeout_ms.or(scenario.runtime.state_timeout_s).unwrap_or(3.0 * period_s);
+    let state_timeout_s = runtime::cli::safety_timeout(
+        "--state-timeout-ms",
+        args.state_timeout_ms,
+        scenario.runtime.state_timeout_s,
+        period_s,
+    )?;
     let wait = if args.busy_poll { WaitMode::BusyPoll } else { scenario.runtime.wait };
     let mut ctl = Controller::new(&loaded.run.controller, &scenario.trajectory, &loaded.base_dir)?;
 

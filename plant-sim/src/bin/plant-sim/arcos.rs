@@ -2,10 +2,11 @@
 //! (`bridge_serial::server`) around the plant model, on a pseudo-terminal or a TCP port, so
 //! that tests can swap the real robot for the simulator at the serial line.
 //!
-//! Every SIP cycle (100 ms by default, absolute deadlines) the plant advances with the
-//! firmware's wheel setpoint (zero unless open, motors enabled, no e-stop, no watchdog halt),
-//! under the client's SETV/SETA/SETRV/SETRA limits (never above the robot's own), then a SIP
-//! reports the true axle-centre pose as wrapping odometry counters.
+//! The wheels follow the firmware's setpoint (zero unless open, motors enabled, no e-stop, no
+//! watchdog halt) from the moment it changes, under the client's SETV/SETA/SETRV/SETRA limits
+//! (never above the robot's own); every SIP cycle (100 ms by default, absolute deadlines) a SIP
+//! reports the true axle-centre pose as wrapping odometry counters. The log has a row at every
+//! SIP and at every setpoint change, stamped with its monotonic time.
 
 use std::io::{self, Read, Write};
 use std::net::{TcpListener, TcpStream};
@@ -166,22 +167,30 @@ pub fn run(args: ArcosArgs) -> Result<(), Box<dyn std::error::Error>> {
     let mut buf = [0u8; 512];
     let mut sip_seq = 0u64;
 
-    while !stop.requested() {
-        let tick = ticker.wait();
-        // the wheels follow the firmware's setpoint under the client's limits
+    // the wheels act on a new setpoint when it arrives, as the firmware does: the plant is
+    // integrated up to that moment with the old one
+    let mut acting = VelocityCommand::default();
+    let mut integrated_to = start;
+    let wheel_limits = |server: &Server| {
         let l = server.limits();
-        plant.set_limits(Limits {
+        Limits {
             u_max: l.u_max.min(robot_limits.u_max),
             w_max: l.w_max.min(robot_limits.w_max),
             du_max: l.du_max.min(robot_limits.du_max),
             dw_max: l.dw_max.min(robot_limits.dw_max),
-        });
-        let (u, w) = server.wheel_setpoint();
-        let cmd = VelocityCommand { u_ref: u, w_ref: w, ..Default::default() };
-        if let Some(lg) = &mut log {
-            lg.row(tick.deadline_ns.saturating_sub(start) as f64 * 1e-9, sip_seq, plant.true_state(), &cmd)?;
         }
-        plant.step(cycle_s * (1 + tick.missed) as f64, &cmd);
+    };
+    let advance = |plant: &mut plant_sim::Plant, to: u64, from: &mut u64, cmd: &VelocityCommand| {
+        if to > *from {
+            plant.step((to - *from) as f64 * 1e-9, cmd);
+            *from = to;
+        }
+    };
+
+    while !stop.requested() {
+        ticker.wait();
+        let tick_at = monotonic_ns();
+        advance(&mut plant, tick_at, &mut integrated_to, &acting);
         let s = *plant.true_state();
         if server.is_open() {
             sip_seq += 1;
@@ -189,6 +198,9 @@ pub fn run(args: ArcosArgs) -> Result<(), Box<dyn std::error::Error>> {
         server.sip((s[0], s[1], s[2]), (s[3], s[4]));
         while let Some(p) = server.poll_transmit() {
             port.write(p.bytes());
+        }
+        if let Some(lg) = &mut log {
+            lg.row(tick_at.saturating_sub(start) as f64 * 1e-9, sip_seq, plant.true_state(), &acting, tick_at)?;
         }
         // take commands until the next SIP is due
         loop {
@@ -218,6 +230,17 @@ pub fn run(args: ArcosArgs) -> Result<(), Box<dyn std::error::Error>> {
                     ServerEvent::IgnoredPreSyncClose => info!("ignored a CLOSE before sync"),
                     ServerEvent::EStop => warn!("E_STOP: robot stopped"),
                     ServerEvent::HostBaud(b) => info!(baud = b, "HOSTBAUD: client switches to {b} baud"),
+                }
+            }
+            let (u, w) = server.wheel_setpoint();
+            let limits = wheel_limits(&server);
+            if (u, w) != (acting.u_ref, acting.w_ref) || limits != plant.limits() {
+                let at = monotonic_ns();
+                advance(&mut plant, at, &mut integrated_to, &acting);
+                plant.set_limits(limits);
+                acting = VelocityCommand { u_ref: u, w_ref: w, ..Default::default() };
+                if let Some(lg) = &mut log {
+                    lg.row(at.saturating_sub(start) as f64 * 1e-9, sip_seq, plant.true_state(), &acting, at)?;
                 }
             }
         }

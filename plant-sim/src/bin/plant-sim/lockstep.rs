@@ -61,7 +61,7 @@ pub fn run(
             }
         };
         if let Some(l) = &mut log {
-            l.row(now_ns as f64 * 1e-9, state.seq, &true_state, &cmd)?;
+            l.row(now_ns as f64 * 1e-9, state.seq, &true_state, &cmd, now_ns)?;
         }
         if k < n {
             plant.step(s.period_s, &cmd);

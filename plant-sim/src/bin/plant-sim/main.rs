@@ -43,7 +43,8 @@ pub struct RunArgs {
     /// 1 ms = 1 kHz at most).
     #[arg(long, value_parser = positive_ms)]
     period_ms: Option<f64>,
-    /// Stop the robot when no fresh command came within this time [ms] (default: 3 periods).
+    /// Stop the robot when the command in force is older than this [ms] (default: 2.5 periods;
+    /// at least 2).
     #[arg(long, value_parser = positive_ms)]
     command_timeout_ms: Option<f64>,
     /// Spin on the command subscriber instead of sleeping on the command event.
@@ -125,7 +126,12 @@ fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
         return Err(format!("--period-ms = {} is invalid: must be within [1, 1000] ms", period_s * 1e3).into());
     }
     let settings = Settings {
-        command_timeout_s: args.command_timeout_ms.or(rt.command_timeout_s).unwrap_or(3.0 * period_s),
+        command_timeout_s: runtime::cli::safety_timeout(
+            "--command-timeout-ms",
+            args.command_timeout_ms,
+            rt.command_timeout_s,
+            period_s,
+        )?,
         wait: if args.busy_poll { WaitMode::BusyPoll } else { rt.wait },
         duration_s: args.duration_s,
         log: args.log.clone(),

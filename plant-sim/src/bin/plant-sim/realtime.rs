@@ -22,8 +22,17 @@ struct Counts {
     states: u64,
     answered: u64,
     unanswered: u64,
-    stale: u64,
+    late: u64,
+    dropped: u64,
     missed_ticks: u64,
+}
+
+/// The command acting on the wheels, and where it came from.
+#[derive(Clone, Copy)]
+struct Acting {
+    cmd: VelocityCommand,
+    /// Monotonic arrival [ns].
+    arrival_ns: u64,
 }
 
 pub fn run(
@@ -47,26 +56,59 @@ pub fn run(
         "plant-sim running in real time"
     );
 
-    let mut latest: Option<(VelocityCommand, u64)> = None;
+    // the newest accepted command; it acts while fresh (younger than the timeout)
+    let mut latest: Option<Acting> = None;
     let mut fresh = false;
+    // when, within the period being waited out, the command went stale (the zero acts from then)
+    let mut stale_at: Option<u64> = None;
+    let mut last_applied_seq = 0u64;
     let mut answered = true;
-    let mut prev: Option<(u64, plant_sim::ModelState, f64)> = None;
+    // (state seq, true state, trajectory time, monotonic start of the period)
+    let mut prev: Option<(u64, plant_sim::ModelState, f64, u64)> = None;
     let mut latency = Latency::new();
     let mut jitter = Latency::new();
     let mut counts = Counts::default();
     let mut summary = Every::new(start, (s.summary_every_s * 1e9) as u64);
     let mut miss_warn = RateLimit::new(1_000_000_000);
-    let mut stale_warn = RateLimit::new(1_000_000_000);
+    let mut drop_warn = RateLimit::new(1_000_000_000);
     let mut stopping_since: Option<u64> = None;
     let mut flush = Every::new(start, 1_000_000_000);
 
+    // marks the command stale at `now` if its age passed the timeout (checked against the
+    // command's own age, not the tick grid)
+    let expire = |now: u64, latest: &Option<Acting>, fresh: &mut bool, stale_at: &mut Option<u64>, stopping: bool| {
+        let Some(a) = latest else { return };
+        if *fresh && now >= a.arrival_ns + timeout_ns {
+            *fresh = false;
+            *stale_at = Some(now);
+            let age_ms = now.saturating_sub(a.arrival_ns) as f64 / 1e6;
+            let was_stop = a.cmd.u_ref == 0.0 && a.cmd.w_ref == 0.0;
+            if stopping || was_stop {
+                info!(last_command_age_ms = age_ms, "command stream ended after a stop command");
+            } else {
+                warn!(
+                    last_command_age_ms = age_ms,
+                    timeout_ms = s.command_timeout_s * 1e3,
+                    "no fresh command for {age_ms:.0} ms (timeout {:.0} ms): stopping the robot",
+                    s.command_timeout_s * 1e3
+                );
+            }
+        }
+    };
+
     loop {
-        if stop.requested() && stopping_since.is_none() {
-            info!("stop requested: bringing the robot to rest");
-            stopping_since = Some(monotonic_ns());
+        if stopping_since.is_none() {
+            if stop.requested() {
+                info!("stop requested: bringing the robot to rest along its limits");
+                stopping_since = Some(monotonic_ns());
+            } else if end.is_some_and(|e| monotonic_ns() >= e) {
+                info!("duration reached: bringing the robot to rest along its limits");
+                stopping_since = Some(monotonic_ns());
+            }
         }
         let tick = ticker.wait();
         let now = monotonic_ns();
+        expire(now, &latest, &mut fresh, &mut stale_at, stopping_since.is_some());
         jitter.record_ns(tick.lateness_ns);
         if tick.missed > 0 {
             counts.missed_ticks += tick.missed;
@@ -82,44 +124,47 @@ pub fn run(
             }
         }
 
-        // Apply the command of the period that ended (zero when stale or stopping).
-        if let Some((seq, true_state, t)) = prev {
+        // Apply the period that ended: the command while it was fresh, zero from when it went
+        // stale (or while stopping).
+        if let Some((seq, true_state, t, from_ns)) = prev {
             if !answered {
                 counts.unanswered += 1;
             }
-            let is_fresh = latest.is_some_and(|(_, at)| now.saturating_sub(at) <= timeout_ns);
-            if fresh && !is_fresh {
-                let age_ms = latest.map_or(f64::INFINITY, |(_, at)| now.saturating_sub(at) as f64 / 1e6);
-                warn!(
-                    last_command_age_ms = age_ms,
-                    timeout_ms = s.command_timeout_s * 1e3,
-                    "no fresh command for {age_ms:.0} ms (timeout {:.0} ms): stopping the robot",
-                    s.command_timeout_s * 1e3
-                );
-            } else if !fresh && is_fresh {
-                info!("command stream established");
-            }
-            fresh = is_fresh;
-            let cmd = match latest {
-                Some((c, _)) if fresh && stopping_since.is_none() => c,
-                _ => VelocityCommand::zero(now, 0, 0),
+            let total = s.period_s * (1 + tick.missed) as f64;
+            let zero = VelocityCommand::zero(now, 0, 0);
+            let acting = match latest {
+                Some(a) if stopping_since.is_none() && (fresh || stale_at.is_some()) => a.cmd,
+                _ => zero,
             };
-            if let Some(l) = &mut log {
-                l.row(t, seq, &true_state, &cmd)?;
+            match stale_at.take() {
+                Some(at) if acting != zero => {
+                    let head = (at.saturating_sub(from_ns) as f64 * 1e-9).clamp(0.0, total);
+                    if let Some(l) = &mut log {
+                        l.row(t, seq, &true_state, &acting, from_ns)?;
+                    }
+                    plant.step(head, &acting);
+                    if let Some(l) = &mut log {
+                        l.row(t + head, seq, plant.true_state(), &zero, at)?;
+                    }
+                    if total > head {
+                        plant.step(total - head, &zero);
+                    }
+                }
+                _ => {
+                    if let Some(l) = &mut log {
+                        l.row(t, seq, &true_state, &acting, from_ns)?;
+                    }
+                    plant.step(total, &acting);
+                }
             }
-            plant.step(s.period_s * (1 + tick.missed) as f64, &cmd);
         }
 
-        // Done? (duration reached, or stopping and at rest, or braking took too long)
+        // Done? (stopping and at rest, or braking took too long)
         let at_rest = plant.true_state()[3].abs() < 1e-4 && plant.true_state()[4].abs() < 1e-4;
         if let Some(since) = stopping_since {
             if at_rest || now > since + 5_000_000_000 {
                 break;
             }
-        }
-        if end.is_some_and(|e| now >= e) {
-            info!("duration reached");
-            break;
         }
 
         let state = plant.measure(monotonic_ns());
@@ -127,45 +172,69 @@ pub fn run(
         state_ready.notify()?;
         counts.states += 1;
         answered = false;
-        prev = Some((state.seq, *plant.true_state(), state.timestamp_ns.saturating_sub(start) as f64 * 1e-9));
+        prev = Some((
+            state.seq,
+            *plant.true_state(),
+            state.timestamp_ns.saturating_sub(start) as f64 * 1e-9,
+            state.timestamp_ns,
+        ));
 
-        // Wait for the answer until the next deadline.
+        // Wait for the answer until the next deadline, or until the command goes stale.
         loop {
-            let deadline = ticker.next_deadline_ns();
+            let tick_at = ticker.next_deadline_ns();
             let now = monotonic_ns();
-            if now >= deadline {
+            expire(now, &latest, &mut fresh, &mut stale_at, stopping_since.is_some());
+            if now >= tick_at {
                 break;
             }
+            let deadline = match latest {
+                Some(a) if fresh => tick_at.min(a.arrival_ns + timeout_ns),
+                _ => tick_at,
+            };
             match s.wait {
                 WaitMode::Event => {
-                    cmd_ready.wait(Duration::from_nanos(deadline - now))?;
+                    cmd_ready.wait(Duration::from_nanos(deadline.saturating_sub(now).max(1)))?;
                 }
                 WaitMode::BusyPoll => std::hint::spin_loop(),
             }
             while let Some(c) = cmd_sub.receive()? {
                 let arrival = monotonic_ns();
+                // a stop is always obeyed; any other command must answer the current state,
+                // or the one before it, and never an older one than already applied
+                let is_stop = c.u_ref == 0.0 && c.w_ref == 0.0;
+                let unknown = c.state_seq == 0 || c.state_seq > state.seq;
+                let old = c.state_seq < last_applied_seq || c.state_seq.saturating_add(1) < state.seq;
+                if !is_stop && (unknown || old) {
+                    counts.dropped += 1;
+                    if let Some(held) = drop_warn.allow(arrival) {
+                        warn!(
+                            answers = c.state_seq,
+                            current = state.seq,
+                            held_back = held,
+                            "dropped a command answering state {}: state {} is current{}",
+                            c.state_seq,
+                            state.seq,
+                            if unknown { " and that state was never published" } else { "" }
+                        );
+                    }
+                    continue;
+                }
                 if c.state_seq == state.seq {
                     let lat = arrival.saturating_sub(state.timestamp_ns);
                     latency.record_ns(lat);
                     answered = true;
                     counts.answered += 1;
                     debug!(seq = state.seq, latency_us = lat as f64 / 1e3, u_ref = c.u_ref, w_ref = c.w_ref, "command");
-                } else if c.state_seq < state.seq && c.state_seq != 0 {
-                    counts.stale += 1;
-                    let is_stop = c.u_ref == 0.0 && c.w_ref == 0.0;
-                    if let Some(held) = stale_warn.allow(arrival).filter(|_| !is_stop) {
-                        warn!(
-                            answers = c.state_seq,
-                            current = state.seq,
-                            held_back = held,
-                            "command answers state {} but state {} is current ({} period(s) stale)",
-                            c.state_seq,
-                            state.seq,
-                            state.seq - c.state_seq
-                        );
-                    }
+                } else if !is_stop {
+                    counts.late += 1;
                 }
-                latest = Some((c, arrival));
+                if !fresh {
+                    info!("command stream established");
+                }
+                last_applied_seq = last_applied_seq.max(c.state_seq);
+                latest = Some(Acting { cmd: c, arrival_ns: arrival });
+                fresh = true;
+                stale_at = None;
             }
             if answered && s.wait == WaitMode::Event {
                 break;
@@ -179,13 +248,14 @@ pub fn run(
         }
         if summary.due(monotonic_ns()) {
             info!(
-                "state->command latency {} | period jitter {} | states {} answered {} unanswered {} stale {} missed ticks {}",
+                "state->command latency {} | period jitter {} | states {} answered {} unanswered {} late {} dropped {} missed ticks {}",
                 latency.summary_us(),
                 jitter.summary_us(),
                 counts.states,
                 counts.answered,
                 counts.unanswered,
-                counts.stale,
+                counts.late,
+                counts.dropped,
                 counts.missed_ticks
             );
             latency.reset();
@@ -193,7 +263,7 @@ pub fn run(
             counts = Counts::default();
             let dead = bus.cleanup_dead_nodes();
             if dead > 0 {
-                warn!(dead, "a peer process died: removed its stale iceoryx2 resources");
+                warn!(dead, "a process of this robot died: removed its stale iceoryx2 resources");
             }
         }
     }
@@ -202,6 +272,10 @@ pub fn run(
         l.close()?;
     }
     let st = plant.true_state();
-    info!(u = st[3], w = st[4], "plant-sim stopped; robot at rest");
+    if st[3].abs() < 1e-4 && st[4].abs() < 1e-4 {
+        info!(u = st[3], w = st[4], "plant-sim stopped; robot at rest");
+    } else {
+        warn!(u = st[3], w = st[4], "plant-sim stopped after 5 s of braking; the robot is still moving");
+    }
     Ok(())
 }

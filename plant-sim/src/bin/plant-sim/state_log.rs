@@ -10,7 +10,10 @@ use plant_sim::ModelState;
 use shared_types::VelocityCommand;
 
 /// Header of the plant log.
-pub const HEADER: [&str; 10] = ["t", "state_seq", "x", "y", "psi", "u", "w", "u_ref", "w_ref", "cmd_state_seq"];
+/// `mono_ns` is the CLOCK_MONOTONIC time [ns] from which the row's command acts on the wheels
+/// (the simulated time in lock-step), so that other processes can time events against it.
+pub const HEADER: [&str; 11] =
+    ["t", "state_seq", "x", "y", "psi", "u", "w", "u_ref", "w_ref", "cmd_state_seq", "mono_ns"];
 
 fn fmt<'a>(buf: &'a mut [u8; 40], args: std::fmt::Arguments) -> &'a [u8] {
     use std::io::Write;
@@ -36,17 +39,21 @@ impl StateLog {
         Ok(Self { w, a })
     }
 
-    /// One row: time `t` [s], the measured state's sequence number, the true state, the command.
-    pub fn row(&mut self, t: f64, seq: u64, s: &ModelState, cmd: &VelocityCommand) -> Result<(), String> {
+    /// One row: time `t` [s], the measured state's sequence number, the true state, the command,
+    /// and the monotonic time `mono_ns` from which the command acts.
+    pub fn row(&mut self, t: f64, seq: u64, s: &ModelState, cmd: &VelocityCommand, mono_ns: u64) -> Result<(), String> {
         let (x, y) = (s[0] + self.a * s[2].cos(), s[1] + self.a * s[2].sin());
         let floats = [t, f64::NAN, x, y, s[2], s[3], s[4], cmd.u_ref, cmd.w_ref];
         // formatted into a stack buffer: the loop that calls this does not allocate
         let mut buf = [0u8; 40];
         for (i, v) in floats.iter().enumerate() {
-            let text = if i == 1 { fmt(&mut buf, format_args!("{seq}")) } else { fmt(&mut buf, format_args!("{v}")) };
+            // Debug is the shortest round-trip form with an exponent (1e308, 5e-324), which fits
+            let text = if i == 1 { fmt(&mut buf, format_args!("{seq}")) } else { fmt(&mut buf, format_args!("{v:?}")) };
             self.w.write_field(text).map_err(|e| format!("cannot write log: {e}"))?;
         }
         let text = fmt(&mut buf, format_args!("{}", cmd.state_seq));
+        self.w.write_field(text).map_err(|e| format!("cannot write log: {e}"))?;
+        let text = fmt(&mut buf, format_args!("{mono_ns}"));
         self.w.write_field(text).map_err(|e| format!("cannot write log: {e}"))?;
         self.w.write_record(None::<&[u8]>).map_err(|e| format!("cannot write log: {e}"))
     }
