@@ -8,7 +8,7 @@
 use std::path::Path;
 
 use shared_types::config::{ControllerConfig, DerivativeKind, Limits, Predictor, TrajectoryConfig, UpdateLaw};
-use shared_types::messages::{TELEMETRY_ADAPTING, TELEMETRY_FROZEN, TELEMETRY_SATURATED};
+use shared_types::messages::{TELEMETRY_ADAPTING, TELEMETRY_FROZEN, TELEMETRY_NONFINITE, TELEMETRY_SATURATED};
 use shared_types::{ConfigError, RobotState, Telemetry, Theta, VelocityCommand};
 
 use crate::adaptive::Adaptation;
@@ -168,7 +168,8 @@ impl Controller {
         // the robot's own limits, known to the controller: a non-finite command is a stop
         let lim = &self.limits;
         let raw = comp.v_ref;
-        let command = if raw.x.is_finite() && raw.y.is_finite() {
+        let non_finite = !(raw.x.is_finite() && raw.y.is_finite());
+        let command = if !non_finite {
             Vec2::new(raw.x.clamp(-lim.u_max, lim.u_max), raw.y.clamp(-lim.w_max, lim.w_max))
         } else {
             Vec2::zeros()
@@ -231,7 +232,8 @@ impl Controller {
             dist_error,
             flags: if adapting { TELEMETRY_ADAPTING } else { 0 }
                 | if clamped { TELEMETRY_SATURATED } else { 0 }
-                | if frozen { TELEMETRY_FROZEN } else { 0 },
+                | if frozen { TELEMETRY_FROZEN } else { 0 }
+                | if non_finite { TELEMETRY_NONFINITE } else { 0 },
             _pad: 0,
             saturated_steps: self.saturated_steps,
         };
@@ -248,7 +250,6 @@ impl Controller {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shared_types::messages::TELEMETRY_SATURATED;
 
     fn controller(limits: Limits) -> Controller {
         let cfg = ControllerConfig { limits: Some(limits), ..Default::default() };
@@ -276,5 +277,6 @@ mod tests {
         let cmd = c.step(0, &s);
         assert_eq!((cmd.u_ref, cmd.w_ref), (0.0, 0.0));
         assert_ne!(c.telemetry().flags & TELEMETRY_SATURATED, 0);
+        assert_ne!(c.telemetry().flags & TELEMETRY_NONFINITE, 0);
     }
 }

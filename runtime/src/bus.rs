@@ -234,9 +234,23 @@ impl Bus {
         &self.names
     }
 
-    /// Removes the resources of dead nodes (of any robot); returns how many were cleaned.
+    /// Removes the resources of this robot's dead nodes (`<robot>/...`; another robot's are its
+    /// own processes' business); returns how many were cleaned.
     pub fn cleanup_dead_nodes(&self) -> u64 {
-        self.node.try_cleanup_dead_nodes().cleanups
+        let prefix = format!("{}/", self.robot);
+        let mut dead = vec![];
+        let listed = Node::<Svc>::list(self.node.config(), |state| {
+            if let NodeState::Dead(v) = state {
+                if v.details().as_ref().is_some_and(|d| d.name().to_string().starts_with(&prefix)) {
+                    dead.push(v);
+                }
+            }
+            CallbackProgression::Continue
+        });
+        if listed.is_err() {
+            return 0;
+        }
+        dead.into_iter().filter(|v| v.clone().try_remove_stale_resources().is_ok()).count() as u64
     }
 
     /// The nodes of this robot that iceoryx2 knows, alive or dead.

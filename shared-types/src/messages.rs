@@ -65,6 +65,9 @@ pub const TELEMETRY_ADAPTING: u32 = 1;
 pub const TELEMETRY_SATURATED: u32 = 1 << 1;
 /// Telemetry flag: the robust law skipped the update this step (anti-windup or dead zone).
 pub const TELEMETRY_FROZEN: u32 = 1 << 2;
+/// Telemetry flag: the law produced a non-finite command (a non-finite state, or an estimate
+/// gone bad); a zero command was sent instead.
+pub const TELEMETRY_NONFINITE: u32 = 1 << 3;
 
 /// What the controller computed for one state: for recording, plotting and monitoring.
 #[repr(C)]

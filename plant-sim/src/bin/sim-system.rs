@@ -3,7 +3,13 @@
 //! through, and after `--duration-s` (or on Ctrl-C) stops them the way an operator would:
 //! SIGINT to the controller (it sends a final zero command), then to the plant (it brings the
 //! robot to rest). Both record their logs into `--out`.
+//!
+//! The scenario and the robot id are checked before anything starts, and the children die with
+//! the launcher, even on kill -9: each is started with PR_SET_PDEATHSIG = SIGINT, so it stops as
+//! on Ctrl-C (the controller sends its final zero, the plant brakes to rest) and releases its
+//! resources.
 
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitCode};
 use std::time::{Duration, Instant};
@@ -20,8 +26,8 @@ struct Args {
     /// Scenario file (default: the built-in author-eight scenario).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// How long to run [s] (real time).
-    #[arg(long, default_value_t = 60.0)]
+    /// How long to run [s] (real time; finite and positive).
+    #[arg(long, default_value_t = 60.0, value_parser = positive_seconds, allow_negative_numbers = true)]
     duration_s: f64,
     /// Busy-poll instead of event wake-ups (needs two free cores).
     #[arg(long)]
@@ -29,6 +35,15 @@ struct Args {
     /// Where the plant and controller logs go.
     #[arg(long, default_value = "out/system")]
     out: PathBuf,
+}
+
+fn positive_seconds(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("`{s}` must be a finite, positive number of seconds"))
+    }
 }
 
 fn main() -> ExitCode {
@@ -80,6 +95,21 @@ fn binaries() -> Result<(PathBuf, PathBuf), String> {
 fn spawn(bin: &Path, args: &Args, log: &Path, extra: &[&str]) -> Result<Child, String> {
     let mut cmd = Command::new(bin);
     cmd.args(["run", "--robot", &args.robot]).arg("--log").arg(log).args(extra);
+    // SAFETY: prctl and getppid are async-signal-safe; nothing else runs between fork and exec.
+    let parent = std::process::id() as libc::pid_t;
+    unsafe {
+        cmd.pre_exec(move || {
+            // the child gets SIGINT (a clean stop) when the launcher dies, however it dies
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGINT as libc::c_ulong, 0, 0, 0) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            // the launcher may have died before prctl: then stop at once
+            if libc::getppid() != parent {
+                return Err(std::io::Error::other("the launcher exited before the child started"));
+            }
+            Ok(())
+        });
+    }
     if let Some(c) = &args.config {
         cmd.arg("--config").arg(c);
     }
@@ -108,6 +138,11 @@ fn reap(child: &mut Child, limit: Duration) -> Option<i32> {
 }
 
 fn run(args: Args) -> Result<ExitCode, String> {
+    // everything that can be checked before a robot moves is checked first
+    runtime::bus::ServiceNames::for_robot(&args.robot).map_err(|e| e.to_string())?;
+    let common =
+        runtime::cli::CommonArgs { robot: args.robot.clone(), config: args.config.clone(), run: None, json: false };
+    common.load().map_err(|e| e.to_string())?;
     let (plant_bin, ctl_bin) = binaries()?;
     std::fs::create_dir_all(&args.out).map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
     let stop = runtime::shutdown::Stop::on_signals().map_err(|e| format!("cannot install signal handler: {e}"))?;

@@ -298,7 +298,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
             sips = 0;
             let dead = bus.cleanup_dead_nodes();
             if dead > 0 {
-                warn!(dead, "a peer process died: removed its stale iceoryx2 resources");
+                warn!(dead, "a process of this robot died: removed its stale iceoryx2 resources");
             }
         }
     }

@@ -9,8 +9,9 @@ use std::time::Duration;
 
 use controller::Controller;
 use runtime::clock::monotonic_ns;
-use runtime::monitor::{Every, Latency};
+use runtime::monitor::{Every, Latency, RateLimit};
 use shared_types::config::WaitMode;
+use shared_types::messages::TELEMETRY_NONFINITE;
 use shared_types::RobotState;
 use tracing::{debug, info, warn};
 
@@ -60,6 +61,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     let mut summary = Every::new(monotonic_ns(), (scenario.runtime.summary_every_s * 1e9) as u64);
     let mut flush = Every::new(monotonic_ns(), 1_000_000_000);
     let mut clamped_at_summary = 0u64;
+    let mut nonfinite_warn = RateLimit::new(1_000_000_000);
 
     while !stop.requested() {
         match wait {
@@ -91,6 +93,21 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
             cmd_ready.notify()?;
             let mut tel = *ctl.telemetry();
             tel.compute_ns = t1 - t0;
+            if tel.flags & TELEMETRY_NONFINITE != 0 {
+                if let Some(held) = nonfinite_warn.allow(t1) {
+                    warn!(
+                        seq = state.seq,
+                        x = state.x,
+                        y = state.y,
+                        psi = state.psi,
+                        u = state.u,
+                        w = state.w,
+                        held_back = held,
+                        "the control law gave a non-finite command for state {}: sent a zero command instead",
+                        state.seq
+                    );
+                }
+            }
             tel_pub.send(tel)?;
             compute.record_ns(t1 - t0);
             // meaningful in real time only (lock-step stamps states with simulated time)
@@ -152,7 +169,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
             (handled, lost, err_sum, err_n) = (0, 0, 0.0, 0);
             let dead = bus.cleanup_dead_nodes();
             if dead > 0 {
-                warn!(dead, "a peer process died: removed its stale iceoryx2 resources");
+                warn!(dead, "a process of this robot died: removed its stale iceoryx2 resources");
             }
         }
     }

@@ -1,0 +1,108 @@
+//! The main job, `sim-system`, as a user runs it: a run that ends cleanly, a launcher killed
+//! with -9 that takes its children with it, and bad input refused before anything starts.
+
+use std::process::{Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use system_tests::{bin, robot_id, Csv, TempDir};
+
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// The child pids of `pid` (Linux /proc).
+fn children(pid: u32) -> Vec<u32> {
+    std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children"))
+        .unwrap_or_default()
+        .split_whitespace()
+        .filter_map(|p| p.parse().ok())
+        .collect()
+}
+
+fn alive(pid: u32) -> bool {
+    // a zombie (reaped by init soon) counts as gone
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .map(|s| !s.rsplit(')').next().unwrap_or("").trim_start().starts_with('Z'))
+        .unwrap_or(false)
+}
+
+#[test]
+fn a_short_run_drives_the_robot_and_stops_cleanly() {
+    let _g = serial();
+    let dir = TempDir::new("sim-system");
+    let robot = robot_id("simsys");
+    let out = Command::new(bin("sim-system"))
+        .args(["--robot", &robot, "--duration-s", "4", "--out"])
+        .arg(dir.path())
+        .env("RUST_LOG", "info")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("sent a final zero command"), "{stderr}");
+    assert!(stderr.contains("robot at rest"), "{stderr}");
+    assert!(!stderr.contains("no fresh command"), "a clean stop is not a lost command stream:\n{stderr}");
+    let plant = Csv::read(&dir.path().join("plant.csv"));
+    let (u_ref, u) = (plant.f64s("u_ref"), plant.f64s("u"));
+    assert!(u_ref.iter().any(|v| *v != 0.0), "the controller drove the robot");
+    assert!(u.last().unwrap().abs() < 1e-3, "at rest at the end: u = {}", u.last().unwrap());
+    let ctl = Csv::read(&dir.path().join("controller.csv"));
+    assert!(ctl.rows.len() > 25, "the controller answered the states: {} rows", ctl.rows.len());
+}
+
+#[test]
+fn killing_the_launcher_stops_its_children() {
+    let _g = serial();
+    let dir = TempDir::new("sim-system-kill");
+    let robot = robot_id("simsyskill");
+    let mut launcher = Command::new(bin("sim-system"))
+        .args(["--robot", &robot, "--duration-s", "60", "--out"])
+        .arg(dir.path())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t = Instant::now();
+    let kids = loop {
+        let k = children(launcher.id());
+        if k.len() >= 2 || t.elapsed() > Duration::from_secs(30) {
+            break k;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    assert_eq!(kids.len(), 2, "plant and controller started: {kids:?}");
+    std::thread::sleep(Duration::from_secs(2));
+    launcher.kill().unwrap();
+    launcher.wait().unwrap();
+    let t = Instant::now();
+    while kids.iter().any(|&k| alive(k)) && t.elapsed() < Duration::from_secs(15) {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    for &k in &kids {
+        assert!(!alive(k), "child {k} outlived the launcher killed with -9");
+    }
+    // they stopped cleanly: the plant braked the robot to rest
+    let plant = Csv::read(&dir.path().join("plant.csv"));
+    assert!(plant.f64s("u").last().unwrap().abs() < 1e-3);
+}
+
+#[test]
+fn bad_input_is_refused_before_anything_starts() {
+    let dir = TempDir::new("sim-system-bad");
+    let missing = dir.path().join("missing.toml");
+    for (args, needle) in [
+        (vec!["--robot", "no spaces allowed"], "invalid robot id"),
+        (vec!["--config", missing.to_str().unwrap()], "missing.toml"),
+        (vec!["--duration-s", "-1"], "finite, positive"),
+        (vec!["--duration-s", "0"], "finite, positive"),
+        (vec!["--duration-s", "nan"], "finite, positive"),
+    ] {
+        let out = Command::new(bin("sim-system")).args(&args).arg("--out").arg(dir.path()).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} accepted");
+        assert!(stderr.contains(needle), "{args:?}: {stderr}");
+        assert!(!dir.path().join("plant.csv").exists(), "{args:?}: a process was started");
+    }
+}
