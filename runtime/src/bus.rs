@@ -130,6 +130,13 @@ macro_rules! publisher_port {
                 sample.write_payload(value).send().map_err(iox(concat!("send ", stringify!($t))))?;
                 Ok(())
             }
+
+            /// Connects subscribers that joined since the last send and hands them the history
+            /// (the newest message, for a late controller): call it while waiting.
+            pub fn update_connections(&self) -> Result<(), BusError> {
+                use iceoryx2::port::update_connections::UpdateConnections;
+                self.0.update_connections().map_err(iox(concat!("connect ", stringify!($t))))
+            }
         }
     };
 }

@@ -119,3 +119,41 @@ fn runs_are_deterministic_bit_for_bit() {
         assert_eq!(x.samples, y.samples);
     }
 }
+
+#[test]
+fn the_2008_form_and_the_other_derivatives_meet_the_independent_figures() {
+    // independent re-simulation (issue 8): the 2008 compensation on the author's eight gives
+    // 0.3146 m before and 0.0412 m after adaptation; the derivative of v_c (backward, filtered,
+    // analytic) must not change the author's ~0.196 / ~0.030 m.
+    let mut s = Scenario::load(&scenario_path("author-eight")).unwrap();
+    s.runs = toml_runs(
+        r#"
+        [[runs]]
+        name = "paper-2008"
+        compensation = "paper-2008"
+        controller = { derivative = { kind = "analytic" } }
+        [[runs]]
+        name = "paper-2008-backward"
+        compensation = "paper-2008"
+        [[runs]]
+        name = "filtered"
+        controller = { derivative = { kind = "filtered" } }
+        [[runs]]
+        name = "analytic"
+        controller = { derivative = { kind = "analytic" } }
+        "#,
+    );
+    s.validate().unwrap();
+    let rs = run_scenario(&s, &workspace_root()).unwrap();
+    let near = |got: f64, want: f64, tol: f64| (got - want).abs() <= tol * want;
+    for name in ["paper-2008", "paper-2008-backward"] {
+        let (before, after) = (window_mean(by_name(&rs, name), 60.0), window_mean(by_name(&rs, name), 170.0));
+        println!("{name}: {before:.4} / {after:.4} m");
+        assert!(near(before, 0.3146, 0.03) && near(after, 0.0412, 0.05), "{name}: {before} / {after}");
+    }
+    for name in ["filtered", "analytic"] {
+        let (before, after) = (window_mean(by_name(&rs, name), 60.0), window_mean(by_name(&rs, name), 170.0));
+        println!("{name}: {before:.4} / {after:.4} m");
+        assert!(near(before, 0.196, 0.03) && near(after, 0.030, 0.10), "{name}: {before} / {after}");
+    }
+}

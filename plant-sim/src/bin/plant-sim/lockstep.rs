@@ -49,6 +49,8 @@ pub fn run(
             if stop.requested() {
                 break 'run;
             }
+            // a controller that joins now gets the state it must answer
+            state_pub.update_connections()?;
             if !warned && waiting_since.elapsed() > Duration::from_secs(5) {
                 warn!(state = state.seq, "lock-step: no answer to state {} for 5 s; still waiting", state.seq);
                 warned = true;

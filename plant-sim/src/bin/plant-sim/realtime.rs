@@ -191,6 +191,8 @@ pub fn run(
                 Some(a) if fresh => tick_at.min(a.arrival_ns + timeout_ns),
                 _ => tick_at,
             };
+            // a controller that joins within the period gets the current state at once
+            state_pub.update_connections()?;
             match s.wait {
                 WaitMode::Event => {
                     cmd_ready.wait(Duration::from_nanos(deadline.saturating_sub(now).max(1)))?;

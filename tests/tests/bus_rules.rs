@@ -1,0 +1,124 @@
+//! The bus rules the safety layers rest on, checked with a harness that plays one side over the
+//! real iceoryx2 services and the real other process:
+//! - the controller publishes a zero command when states stop (safety layer 1);
+//! - a late controller gets the current state at once (state history 1);
+//! - a restarted plant never acts on an old command (command history 0).
+
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use runtime::clock::monotonic_ns;
+use runtime::Bus;
+use shared_types::{RobotState, VelocityCommand};
+use system_tests::{bin, robot_id, Csv, Proc, TempDir};
+
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn state(seq: u64) -> RobotState {
+    RobotState { timestamp_ns: monotonic_ns(), seq, x: 0.0, y: 0.0, psi: 0.0, u: 0.0, w: 0.0 }
+}
+
+/// Waits up to `limit` for a command answering `seq` (or any, with None).
+fn command_for(sub: &runtime::bus::CommandSubscriber, seq: Option<u64>, limit: Duration) -> Option<VelocityCommand> {
+    let t = Instant::now();
+    while t.elapsed() < limit {
+        while let Some(c) = sub.receive().unwrap() {
+            if seq.is_none_or(|s| c.state_seq == s) {
+                return Some(c);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    None
+}
+
+#[test]
+fn the_controller_publishes_a_zero_command_when_states_stop() {
+    let _g = serial();
+    let dir = TempDir::new("bus-state-timeout");
+    let robot = robot_id("statetimeout");
+    let bus = Bus::open(&robot, "harness").unwrap();
+    let (state_pub, ready) = (bus.state_publisher().unwrap(), bus.state_ready_notifier().unwrap());
+    let cmd_sub = bus.command_subscriber().unwrap();
+    let c = Proc::spawn("controller", &bin("controller"), &["run", "--robot", &robot], dir.path());
+    // play the robot at 10 Hz until the controller answers, then go silent
+    let mut seq = 0;
+    let mut answered = false;
+    let t = Instant::now();
+    while t.elapsed() < Duration::from_secs(30) && !answered {
+        seq += 1;
+        state_pub.send(state(seq)).unwrap();
+        ready.notify().unwrap();
+        answered = command_for(&cmd_sub, Some(seq), Duration::from_millis(100)).is_some_and(|c| c.u_ref != 0.0);
+    }
+    assert!(answered, "the controller drives: {}", c.stderr());
+    for _ in 0..5 {
+        seq += 1;
+        state_pub.send(state(seq)).unwrap();
+        ready.notify().unwrap();
+        command_for(&cmd_sub, Some(seq), Duration::from_millis(100)).expect("answers while states come");
+    }
+    let silent_from = monotonic_ns();
+    let zero = command_for(&cmd_sub, None, Duration::from_secs(2)).expect("a command after the silence");
+    let after_ms = (monotonic_ns() - silent_from) as f64 / 1e6;
+    assert_eq!((zero.u_ref, zero.w_ref), (0.0, 0.0), "{zero:?}");
+    // default state timeout: 2.5 periods of 100 ms
+    assert!((200.0..=400.0).contains(&after_ms), "zero command {after_ms:.0} ms after the last state");
+    c.wait_for("publishing a zero command", Duration::from_secs(2));
+}
+
+#[test]
+fn a_late_controller_gets_the_current_state_at_once() {
+    let _g = serial();
+    let dir = TempDir::new("bus-late-controller");
+    let robot = robot_id("latectl");
+    let bus = Bus::open(&robot, "harness").unwrap();
+    let (state_pub, ready) = (bus.state_publisher().unwrap(), bus.state_ready_notifier().unwrap());
+    let cmd_sub = bus.command_subscriber().unwrap();
+    // one state, published before any controller exists, and never again
+    state_pub.send(state(7)).unwrap();
+    ready.notify().unwrap();
+    let c = Proc::spawn("controller", &bin("controller"), &["run", "--robot", &robot], dir.path());
+    // wait like a plant in lock-step waiting for its answer: connect newcomers, send nothing
+    let t = Instant::now();
+    let mut answer = None;
+    while answer.is_none() && t.elapsed() < Duration::from_secs(30) {
+        state_pub.update_connections().unwrap();
+        answer = command_for(&cmd_sub, Some(7), Duration::from_millis(10));
+    }
+    assert!(answer.is_some(), "the late controller answered the state published before it: {}", c.stderr());
+}
+
+#[test]
+fn a_restarted_plant_never_acts_on_an_old_command() {
+    let _g = serial();
+    let dir = TempDir::new("bus-old-command");
+    let robot = robot_id("oldcmd");
+    let bus = Bus::open(&robot, "harness").unwrap();
+    let cmd_pub = bus.command_publisher().unwrap();
+    let cmd_ready = bus.command_ready_notifier().unwrap();
+    // a driving command answering the first state a plant will publish, sent before the plant
+    // exists: with command history 0 it must never reach the plant
+    let old = VelocityCommand { timestamp_ns: monotonic_ns(), seq: 1, state_seq: 1, u_ref: 0.5, w_ref: 0.3 };
+    cmd_pub.send(old).unwrap();
+    cmd_ready.notify().unwrap();
+    let log = dir.path().join("plant.csv");
+    let mut p = Proc::spawn(
+        "plant",
+        &bin("plant-sim"),
+        &["run", "--robot", &robot, "--log", log.to_str().unwrap()],
+        dir.path(),
+    );
+    p.wait_for("plant-sim running", Duration::from_secs(30));
+    std::thread::sleep(Duration::from_secs(2));
+    p.interrupt();
+    p.wait_exit(Duration::from_secs(15)).expect("plant stops");
+    let rows = Csv::read(&log);
+    assert!(rows.rows.len() >= 10, "the plant ran: {} rows", rows.rows.len());
+    assert!(rows.f64s("u_ref").iter().all(|v| *v == 0.0), "the old command was applied:\n{}", p.stderr());
+    assert!(!p.stderr().contains("command stream established"), "{}", p.stderr());
+}
