@@ -56,6 +56,16 @@ pub fn positive_ms(s: &str) -> Result<f64, String> {
     }
 }
 
+/// The exit code of every binary for bad input or a failed run (clap uses it for bad flags too).
+pub const EXIT_ERROR: u8 = 2;
+
+/// Reports `e` in the one error style of every binary, `<binary>: error: <what>`, and returns
+/// the error exit code.
+pub fn fail(binary: &str, e: impl std::fmt::Display) -> std::process::ExitCode {
+    eprintln!("{binary}: error: {e}");
+    std::process::ExitCode::from(EXIT_ERROR)
+}
+
 /// Default safety timeouts in periods: a command (or state) older than this stops the robot.
 /// 2.5 periods tolerate two lost messages and keep kill-to-stop under 3 periods whatever the
 /// phase of the kill.

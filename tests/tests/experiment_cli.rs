@@ -72,7 +72,7 @@ fn bad_scenario_gives_one_clear_line_and_a_failure_code() {
     )
     .unwrap();
     let st = Command::new(bin("experiment")).arg(&file).arg("--out").arg(dir.path()).output().unwrap();
-    assert_eq!(st.status.code(), Some(1));
+    assert_eq!(st.status.code(), Some(2));
     let err = String::from_utf8_lossy(&st.stderr);
     assert!(err.contains("plant.theta.values[0]") && err.contains("-0.26"), "{err}");
     assert!(!err.contains("panicked"), "{err}");
@@ -82,7 +82,7 @@ fn bad_scenario_gives_one_clear_line_and_a_failure_code() {
     std::fs::write(&csv_scenario, "name = \"c\"\nduration_s = 1.0\n[trajectory]\nkind = \"csv\"\npath = \"ref.csv\"\n")
         .unwrap();
     let st = Command::new(bin("experiment")).arg(&csv_scenario).arg("--out").arg(dir.path()).output().unwrap();
-    assert_eq!(st.status.code(), Some(1));
+    assert_eq!(st.status.code(), Some(2));
     let err = String::from_utf8_lossy(&st.stderr);
     assert!(err.contains("ref.csv:3") && err.contains("oops"), "{err}");
 }

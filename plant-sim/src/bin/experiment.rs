@@ -27,10 +27,7 @@ struct Args {
 fn main() -> ExitCode {
     match run(Args::parse()) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("experiment: error: {e}");
-            ExitCode::FAILURE
-        }
+        Err(e) => runtime::cli::fail("experiment", e),
     }
 }
 

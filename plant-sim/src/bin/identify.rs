@@ -35,10 +35,7 @@ struct Args {
 fn main() -> ExitCode {
     match run(Args::parse()) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("identify: error: {e}");
-            ExitCode::FAILURE
-        }
+        Err(e) => runtime::cli::fail("identify", e),
     }
 }
 

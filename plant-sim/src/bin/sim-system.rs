@@ -49,10 +49,7 @@ fn positive_seconds(s: &str) -> Result<f64, String> {
 fn main() -> ExitCode {
     match run(Args::parse()) {
         Ok(code) => code,
-        Err(e) => {
-            eprintln!("sim-system: error: {e}");
-            ExitCode::FAILURE
-        }
+        Err(e) => runtime::cli::fail("sim-system", e),
     }
 }
 

@@ -34,6 +34,10 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
         (_, Some(p), _) | (_, _, Some(p)) => Spec::Serial(p.clone(), args.baud),
         _ => unreachable!("clap requires one of --tcp, --serial, --pty"),
     };
+    // a pty path may appear later (the emulator starting); anything else is checked now
+    if args.pty.is_none() {
+        spec.check()?;
+    }
     let cfg = LinkConfig {
         link_lost_ns: (args.link_lost_ms * 1e9) as u64,
         use_vel2: args.vel2,

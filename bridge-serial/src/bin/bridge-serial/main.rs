@@ -41,8 +41,8 @@ pub struct RunArgs {
     /// Robot emulator over a pseudo-terminal path (opened like a serial port).
     #[arg(long)]
     pty: Option<String>,
-    /// Baud rate of the serial link (the controller boots at 9600).
-    #[arg(long, default_value_t = 9600)]
+    /// Baud rate of the serial link (the controller boots at 9600; a standard rate).
+    #[arg(long, default_value = "9600", value_parser = transport::baud)]
     baud: u32,
     /// Never switch the serial rate, even when the robot offers AUTOBAUD (by default, below
     /// 38400 baud the bridge sends HOSTBAUD and switches, reverting after 900 ms of silence).
@@ -65,9 +65,6 @@ fn main() -> ExitCode {
     runtime::logging::init(args.common.json);
     match bridge_loop::run(args) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            tracing::error!("{e}");
-            ExitCode::from(2)
-        }
+        Err(e) => runtime::cli::fail("bridge-serial", e),
     }
 }

@@ -4,6 +4,7 @@
 
 use std::io::{self, Read, Write};
 use std::net::TcpStream;
+use std::os::unix::fs::OpenOptionsExt;
 use std::time::Duration;
 
 /// Where the robot is.
@@ -20,6 +21,70 @@ impl std::fmt::Display for Spec {
         match self {
             Spec::Tcp(a) => write!(f, "tcp://{a}"),
             Spec::Serial(p, b) => write!(f, "{p} at {b} baud"),
+        }
+    }
+}
+
+/// The baud rates a Pioneer's serial port and ARIA's HOSTBAUD know.
+pub const STANDARD_BAUDS: [u32; 8] = [9600, 19200, 38400, 57600, 115200, 230400, 4800, 2400];
+
+/// Parses a `--baud` value: one of [`STANDARD_BAUDS`].
+pub fn baud(s: &str) -> Result<u32, String> {
+    let b: u32 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;
+    if STANDARD_BAUDS.contains(&b) {
+        Ok(b)
+    } else {
+        let mut known = STANDARD_BAUDS;
+        known.sort();
+        Err(format!("{b} is not a standard rate: use one of {known:?}"))
+    }
+}
+
+impl Spec {
+    /// Refuses a link that can never work, before anything starts: an address that does not
+    /// parse or a host that does not resolve, a device path that does not exist or is not a
+    /// terminal. A closed port or a silent robot is not refused: the link retries those.
+    pub fn check(&self) -> Result<(), String> {
+        match self {
+            Spec::Tcp(addr) => {
+                let (host, port) = addr
+                    .rsplit_once(':')
+                    .ok_or_else(|| format!("--tcp `{addr}`: expected host:port (e.g. localhost:8101)"))?;
+                match port.parse::<u16>() {
+                    Ok(p) if p > 0 => {}
+                    _ => return Err(format!("--tcp `{addr}`: `{port}` is not a port number (1-65535)")),
+                }
+                if host.is_empty() {
+                    return Err(format!("--tcp `{addr}`: the host is missing"));
+                }
+                use std::net::ToSocketAddrs;
+                match addr.to_socket_addrs().map(|mut a| a.next()) {
+                    Ok(Some(_)) => Ok(()),
+                    Ok(None) => Err(format!("--tcp `{addr}`: host `{host}` has no address")),
+                    Err(e) => Err(format!("--tcp `{addr}`: cannot resolve host `{host}`: {e}")),
+                }
+            }
+            Spec::Serial(path, _) => {
+                use std::os::unix::fs::FileTypeExt;
+                let meta = std::fs::metadata(path).map_err(|e| format!("--serial `{path}`: {e}"))?;
+                if !meta.file_type().is_char_device() {
+                    return Err(format!("--serial `{path}`: not a serial device (not a character device)"));
+                }
+                // a character device that is not a terminal (/dev/null, /dev/zero) can never
+                // carry the protocol
+                let f = std::fs::OpenOptions::new()
+                    .read(true)
+                    .write(true)
+                    .custom_flags(libc::O_NOCTTY | libc::O_NONBLOCK)
+                    .open(path)
+                    .map_err(|e| format!("--serial `{path}`: cannot open: {e}"))?;
+                use std::os::fd::AsRawFd;
+                // SAFETY: isatty on a file descriptor we own.
+                if unsafe { libc::isatty(f.as_raw_fd()) } != 1 {
+                    return Err(format!("--serial `{path}`: not a serial device (not a terminal)"));
+                }
+                Ok(())
+            }
         }
     }
 }

@@ -56,15 +56,16 @@ fn main() -> ExitCode {
             runtime::logging::init(args.common.json);
             match control_loop::run(args) {
                 Ok(()) => ExitCode::SUCCESS,
-                Err(e) => {
-                    tracing::error!("{e}");
-                    ExitCode::from(2)
-                }
+                Err(e) => runtime::cli::fail("controller", e),
             }
         }
         Command::Nodes { robot } => match runtime::Bus::open(&robot, "nodes-query").and_then(|b| b.peers()) {
             Ok(peers) => {
-                for p in peers.iter().filter(|p| !p.name.ends_with("/nodes-query")) {
+                let peers: Vec<_> = peers.iter().filter(|p| !p.name.ends_with("/nodes-query")).collect();
+                if peers.is_empty() {
+                    eprintln!("controller nodes: robot `{robot}` has no processes connected");
+                }
+                for p in peers {
                     println!("{}\t{}", p.name, if p.alive { "alive" } else { "dead" });
                 }
                 ExitCode::SUCCESS

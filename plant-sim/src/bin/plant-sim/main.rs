@@ -111,10 +111,7 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            tracing::error!("{e}");
-            ExitCode::from(2)
-        }
+        Err(e) => runtime::cli::fail("plant-sim", e),
     }
 }
 
