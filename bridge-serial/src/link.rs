@@ -324,7 +324,7 @@ impl Link {
     /// Bytes arrived from the robot.
     pub fn handle_input(&mut self, now: u64, bytes: &[u8]) {
         let mut decoder = std::mem::take(&mut self.decoder);
-        decoder.feed(bytes, |p| self.on_packet(now, p));
+        decoder.feed_at(now, bytes, |p| self.on_packet(now, p));
         self.decoder = decoder;
     }
 

@@ -223,18 +223,27 @@ pub struct DecodeStats {
     pub bad_length: u64,
     /// Bytes skipped while looking for a header.
     pub garbage_bytes: u64,
+    /// Partial packets abandoned because they did not complete in time (a corrupted COUNT).
+    pub timed_out: u64,
 }
+
+/// A partial packet older than this is abandoned and the bytes after its FA rescanned: the
+/// longest legal packet (252 bytes) takes 263 ms at 9600 baud.
+pub const PARTIAL_TIMEOUT_NS: u64 = 500_000_000;
 
 /// The streaming packet decoder.
 pub struct Decoder {
     buf: [u8; 1024],
     len: usize,
     stats: DecodeStats,
+    max_count: u8,
+    /// When the partial packet at the front of the buffer started arriving [ns].
+    partial_since: Option<u64>,
 }
 
 impl Default for Decoder {
     fn default() -> Self {
-        Self { buf: [0; 1024], len: 0, stats: DecodeStats::default() }
+        Self { buf: [0; 1024], len: 0, stats: DecodeStats::default(), max_count: MAX_COUNT, partial_since: None }
     }
 }
 
@@ -242,6 +251,13 @@ impl Decoder {
     /// A decoder with an empty buffer.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// A decoder that treats any COUNT above `max` as impossible. The firmware side uses
+    /// [`MAX_SEND_COUNT`]: clients keep their commands within it, so a longer COUNT is a
+    /// corrupted byte, not a packet to wait for.
+    pub fn with_max_count(max: u8) -> Self {
+        Self { max_count: max.clamp(MIN_COUNT, MAX_COUNT), ..Self::default() }
     }
 
     /// Counters so far.
@@ -259,18 +275,44 @@ impl Decoder {
         self.len -= n;
     }
 
-    /// Feeds `data` and calls `on_packet` for every good packet in it, in order.
-    pub fn feed(&mut self, mut data: &[u8], mut on_packet: impl FnMut(&Packet)) {
+    /// Feeds `data` and calls `on_packet` for every good packet in it, in order (no clock: a
+    /// partial packet waits for its bytes however long it takes).
+    pub fn feed(&mut self, data: &[u8], on_packet: impl FnMut(&Packet)) {
+        self.feed_inner(None, data, on_packet);
+    }
+
+    /// [`feed`](Self::feed) at monotonic time `now_ns`: a partial packet that has not completed
+    /// within [`PARTIAL_TIMEOUT_NS`] is abandoned, so that a corrupted COUNT costs at most that
+    /// long, however slowly the bytes come.
+    pub fn feed_at(&mut self, now_ns: u64, data: &[u8], on_packet: impl FnMut(&Packet)) {
+        self.feed_inner(Some(now_ns), data, on_packet);
+    }
+
+    fn feed_inner(&mut self, now: Option<u64>, mut data: &[u8], mut on_packet: impl FnMut(&Packet)) {
+        if let (Some(now), Some(since)) = (now, self.partial_since) {
+            if now.saturating_sub(since) > PARTIAL_TIMEOUT_NS && self.len > 0 {
+                self.stats.timed_out += 1;
+                self.drop_front(1);
+                self.partial_since = None;
+                self.parse(now, true, &mut on_packet);
+            }
+        }
         while !data.is_empty() {
             let n = data.len().min(self.buf.len() - self.len);
             self.buf[self.len..self.len + n].copy_from_slice(&data[..n]);
             self.len += n;
             data = &data[n..];
-            self.parse(&mut on_packet);
+            self.parse(now.unwrap_or(0), false, &mut on_packet);
+        }
+        if now.is_none() {
+            self.partial_since = None;
         }
     }
 
-    fn parse(&mut self, on_packet: &mut impl FnMut(&Packet)) {
+    /// Decodes what the buffer holds. `salvage` (after a timeout): the buffered bytes are old,
+    /// so an incomplete candidate followed by another header is a corrupted COUNT too, and is
+    /// skipped rather than waited for; only the last header may still be a packet in progress.
+    fn parse(&mut self, now: u64, salvage: bool, on_packet: &mut impl FnMut(&Packet)) {
         loop {
             // find the header
             let start = (0..self.len).find(|&i| self.buf[i] == HEADER[0]).unwrap_or(self.len);
@@ -279,6 +321,7 @@ impl Decoder {
                 self.drop_front(start);
             }
             if self.len < 3 {
+                self.partial_since = (self.len > 0).then(|| self.partial_since.unwrap_or(now));
                 return;
             }
             if self.buf[1] != HEADER[1] {
@@ -287,15 +330,22 @@ impl Decoder {
                 continue;
             }
             let count = self.buf[2];
-            if !(MIN_COUNT..=MAX_COUNT).contains(&count) {
+            if !(MIN_COUNT..=self.max_count).contains(&count) {
                 self.stats.bad_length += 1;
                 self.drop_front(1);
                 continue;
             }
             let total = 3 + count as usize;
             if self.len < total {
+                if salvage && self.buf[2..self.len].windows(2).any(|w| w == HEADER) {
+                    self.stats.timed_out += 1;
+                    self.drop_front(1);
+                    continue;
+                }
+                self.partial_since = Some(self.partial_since.unwrap_or(now));
                 return;
             }
+            self.partial_since = None;
             let body = &self.buf[3..total - 2];
             let sent = u16::from_be_bytes([self.buf[total - 2], self.buf[total - 1]]);
             if checksum(body) != sent {
@@ -310,5 +360,54 @@ impl Decoder {
             self.drop_front(total);
             on_packet(&p);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn a_corrupted_count_costs_at_most_the_partial_timeout() {
+        // `fa fb f9` (COUNT 249) then SYNC0 every 100 ms: without a clock the decoder would
+        // wait for 252 bytes (42 SYNC0s); with one it gives up after 500 ms
+        let sync0 = Packet::new(0, &[]).unwrap();
+        let mut d = Decoder::new();
+        let mut got = vec![];
+        d.feed_at(0, &[0xFA, 0xFB, 0xF9], |p| got.push(*p));
+        let mut t = 0;
+        while got.is_empty() && t < 5_000 * MS {
+            t += 100 * MS;
+            d.feed_at(t, sync0.bytes(), |p| got.push(*p));
+        }
+        assert!(t <= 700 * MS, "recovered after {} ms", t / MS);
+        assert_eq!(got[0], sync0);
+        assert_eq!(d.stats().timed_out, 1);
+    }
+
+    #[test]
+    fn the_firmware_side_refuses_counts_no_client_sends() {
+        let sync0 = Packet::new(0, &[]).unwrap();
+        let mut d = Decoder::with_max_count(MAX_SEND_COUNT);
+        let mut got = vec![];
+        let mut bytes = vec![0xFA, 0xFB, 0xF9];
+        bytes.extend_from_slice(sync0.bytes());
+        d.feed(&bytes, |p| got.push(*p));
+        assert_eq!(got, vec![sync0], "COUNT 249 is dropped at once");
+        assert_eq!(d.stats().bad_length, 1);
+    }
+
+    #[test]
+    fn a_slow_but_complete_packet_is_not_abandoned() {
+        let p = Packet::new(0x32, &[7; 100]).unwrap();
+        let mut d = Decoder::new();
+        let mut got = vec![];
+        for (i, b) in p.bytes().iter().enumerate() {
+            // 9600 baud: about 1 ms a byte
+            d.feed_at(i as u64 * MS, &[*b], |q| got.push(*q));
+        }
+        assert_eq!(got, vec![p]);
     }
 }

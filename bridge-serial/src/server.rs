@@ -152,7 +152,7 @@ impl Server {
         Self {
             cfg,
             mode: Mode::Wait { next: 0 },
-            decoder: Decoder::new(),
+            decoder: Decoder::with_max_count(crate::packet::MAX_SEND_COUNT),
             out: VecDeque::with_capacity(64),
             events: VecDeque::with_capacity(32),
             last_rx: 0,
@@ -226,7 +226,7 @@ impl Server {
     /// Bytes from the client.
     pub fn handle_input(&mut self, now: u64, bytes: &[u8]) {
         let mut decoder = std::mem::take(&mut self.decoder);
-        decoder.feed(bytes, |p| self.on_packet(now, p));
+        decoder.feed_at(now, bytes, |p| self.on_packet(now, p));
         self.decoder = decoder;
     }
 

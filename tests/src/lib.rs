@@ -27,12 +27,12 @@ pub fn bin(name: &str) -> PathBuf {
         if profile_dir.file_name().is_some_and(|n| n == "deps") {
             profile_dir.pop();
         }
-        let release = profile_dir.file_name().is_some_and(|n| n == "release");
+        let profile = profile_dir.file_name().and_then(|n| n.to_str()).unwrap_or("debug").to_string();
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let mut cmd = Command::new(cargo);
         cmd.current_dir(workspace_root()).args(["build", "--workspace", "--bins", "--quiet"]);
-        if release {
-            cmd.arg("--release");
+        if profile != "debug" {
+            cmd.args(["--profile", &profile]);
         }
         let status = cmd.status().expect("run cargo build");
         assert!(status.success(), "cargo build of the binaries failed");

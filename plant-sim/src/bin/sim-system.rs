@@ -72,8 +72,11 @@ fn binaries() -> Result<(PathBuf, PathBuf), String> {
             "--bin",
             "plant-sim",
         ]);
-        if dir.file_name().is_some_and(|n| n == "release") {
-            cmd.arg("--release");
+        match dir.file_name().and_then(|n| n.to_str()) {
+            Some("debug") | None => {}
+            Some(profile) => {
+                cmd.args(["--profile", profile]);
+            }
         }
         let st = cmd.status().map_err(|e| format!("cannot run cargo build: {e}"))?;
         if !st.success() {
