@@ -174,8 +174,10 @@ pub enum LinkEvent {
     Sip(Sip),
     /// No packet for `silent_ns`: link lost; reconnecting after the backoff.
     Lost {
-        /// Silence [ns].
+        /// Time since the last packet [ns].
         silent_ns: u64,
+        /// The transport closed (EOF or an error), rather than the robot falling silent.
+        closed: bool,
     },
     /// Sync failed after all tries; reconnecting after the backoff.
     SyncFailed {
@@ -316,7 +318,7 @@ impl Link {
         }
         if self.state == LinkState::Connected {
             self.stats.losses += 1;
-            self.event(LinkEvent::Lost { silent_ns: now.saturating_sub(self.last_rx) });
+            self.event(LinkEvent::Lost { silent_ns: now.saturating_sub(self.last_rx), closed: true });
         }
         self.back_off(now);
     }
@@ -496,7 +498,7 @@ impl Link {
                 let silent = now.saturating_sub(self.last_rx);
                 if silent >= self.cfg.link_lost_ns {
                     self.stats.losses += 1;
-                    self.event(LinkEvent::Lost { silent_ns: silent });
+                    self.event(LinkEvent::Lost { silent_ns: silent, closed: false });
                     self.back_off(now);
                     return;
                 }

@@ -157,7 +157,7 @@ fn silence_declares_the_link_lost_and_it_reconnects_with_backoff() {
     w.downlink = false;
     w.run(1200);
     assert!(
-        w.events.iter().any(|e| matches!(e, LinkEvent::Lost { silent_ns } if *silent_ns >= 1000 * MS)),
+        w.events.iter().any(|e| matches!(e, LinkEvent::Lost { silent_ns, closed: false } if *silent_ns >= 1000 * MS)),
         "{:?}",
         w.events
     );

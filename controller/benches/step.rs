@@ -20,7 +20,16 @@ fn states() -> Vec<RobotState> {
             let (x, y) = ((0.5 * t).sin(), (0.25 * t).cos() - 1.0);
             let (dx, dy) = (0.5 * (0.5 * t).cos(), -0.25 * (0.25 * t).sin());
             let psi = dy.atan2(dx);
-            RobotState { timestamp_ns: k * PERIOD_NS, seq: k + 1, x, y, psi, u: dx.hypot(dy), w: 0.1 * (0.3 * t).sin() }
+            RobotState {
+                timestamp_ns: k * PERIOD_NS,
+                seq: k + 1,
+                x,
+                y,
+                psi,
+                u: dx.hypot(dy),
+                w: 0.1 * (0.3 * t).sin(),
+                ..Default::default()
+            }
         })
         .collect()
 }

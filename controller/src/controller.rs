@@ -7,8 +7,10 @@
 
 use std::path::Path;
 
-use shared_types::config::{ControllerConfig, DerivativeKind, Limits, Predictor, TrajectoryConfig, UpdateLaw};
-use shared_types::messages::{TELEMETRY_ADAPTING, TELEMETRY_FROZEN, TELEMETRY_NONFINITE, TELEMETRY_SATURATED};
+use shared_types::config::{ControllerConfig, DerivativeKind, Limits, OnReset, Predictor, TrajectoryConfig, UpdateLaw};
+use shared_types::messages::{
+    TELEMETRY_ADAPTING, TELEMETRY_FRAME_RESET, TELEMETRY_FROZEN, TELEMETRY_NONFINITE, TELEMETRY_SATURATED,
+};
 use shared_types::{ConfigError, RobotState, Telemetry, Theta, VelocityCommand};
 
 use crate::adaptive::Adaptation;
@@ -18,6 +20,42 @@ use crate::kinematic::KinematicLaw;
 use crate::predictor::{predict, Pose};
 use crate::robust::{default_bounds, History, RobustLaw, StepRecord, Update};
 use crate::{Trajectory, TrajectoryError, Vec2, Vec6};
+
+/// A rigid transform of the plane: the robot's odometry frame into the controller's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Frame {
+    cos: f64,
+    sin: f64,
+    tx: f64,
+    ty: f64,
+    dpsi: f64,
+}
+
+impl Frame {
+    const IDENTITY: Frame = Frame { cos: 1.0, sin: 0.0, tx: 0.0, ty: 0.0, dpsi: 0.0 };
+
+    /// The transform taking `new` (a pose in the new odometry frame) onto `old` (the same
+    /// physical pose in the controller's frame).
+    fn carrying(new: (f64, f64, f64), old: (f64, f64, f64)) -> Frame {
+        let dpsi = old.2 - new.2;
+        let (sin, cos) = dpsi.sin_cos();
+        let tx = old.0 - (cos * new.0 - sin * new.1);
+        let ty = old.1 - (sin * new.0 + cos * new.1);
+        Frame { cos, sin, tx, ty, dpsi }
+    }
+
+    fn apply(&self, s: &RobotState) -> RobotState {
+        if *self == Frame::IDENTITY {
+            return *s;
+        }
+        RobotState {
+            x: self.cos * s.x - self.sin * s.y + self.tx,
+            y: self.sin * s.x + self.cos * s.y + self.ty,
+            psi: s.psi + self.dpsi,
+            ..*s
+        }
+    }
+}
 
 /// A measured acceleration at this fraction of a limit counts as the wheels at the limit.
 const ACCEL_LIMIT_FRACTION: f64 = 0.95;
@@ -48,6 +86,14 @@ pub struct Controller {
     saturated_steps: u64,
     /// The velocity measured at the previous step.
     prev_v: Option<Vec2>,
+    on_reset: OnReset,
+    /// The odometry epoch of the last state.
+    epoch: Option<u32>,
+    /// The last pose, in the controller's frame.
+    last_pose: Option<(f64, f64, f64)>,
+    /// Transform from the robot's current odometry frame into the controller's: rotation and
+    /// translation (c, s, tx, ty, dpsi).
+    frame: Frame,
     derivative_kind: DerivativeKind,
     differentiator: Differentiator,
     trajectory: Trajectory,
@@ -89,6 +135,10 @@ impl Controller {
             history: History::default(),
             saturated_steps: 0,
             prev_v: None,
+            on_reset: cfg.on_reset,
+            epoch: None,
+            last_pose: None,
+            frame: Frame::IDENTITY,
             derivative_kind: cfg.derivative.kind,
             differentiator: Differentiator::new(&cfg.derivative),
             trajectory,
@@ -135,10 +185,42 @@ impl Controller {
     ///
     /// Trajectory time t counts from the first call. Returns the command answering `state`.
     pub fn step(&mut self, now_ns: u64, state: &RobotState) -> VelocityCommand {
-        let start = *self.start_ns.get_or_insert(now_ns);
+        // trajectory time counts from the robot side's session start, so that a restarted
+        // controller continues the mission; a new session (the robot side restarted) starts it over
+        let start = state.session_start_ns;
+        let new_session = self.start_ns.is_some_and(|s| s != start);
+        if new_session {
+            self.prev_t = None;
+            self.prev_v = None;
+            self.frame = Frame::IDENTITY;
+            self.last_pose = None;
+        }
+        self.start_ns = Some(start);
         let t = now_ns.saturating_sub(start) as f64 * 1e-9;
-        let dt = self.prev_t.map_or(0.0, |p| t - p);
+        let dt = self.prev_t.map_or(0.0, |p| (t - p).max(0.0));
         self.prev_t = Some(t);
+
+        // an odometry reset: carry the frame over from the last pose (the robot has not moved)
+        let reset = !new_session && self.epoch.is_some_and(|e| e != state.epoch);
+        self.epoch = Some(state.epoch);
+        if reset {
+            if let Some(old) = self.last_pose {
+                self.frame = Frame::carrying((state.x, state.y, state.psi), old);
+            }
+            self.prev_v = None;
+        }
+        let framed = self.frame.apply(state);
+        let state = &framed;
+        if state.x.is_finite() && state.y.is_finite() && state.psi.is_finite() {
+            self.last_pose = Some((state.x, state.y, state.psi));
+        }
+        if reset && self.on_reset == OnReset::Stop {
+            self.seq += 1;
+            self.telemetry.flags = TELEMETRY_FRAME_RESET;
+            self.telemetry.state_seq = state.seq;
+            self.telemetry.timestamp_ns = now_ns;
+            return VelocityCommand::zero(now_ns, self.seq, state.seq);
+        }
 
         let measured = Pose { x: state.x, y: state.y, psi: state.psi, v: Vec2::new(state.u, state.w) };
         let h_measured = self.kinematic.point_of_interest(state.x, state.y, state.psi);
@@ -233,7 +315,8 @@ impl Controller {
             flags: if adapting { TELEMETRY_ADAPTING } else { 0 }
                 | if clamped { TELEMETRY_SATURATED } else { 0 }
                 | if frozen { TELEMETRY_FROZEN } else { 0 }
-                | if non_finite { TELEMETRY_NONFINITE } else { 0 },
+                | if non_finite { TELEMETRY_NONFINITE } else { 0 }
+                | if reset { TELEMETRY_FRAME_RESET } else { 0 },
             _pad: 0,
             saturated_steps: self.saturated_steps,
         };
@@ -268,6 +351,40 @@ mod tests {
         }
         assert!(clamped > 0);
         assert_eq!(c.telemetry().saturated_steps, clamped);
+    }
+
+    #[test]
+    fn an_odometry_reset_stops_once_and_tracking_continues_in_the_carried_frame() {
+        for on_reset in [OnReset::Stop, OnReset::Continue] {
+            let cfg = ControllerConfig { on_reset, limits: Some(Limits::default()), ..Default::default() };
+            let point = TrajectoryConfig::Point { at: [1.0, 1.0] };
+            let mut c = Controller::new(&cfg, &point, Path::new(".")).unwrap();
+            let mut errors = vec![];
+            let mut stops = 0;
+            for k in 0..40u64 {
+                // the robot sits at (0.5, -0.3), heading 1 rad; at k = 20 its odometry resets to
+                // the origin with a new epoch
+                let (epoch, x, y, psi) = if k < 20 { (1, 0.5, -0.3, 1.0) } else { (2, 0.0, 0.0, 0.0) };
+                let s = RobotState { seq: k + 1, x, y, psi, epoch, ..Default::default() };
+                let cmd = c.step(k * 100_000_000, &s);
+                if c.telemetry().flags & TELEMETRY_FRAME_RESET != 0 {
+                    assert_eq!(k, 20);
+                    stops += (cmd.u_ref == 0.0 && cmd.w_ref == 0.0) as u32;
+                }
+                errors.push(c.telemetry().dist_error);
+            }
+            assert_eq!(stops, if on_reset == OnReset::Stop { 1 } else { 0 });
+            // the distance error does not jump across the reset: the pose was carried over
+            assert!((errors[21] - errors[19]).abs() < 1e-9, "{on_reset:?}: {} -> {}", errors[19], errors[21]);
+        }
+    }
+
+    #[test]
+    fn trajectory_time_counts_from_the_session_start() {
+        let mut c = controller(Limits::default());
+        let s = RobotState { seq: 1, session_start_ns: 1_000_000_000, ..Default::default() };
+        c.step(31_000_000_000, &s);
+        assert!((c.telemetry().t - 30.0).abs() < 1e-9, "a controller started late continues the mission");
     }
 
     #[test]

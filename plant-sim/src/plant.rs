@@ -178,7 +178,16 @@ impl Plant {
     pub fn measure(&mut self, timestamp_ns: u64) -> RobotState {
         self.seq += 1;
         let s = self.delayed_state();
-        let mut m = RobotState { timestamp_ns, seq: self.seq, x: s[0], y: s[1], psi: s[2], u: s[3], w: s[4] };
+        let mut m = RobotState {
+            timestamp_ns,
+            seq: self.seq,
+            x: s[0],
+            y: s[1],
+            psi: s[2],
+            u: s[3],
+            w: s[4],
+            ..Default::default()
+        };
         if let Some(n) = &mut self.noise {
             n.apply(&mut m);
         }

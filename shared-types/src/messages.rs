@@ -32,6 +32,14 @@ pub struct RobotState {
     pub u: f64,
     /// Measured angular velocity w (omega) [rad/s].
     pub w: f64,
+    /// Odometry epoch: changes whenever the state source restarts or reconnects to a robot whose
+    /// odometry was reset, so that the pose jumps to another frame.
+    pub epoch: u32,
+    /// Explicit padding.
+    pub _pad: u32,
+    /// Monotonic time at which the robot side's session (the mission) began [ns]: the origin of
+    /// trajectory time, so a restarted controller continues the reference where the mission is.
+    pub session_start_ns: u64,
 }
 
 /// A velocity command for the robot's own velocity loops: the paper's v_ref = [u_ref, w_ref].
@@ -65,6 +73,8 @@ pub const TELEMETRY_ADAPTING: u32 = 1;
 pub const TELEMETRY_SATURATED: u32 = 1 << 1;
 /// Telemetry flag: the robust law skipped the update this step (anti-windup or dead zone).
 pub const TELEMETRY_FROZEN: u32 = 1 << 2;
+/// Telemetry flag: the odometry epoch changed (the robot's frame was reset); see `on_reset`.
+pub const TELEMETRY_FRAME_RESET: u32 = 1 << 4;
 /// Telemetry flag: the law produced a non-finite command (a non-finite state, or an estimate
 /// gone bad); a zero command was sent instead.
 pub const TELEMETRY_NONFINITE: u32 = 1 << 3;

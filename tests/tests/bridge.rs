@@ -183,8 +183,17 @@ fn a_killed_emulator_is_reported_and_the_bridge_reconnects_when_it_returns() {
     assert_eq!(b.stderr().matches("robot connected").count(), 2, "{}", b.stderr());
     stop(&mut c);
     stop(&mut b);
-    let rows = Csv::read(&dir.path().join("controller.csv")).rows.len();
+    let log = Csv::read(&dir.path().join("controller.csv"));
+    let rows = log.rows.len();
     assert!(rows > states_before + 10, "tracking resumed: {states_before} -> {rows}");
+    // the new emulator's odometry starts at the origin: flagged, and the frame is carried over,
+    // so the robot's point h does not jump to the origin (the reference, on the mission's clock,
+    // moved on during the outage: that error is real and is tracked out)
+    assert!(c.stderr().contains("odometry was reset"), "{}", c.stderr());
+    let (x, y) = (log.f64s("x"), log.f64s("y"));
+    let jump = (x[states_before] - x[states_before - 1]).hypot(y[states_before] - y[states_before - 1]);
+    assert!(jump < 0.1, "h moved {jump:.3} m across the reconnect (frame not carried over)");
+    assert!(c.stderr().contains("states are arriving again"), "{}", c.stderr());
     drop(e2);
 }
 

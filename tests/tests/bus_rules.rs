@@ -19,7 +19,7 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
 }
 
 fn state(seq: u64) -> RobotState {
-    RobotState { timestamp_ns: monotonic_ns(), seq, x: 0.0, y: 0.0, psi: 0.0, u: 0.0, w: 0.0 }
+    RobotState { timestamp_ns: monotonic_ns(), seq, ..Default::default() }
 }
 
 /// Waits up to `limit` for a command answering `seq` (or any, with None).

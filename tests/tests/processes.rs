@@ -180,6 +180,16 @@ fn kill_9_of_the_controller_stops_the_robot_and_a_restart_reconnects() {
     let u_ref = log.f64s("u_ref");
     assert!(u_ref[rows_before..].iter().any(|v| *v != 0.0), "the restarted controller drives the robot");
     assert_eq!(p.stderr().matches("command stream established").count(), 2, "{}", p.stderr());
+    // the restarted controller continues the mission's reference (trajectory time from the
+    // plant's session start), not from t = 0
+    let t2 = Csv::read(&dir.path().join("controller2.csv")).f64s("t");
+    let first = Csv::read(&dir.path().join("controller.csv")).f64s("t");
+    assert!(
+        t2[0] > first.last().unwrap() + 4.0,
+        "restart at mission time {} (first run ended at {})",
+        t2[0],
+        first.last().unwrap()
+    );
 }
 
 #[test]

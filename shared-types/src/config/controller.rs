@@ -27,6 +27,22 @@ pub struct ControllerConfig {
     /// is clamped to the velocity limits (and counted when it had to be); the robust law does not
     /// adapt on such steps. Unset: the scenario's `plant.limits`.
     pub limits: Option<Limits>,
+    /// What to do when the odometry epoch changes (the robot restarted or reconnected with its
+    /// odometry reset to the origin).
+    pub on_reset: OnReset,
+}
+
+/// The controller's answer to an odometry reset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum OnReset {
+    /// Send a zero command for that state and warn; from the next state, track again with the
+    /// reference re-anchored to the new frame (the robot is assumed not to have moved across the
+    /// reset).
+    #[default]
+    Stop,
+    /// Keep tracking without the stop, carrying the frame over the same way.
+    Continue,
 }
 
 impl Default for ControllerConfig {
@@ -39,6 +55,7 @@ impl Default for ControllerConfig {
             initial_estimate: ParamSource { divide_by: 1.5, ..ParamSource::preset("p3dx-laser") },
             adaptation: AdaptationConfig::default(),
             limits: None,
+            on_reset: OnReset::Stop,
         }
     }
 }

@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 
 pub use controller::{
     AdaptationConfig, CompensationForm, ControllerConfig, DerivativeConfig, DerivativeKind, DynamicConfig,
-    KinematicGains, Predictor, Projection, RobustConfig, UpdateLaw,
+    KinematicGains, OnReset, Predictor, Projection, RobustConfig, UpdateLaw,
 };
 pub use plant::{
     DeadZoneConfig, DisturbanceConfig, Limits, LoadConfig, NoiseConfig, PlantConfig, PlantModel, Quantization,

@@ -120,7 +120,7 @@ fn measure(robot: &str, busy: bool, warmup: u32, samples: u32) -> Result<Latency
     let mut hist = Latency::new();
     for i in 1..=(warmup + samples) as u64 {
         let t0 = monotonic_ns();
-        state_pub.send(RobotState { timestamp_ns: t0, seq: i, x: 0.0, y: 0.0, psi: 0.0, u: 0.1, w: 0.0 })?;
+        state_pub.send(RobotState { timestamp_ns: t0, seq: i, u: 0.1, ..Default::default() })?;
         state_ready.notify()?;
         let deadline = t0 + 2_000_000_000;
         'answer: loop {

@@ -78,6 +78,9 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     let mut odometry = Odometry::new(Units::for_subclass("p3dx-sh").expect("known"));
     let mut units = link.units();
     let mut seq = 0u64;
+    // the mission starts with the bridge; each connection is a new odometry epoch
+    let session_start = monotonic_ns();
+    let mut epoch = (session_start / 1_000_000) as u32;
     let mut last_sip_ns = 0u64;
     let mut buf = [0u8; 512];
     let mut latency = Latency::new();
@@ -115,7 +118,10 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
                 }
                 LinkEvent::Connected { identity, units: u, units_known, config } => {
                     units = u;
+                    // fresh odometry from the robot's counters: a new frame for the controller
                     odometry = Odometry::new(u);
+                    epoch = epoch.wrapping_add(1);
+                    answered_sip = None;
                     if !units_known {
                         warn!(
                             subclass = identity.subclass.as_str(),
@@ -142,7 +148,18 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
                         None => (sip.r_vel as f64 - sip.l_vel as f64) / 2.0 * units.vel_conv * units.diff_conv,
                     };
                     seq += 1;
-                    state_pub.send(RobotState { timestamp_ns: t, seq, x, y, psi, u, w })?;
+                    state_pub.send(RobotState {
+                        timestamp_ns: t,
+                        seq,
+                        x,
+                        y,
+                        psi,
+                        u,
+                        w,
+                        epoch,
+                        _pad: 0,
+                        session_start_ns: session_start,
+                    })?;
                     state_ready.notify()?;
                     last_sip_ns = t;
                     sips += 1;
@@ -155,12 +172,15 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
                         | (if guard.stopped() { DIAG_WATCHDOG_STOP } else { 0 });
                     debug!(seq, x, y, psi, u, w, "SIP");
                 }
-                LinkEvent::Lost { silent_ns } => {
-                    warn!(
-                        silent_ms = silent_ns as f64 / 1e6,
-                        "robot link lost: no packet for {:.0} ms; reconnecting",
-                        silent_ns as f64 / 1e6
-                    );
+                LinkEvent::Lost { silent_ns, closed } => {
+                    let ago_ms = silent_ns as f64 / 1e6;
+                    if closed {
+                        debug!(last_packet_ms_ago = ago_ms, "robot link closed (last packet {ago_ms:.0} ms ago)");
+                    } else {
+                        warn!(silent_ms = ago_ms, "robot link lost: no packet for {ago_ms:.0} ms; reconnecting");
+                    }
+                    // an answer pending across the outage is not a latency sample
+                    answered_sip = None;
                     transport = None;
                     odometry.reset();
                 }
@@ -260,7 +280,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
                 Ok(n) if n > 0 => link.handle_input(monotonic_ns(), &buf[..n]),
                 Ok(_) => {}
                 Err(e) => {
-                    warn!("robot link closed: {e}");
+                    warn!("robot link closed: {e}; reconnecting");
                     link.handle_transport_lost(monotonic_ns());
                     transport = None;
                     odometry.reset();

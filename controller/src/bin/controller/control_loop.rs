@@ -11,7 +11,7 @@ use controller::Controller;
 use runtime::clock::monotonic_ns;
 use runtime::monitor::{Every, Latency, RateLimit};
 use shared_types::config::WaitMode;
-use shared_types::messages::TELEMETRY_NONFINITE;
+use shared_types::messages::{TELEMETRY_FRAME_RESET, TELEMETRY_NONFINITE};
 use shared_types::RobotState;
 use tracing::{debug, info, warn};
 
@@ -82,7 +82,14 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
                 Some(l) => lost += state.seq.saturating_sub(l.seq + 1),
             }
             if timed_out {
-                info!("states are arriving again");
+                // the periods of the outage were lost states too
+                let missing = ((now.saturating_sub(last_at)) as f64 / (period_s * 1e9)).round() as u64;
+                lost += missing.saturating_sub(1);
+                info!(
+                    missing = missing.saturating_sub(1),
+                    "states are arriving again after {:.1} s",
+                    (now - last_at) as f64 / 1e9
+                );
                 timed_out = false;
             }
             let t0 = monotonic_ns();
@@ -93,6 +100,15 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
             cmd_ready.notify()?;
             let mut tel = *ctl.telemetry();
             tel.compute_ns = t1 - t0;
+            if tel.flags & TELEMETRY_FRAME_RESET != 0 {
+                warn!(
+                    epoch = state.epoch,
+                    seq = state.seq,
+                    "the robot's odometry was reset (new epoch {}): frame carried over from the last pose{}",
+                    state.epoch,
+                    if cmd.u_ref == 0.0 && cmd.w_ref == 0.0 { "; sent a zero command (on_reset = stop)" } else { "" }
+                );
+            }
             if tel.flags & TELEMETRY_NONFINITE != 0 {
                 if let Some(held) = nonfinite_warn.allow(t1) {
                     warn!(

@@ -48,6 +48,8 @@ pub fn run(
     let start = monotonic_ns();
     let end = s.duration_s.map(|d| start + (d * 1e9) as u64);
     let mut ticker = Ticker::new(start, period_ns);
+    // a restarted plant is a new odometry frame (and a new session)
+    let epoch = (start / 1_000_000) as u32 | 1;
     info!(
         robot = bus.robot(),
         period_ms = s.period_s * 1e3,
@@ -167,7 +169,9 @@ pub fn run(
             }
         }
 
-        let state = plant.measure(monotonic_ns());
+        let mut state = plant.measure(monotonic_ns());
+        state.session_start_ns = start;
+        state.epoch = epoch;
         state_pub.send(state)?;
         state_ready.notify()?;
         counts.states += 1;
