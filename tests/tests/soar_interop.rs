@@ -43,6 +43,12 @@ fn the_soar_arcos_client_drives_our_emulator_over_a_pty() {
     assert!(out.status.success(), "soar client failed:\n{stdout}\n{stderr}\nemulator:\n{}", e.stderr());
     assert!(stdout.contains("soar interop: all checks passed"), "{stdout}");
     let emu = e.stderr();
-    assert!(emu.contains("ignored a CLOSE before sync"), "soar's pre-sync CLOSE:\n{emu}");
+    // soar writes a CLOSE, closes and reopens the port, then flushes its output queue
+    // (tcflush): when the emulator has not read the CLOSE by then, soar itself discards it. So
+    // the emulator either ignored it or never got it; it never took it for a session command.
+    // (link_server.rs checks the ignore itself deterministically.)
+    let ignored = emu.contains("ignored a CLOSE before sync");
+    eprintln!("pre-sync CLOSE reached the emulator: {ignored}");
+    assert_eq!(emu.matches("session closed").count(), 1, "one session, closed once by soar's disconnect:\n{emu}");
     assert!(emu.contains("session open") && emu.contains("session closed"), "{emu}");
 }

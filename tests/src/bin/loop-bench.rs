@@ -5,6 +5,8 @@
 //! The harness plays the robot: it stamps a `RobotState`, publishes it, and waits for the
 //! `VelocityCommand` answering it; the round trip is the time until that command is received.
 //! The baseline child (`loop-bench echo`) answers each state at once without computing anything.
+//! Both peers run at the same time and are measured in alternating blocks (the idle one paused
+//! with SIGSTOP), so that the ratio compares them on the same machine state.
 //! With two cores the harness runs on CPU 0 and the peer on CPU 1 (busy-pollers sharing a core
 //! starve each other). Run it with `cargo run --release -p system-tests --bin loop-bench`.
 
@@ -27,9 +29,12 @@ struct Cli {
     /// Round trips measured per configuration.
     #[arg(long, default_value_t = 20_000)]
     samples: u32,
-    /// Round trips discarded first.
+    /// Round trips discarded first (spread over the blocks).
     #[arg(long, default_value_t = 2_000)]
     warmup: u32,
+    /// Blocks per configuration: the echo and the controller are measured in alternation.
+    #[arg(long, default_value_t = 20)]
+    blocks: u32,
     /// Skip the 20-hour lock-step run.
     #[arg(long)]
     no_lockstep: bool,
@@ -102,46 +107,77 @@ fn echo(robot: &str, busy: bool) -> Result<(), Box<dyn std::error::Error>> {
     Ok(())
 }
 
-/// Plays the robot against whatever answers on `robot`; returns the round-trip histogram.
-fn measure(robot: &str, busy: bool, warmup: u32, samples: u32) -> Result<Latency, Box<dyn std::error::Error>> {
-    let bus = Bus::open(robot, "bench-robot")?;
-    let state_pub = bus.state_publisher()?;
-    let state_ready = bus.state_ready_notifier()?;
-    let cmd_sub = bus.command_subscriber()?;
-    let cmd_ready = bus.command_ready_listener()?;
-    let t = Instant::now();
-    while bus.state_subscriber_count()? == 0 || bus.command_publisher_count()? == 0 {
-        if t.elapsed() > Duration::from_secs(30) {
-            return Err("the peer did not connect within 30 s".into());
+/// Plays the robot against whatever answers on one robot id.
+struct Harness {
+    bus: Bus,
+    state_pub: runtime::bus::StatePublisher,
+    state_ready: runtime::bus::Wakeup,
+    cmd_sub: runtime::bus::CommandSubscriber,
+    cmd_ready: runtime::bus::WakeupListener,
+    seq: u64,
+}
+
+impl Harness {
+    fn connect(robot: &str) -> Result<Self, Box<dyn std::error::Error>> {
+        let bus = Bus::open(robot, "bench-robot")?;
+        let h = Harness {
+            state_pub: bus.state_publisher()?,
+            state_ready: bus.state_ready_notifier()?,
+            cmd_sub: bus.command_subscriber()?,
+            cmd_ready: bus.command_ready_listener()?,
+            bus,
+            seq: 0,
+        };
+        let t = Instant::now();
+        while h.bus.state_subscriber_count()? == 0 || h.bus.command_publisher_count()? == 0 {
+            if t.elapsed() > Duration::from_secs(30) {
+                return Err("the peer did not connect within 30 s".into());
+            }
+            std::thread::sleep(Duration::from_millis(10));
         }
-        std::thread::sleep(Duration::from_millis(10));
+        std::thread::sleep(Duration::from_millis(200));
+        Ok(h)
     }
-    std::thread::sleep(Duration::from_millis(200));
-    let mut hist = Latency::new();
-    for i in 1..=(warmup + samples) as u64 {
-        let t0 = monotonic_ns();
-        state_pub.send(RobotState { timestamp_ns: t0, seq: i, u: 0.1, ..Default::default() })?;
-        state_ready.notify()?;
-        let deadline = t0 + 2_000_000_000;
-        'answer: loop {
-            while let Some(c) = cmd_sub.receive()? {
-                if c.state_seq == i {
-                    break 'answer;
+
+    /// `warmup` round trips discarded, then `samples` recorded into `hist`.
+    fn block(
+        &mut self,
+        busy: bool,
+        warmup: u32,
+        samples: u32,
+        hist: &mut Latency,
+    ) -> Result<(), Box<dyn std::error::Error>> {
+        for k in 0..warmup + samples {
+            self.seq += 1;
+            let i = self.seq;
+            let t0 = monotonic_ns();
+            self.state_pub.send(RobotState { timestamp_ns: t0, seq: i, u: 0.1, ..Default::default() })?;
+            self.state_ready.notify()?;
+            let deadline = t0 + 2_000_000_000;
+            'answer: loop {
+                while let Some(c) = self.cmd_sub.receive()? {
+                    if c.state_seq == i {
+                        break 'answer;
+                    }
+                }
+                if monotonic_ns() > deadline {
+                    return Err(format!("no answer to state {i} within 2 s").into());
+                }
+                if !busy {
+                    self.cmd_ready.wait(Duration::from_millis(10))?;
                 }
             }
-            if monotonic_ns() > deadline {
-                return Err(format!("no answer to state {i} within 2 s").into());
-            }
-            if !busy {
-                cmd_ready.wait(Duration::from_millis(10))?;
+            if k >= warmup {
+                hist.record_ns(monotonic_ns() - t0);
             }
         }
-        let rtt = monotonic_ns() - t0;
-        if i > warmup as u64 {
-            hist.record_ns(rtt);
-        }
+        Ok(())
     }
-    Ok(hist)
+}
+
+fn signal(c: &Child, sig: i32) {
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(c.id() as libc::pid_t, sig) };
 }
 
 fn sibling(name: &str) -> PathBuf {
@@ -195,27 +231,47 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("{:<34} {:>9} {:>9} {:>9} {:>9} {:>10}", "configuration [us]", "p50", "p90", "p99", "p99.9", "max");
     for busy in [true, false] {
         let mode = if busy { "busy-poll" } else { "event" };
-        let robot = format!("bench{}-echo-{mode}", std::process::id());
+        // both peers run at once on the peer core; the one not being measured is paused
+        // (SIGSTOP), and the two are measured in alternating blocks, so that both see the same
+        // machine (the VM's load changes from second to second)
+        let echo_robot = format!("bench{}-echo-{mode}", std::process::id());
         let mut cmd = Command::new(std::env::current_exe()?);
-        cmd.args(["echo", "--robot", &robot]);
+        cmd.args(["echo", "--robot", &echo_robot]);
+        let ctl_robot = format!("bench{}-ctl-{mode}", std::process::id());
+        let mut c2 = Command::new(&controller);
+        c2.args(["run", "--robot", &ctl_robot]);
         if busy {
             cmd.arg("--busy-poll");
+            c2.arg("--busy-poll");
         }
-        let child = spawn_pinned(cmd);
-        let base = measure(&robot, busy, cli.warmup, cli.samples);
-        stop_child(child);
-        let base = base?;
-
-        let robot = format!("bench{}-ctl-{mode}", std::process::id());
-        let mut cmd = Command::new(&controller);
-        cmd.args(["run", "--robot", &robot]);
-        if busy {
-            cmd.arg("--busy-poll");
-        }
-        let child = spawn_pinned(cmd);
-        let ours = measure(&robot, busy, cli.warmup, cli.samples);
-        stop_child(child);
-        let ours = ours?;
+        let echo_child = spawn_pinned(cmd);
+        let ctl_child = spawn_pinned(c2);
+        let run = || -> Result<(Latency, Latency), Box<dyn std::error::Error>> {
+            let mut he = Harness::connect(&echo_robot)?;
+            let mut hc = Harness::connect(&ctl_robot)?;
+            let (mut base, mut ours) = (Latency::new(), Latency::new());
+            let blocks = cli.blocks.max(1);
+            let per = (cli.samples / blocks).max(1);
+            let warm = (cli.warmup / blocks).max(10);
+            for _ in 0..blocks {
+                for (h, hist, run_c, stop_c) in
+                    [(&mut he, &mut base, &echo_child, &ctl_child), (&mut hc, &mut ours, &ctl_child, &echo_child)]
+                {
+                    signal(stop_c, libc::SIGSTOP);
+                    signal(run_c, libc::SIGCONT);
+                    h.block(busy, warm, per, hist)?;
+                }
+            }
+            signal(&echo_child, libc::SIGCONT);
+            signal(&ctl_child, libc::SIGCONT);
+            Ok((base, ours))
+        };
+        let result = run();
+        signal(&echo_child, libc::SIGCONT);
+        signal(&ctl_child, libc::SIGCONT);
+        stop_child(echo_child);
+        stop_child(ctl_child);
+        let (base, ours) = result?;
         row(&format!("bare iceoryx2 echo, {mode}"), &base);
         row(&format!("controller process, {mode}"), &ours);
         println!(
