@@ -46,6 +46,16 @@ impl CommonArgs {
     }
 }
 
+/// Parses a duration in seconds from a flag, rejecting non-finite or non-positive values.
+pub fn positive_seconds(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("`{s}` must be a finite, positive number of seconds"))
+    }
+}
+
 /// Parses milliseconds from a flag into seconds, rejecting non-finite or non-positive values.
 pub fn positive_ms(s: &str) -> Result<f64, String> {
     let v: f64 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;

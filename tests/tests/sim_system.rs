@@ -106,3 +106,21 @@ fn bad_input_is_refused_before_anything_starts() {
         assert!(!dir.path().join("plant.csv").exists(), "{args:?}: a process was started");
     }
 }
+
+#[test]
+fn plant_sim_refuses_durations_and_timeouts_that_cannot_work() {
+    for (args, needle) in [
+        (vec!["run", "--duration-s", "0"], "finite, positive"),
+        (vec!["run", "--duration-s", "-1"], "finite, positive"),
+        (vec!["run", "--command-timeout-ms", "50"], "at least two periods"),
+        (vec!["run", "--period-ms", "100", "--command-timeout-ms", "150"], "at least two periods"),
+    ] {
+        let out = Command::new(bin("plant-sim")).args(&args).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(needle), "{args:?}: {stderr}");
+    }
+    let out = Command::new(bin("controller")).args(["run", "--state-timeout-ms", "20"]).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("controller: error:") && stderr.contains("at least two periods"), "{stderr}");
+}

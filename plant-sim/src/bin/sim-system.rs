@@ -27,7 +27,7 @@ struct Args {
     #[arg(long)]
     config: Option<PathBuf>,
     /// How long to run [s] (real time; finite and positive).
-    #[arg(long, default_value_t = 60.0, value_parser = positive_seconds, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 60.0, value_parser = runtime::cli::positive_seconds, allow_negative_numbers = true)]
     duration_s: f64,
     /// Busy-poll instead of event wake-ups (needs two free cores).
     #[arg(long)]
@@ -37,14 +37,6 @@ struct Args {
     out: PathBuf,
 }
 
-fn positive_seconds(s: &str) -> Result<f64, String> {
-    let v: f64 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;
-    if v.is_finite() && v > 0.0 {
-        Ok(v)
-    } else {
-        Err(format!("`{s}` must be a finite, positive number of seconds"))
-    }
-}
 
 fn main() -> ExitCode {
     match run(Args::parse()) {

@@ -55,8 +55,9 @@ pub struct RunArgs {
     #[arg(long)]
     lockstep: bool,
     /// Stop after this much time [s] (simulated in lock-step; default there: the scenario's
-    /// duration; default in real time: run until Ctrl-C).
-    #[arg(long)]
+    /// duration; default in real time: run until Ctrl-C). Finite and positive; when it runs
+    /// out the robot is brought to rest along its limits.
+    #[arg(long, value_parser = runtime::cli::positive_seconds, allow_negative_numbers = true)]
     duration_s: Option<f64>,
     /// Record every period (true state and the command applied) into this CSV file.
     #[arg(long)]
