@@ -62,6 +62,12 @@ impl Latency {
         )
     }
 
+    /// Adds every value of `other`.
+    pub fn merge(&mut self, other: &Latency) {
+        // same bounds on both sides: adding cannot fail
+        let _ = self.hist.add(&other.hist);
+    }
+
     /// Forgets everything (start of a new summary interval).
     pub fn reset(&mut self) {
         self.hist.reset();

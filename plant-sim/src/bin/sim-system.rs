@@ -37,7 +37,6 @@ struct Args {
     out: PathBuf,
 }
 
-
 fn main() -> ExitCode {
     match run(Args::parse()) {
         Ok(code) => code,

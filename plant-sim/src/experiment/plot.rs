@@ -7,7 +7,6 @@
 use std::path::{Path, PathBuf};
 use std::sync::Once;
 
-use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 use shared_types::config::Scenario;
@@ -70,10 +69,10 @@ pub fn write_all(dir: &Path, scenario: &Scenario, results: &[RunResult]) -> Resu
     Ok(files)
 }
 
-type Chart<'a> = ChartContext<'a, BitMapBackend<'a>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
-
-/// The series legend, drawn the same way on every chart.
-fn legend(chart: &mut Chart) -> Result<(), String> {
+/// The series legend, drawn the same way on every chart (linear or log axes).
+fn legend<'a, X: Ranged, Y: Ranged>(
+    chart: &mut ChartContext<'a, BitMapBackend<'a>, Cartesian2d<X, Y>>,
+) -> Result<(), String> {
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.8))
@@ -218,13 +217,7 @@ fn laws(dir: &Path, scenario: &Scenario, results: &[RunResult]) -> Result<Option
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
         chart.draw_series(pts.iter().map(|&p| Circle::new(p, 5, c.filled()))).map_err(|x| e(x.to_string()))?;
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 15))
-        .draw()
-        .map_err(|x| e(x.to_string()))?;
+    legend(&mut chart).map_err(|x| e(x.to_string()))?;
     root.present().map_err(|x| e(x.to_string()))?;
     Ok(Some(path.clone()))
 }

@@ -246,38 +246,50 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         let echo_child = spawn_pinned(cmd);
         let ctl_child = spawn_pinned(c2);
-        let run = || -> Result<(Latency, Latency), Box<dyn std::error::Error>> {
+        let run = || -> Result<(Latency, Latency, f64), Box<dyn std::error::Error>> {
             let mut he = Harness::connect(&echo_robot)?;
             let mut hc = Harness::connect(&ctl_robot)?;
             let (mut base, mut ours) = (Latency::new(), Latency::new());
             let blocks = cli.blocks.max(1);
             let per = (cli.samples / blocks).max(1);
             let warm = (cli.warmup / blocks).max(10);
+            // each pair of adjacent blocks gives a ratio; their median is the run's figure
+            let mut ratios = vec![];
             for _ in 0..blocks {
-                for (h, hist, run_c, stop_c) in
+                let mut p50 = [0u64; 2];
+                for (k, (h, hist, run_c, stop_c)) in
                     [(&mut he, &mut base, &echo_child, &ctl_child), (&mut hc, &mut ours, &ctl_child, &echo_child)]
+                        .into_iter()
+                        .enumerate()
                 {
                     signal(stop_c, libc::SIGSTOP);
                     signal(run_c, libc::SIGCONT);
-                    h.block(busy, warm, per, hist)?;
+                    let mut block = Latency::new();
+                    h.block(busy, warm, per, &mut block)?;
+                    p50[k] = block.quantile_ns(0.5);
+                    hist.merge(&block);
                 }
+                ratios.push(p50[1] as f64 / p50[0].max(1) as f64);
             }
+            ratios.sort_by(f64::total_cmp);
             signal(&echo_child, libc::SIGCONT);
             signal(&ctl_child, libc::SIGCONT);
-            Ok((base, ours))
+            Ok((base, ours, ratios[ratios.len() / 2]))
         };
         let result = run();
         signal(&echo_child, libc::SIGCONT);
         signal(&ctl_child, libc::SIGCONT);
         stop_child(echo_child);
         stop_child(ctl_child);
-        let (base, ours) = result?;
+        let (base, ours, block_ratio) = result?;
         row(&format!("bare iceoryx2 echo, {mode}"), &base);
         row(&format!("controller process, {mode}"), &ours);
         println!(
-            "{:<34} {:>9.2}x (target <= 1.3x at p50)",
+            "{:<34} {:>9.2}x (target <= 1.3x at p50); median of the {} block pairs {:.2}x",
             format!("ratio at p50, {mode}"),
-            ours.quantile_ns(0.5) as f64 / base.quantile_ns(0.5) as f64
+            ours.quantile_ns(0.5) as f64 / base.quantile_ns(0.5) as f64,
+            cli.blocks.max(1),
+            block_ratio
         );
     }
 
