@@ -115,6 +115,7 @@ struct Harness {
     cmd_sub: runtime::bus::CommandSubscriber,
     cmd_ready: runtime::bus::WakeupListener,
     seq: u64,
+    session_start: u64,
 }
 
 impl Harness {
@@ -127,6 +128,7 @@ impl Harness {
             cmd_ready: bus.command_ready_listener()?,
             bus,
             seq: 0,
+            session_start: monotonic_ns(),
         };
         let t = Instant::now();
         while h.bus.state_subscriber_count()? == 0 || h.bus.command_publisher_count()? == 0 {
@@ -151,7 +153,16 @@ impl Harness {
             self.seq += 1;
             let i = self.seq;
             let t0 = monotonic_ns();
-            self.state_pub.send(RobotState { timestamp_ns: t0, seq: i, u: 0.1, ..Default::default() })?;
+            // a session that starts with the harness: the controller runs from t = 0, the same
+            // law in the same regime on every run (the reference and the estimate depend on t)
+            let s = RobotState {
+                timestamp_ns: t0,
+                seq: i,
+                u: 0.1,
+                session_start_ns: self.session_start,
+                ..Default::default()
+            };
+            self.state_pub.send(s)?;
             self.state_ready.notify()?;
             let deadline = t0 + 2_000_000_000;
             'answer: loop {
