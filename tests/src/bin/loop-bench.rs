@@ -302,6 +302,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             cli.blocks.max(1),
             block_ratio
         );
+        // the machine's own speed changes from run to run (the baseline is bimodal on this VM);
+        // what the controller adds does not
+        println!(
+            "{:<34} {:>9.2} us",
+            format!("added by the controller at p50, {mode}"),
+            (ours.quantile_ns(0.5) as f64 - base.quantile_ns(0.5) as f64) / 1e3
+        );
     }
 
     if !cli.no_lockstep {
