@@ -95,6 +95,12 @@ pub fn safety_timeout(name: &str, flag: Option<f64>, config: Option<f64>, period
     Ok(t)
 }
 
+/// Milliseconds from seconds as a number with at most 3 decimals (a log field without float
+/// noise: 300, not 300.00000000000006).
+pub fn ms(s: f64) -> f64 {
+    (s * 1e6).round() / 1e3
+}
+
 /// Milliseconds from seconds, with at most 3 decimals and no float noise (300, 0.5, 12.345).
 pub fn fmt_ms(s: f64) -> String {
     let ms = (s * 1e6).round() / 1e3;

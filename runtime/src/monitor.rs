@@ -45,6 +45,16 @@ impl Latency {
         self.hist.max()
     }
 
+    /// The value at quantile `q` in microseconds, to 0.1 us (for structured log fields).
+    pub fn q_us(&self, q: f64) -> f64 {
+        (self.hist.value_at_quantile(q) as f64 / 100.0).round() / 10.0
+    }
+
+    /// The largest value in microseconds, to 0.1 us.
+    pub fn max_us(&self) -> f64 {
+        (self.hist.max() as f64 / 100.0).round() / 10.0
+    }
+
     /// `p50 .. p90 .. p99 .. p99.9 .. max .. us (n)`.
     pub fn summary_us(&self) -> String {
         if self.hist.is_empty() {

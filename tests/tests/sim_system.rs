@@ -114,11 +114,23 @@ fn plant_sim_refuses_durations_and_timeouts_that_cannot_work() {
         (vec!["run", "--duration-s", "-1"], "finite, positive"),
         (vec!["run", "--command-timeout-ms", "50"], "at least two periods"),
         (vec!["run", "--period-ms", "100", "--command-timeout-ms", "150"], "at least two periods"),
+        (vec!["arcos", "--pty", "/nonexistent-dir/tty"], "--pty /nonexistent-dir/tty"),
+        (vec!["arcos", "--tcp", "1.2.3.4.5:80"], "--tcp 1.2.3.4.5:80"),
     ] {
         let out = Command::new(bin("plant-sim")).args(&args).output().unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
         assert!(stderr.contains(needle), "{args:?}: {stderr}");
+    }
+    // every binary describes itself, not its library
+    for (b, words) in [
+        ("sim-system", "plant-sim and controller"),
+        ("experiment", "scenario"),
+        ("bridge-serial", "robot link"),
+        ("identify", "Identifies"),
+    ] {
+        let help = String::from_utf8_lossy(&Command::new(bin(b)).arg("--help").output().unwrap().stdout).to_string();
+        assert!(help.contains(words), "{b} --help:\n{help}");
     }
     let out = Command::new(bin("controller")).args(["run", "--state-timeout-ms", "20"]).output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);

@@ -11,7 +11,7 @@ use shared_types::config::Scenario;
 /// Runs a tracking scenario (plant + controller, in process, deterministic) and writes its logs,
 /// summary and plots.
 #[derive(Parser, Debug)]
-#[command(version, about)]
+#[command(version)]
 struct Args {
     /// Scenario file (TOML). Without one, the built-in default runs: the author's adaptive
     /// example on the eight (same as scenarios/author-eight.toml).

@@ -18,7 +18,7 @@ use clap::Parser;
 
 /// Runs plant-sim and controller as separate processes over iceoryx2.
 #[derive(Parser, Debug)]
-#[command(version, about)]
+#[command(version)]
 struct Args {
     /// Robot id (names the iceoryx2 services).
     #[arg(long, default_value = "pioneer")]

@@ -231,7 +231,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
         if let Some(silent) = guard.check(monotonic_ns()) {
             warn!(
                 silent_ms = silent as f64 / 1e6,
-                timeout_ms = command_timeout_s * 1e3,
+                timeout_ms = runtime::cli::ms(command_timeout_s),
                 "no fresh command for {:.0} ms (timeout {:.0} ms): stopping the robot",
                 silent as f64 / 1e6,
                 command_timeout_s * 1e3
@@ -307,6 +307,13 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
             };
             diag_pub.send(diag)?;
             info!(
+                sip_to_command_p50_us = latency.q_us(0.5),
+                sip_to_command_p99_us = latency.q_us(0.99),
+                sip_to_command_max_us = latency.max_us(),
+                n = latency.count(),
+                sips,
+                losses = l.losses,
+                stale_commands = guard.stale_count(),
                 "link {} | SIP->command {} | SIPs {} | packets {} bad checksum {} bad length {} garbage {} | losses {} stale commands {}",
                 link.state().name(),
                 latency.summary_us(),

@@ -14,7 +14,7 @@ use runtime::cli::{positive_ms, CommonArgs};
 
 /// The Pioneer robot link: ARIA protocol over serial, TCP or a pseudo-terminal, on iceoryx2.
 #[derive(Parser, Debug)]
-#[command(version, about)]
+#[command(version)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -45,7 +45,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
         scenario = %scenario.name,
         run = %loaded.run.name,
         mode = ?wait,
-        state_timeout_ms = state_timeout_s * 1e3,
+        state_timeout_ms = runtime::cli::ms(state_timeout_s),
         "controller ready; waiting for the first state"
     );
 
@@ -149,7 +149,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
         } else if ctl.started() && !timed_out && now.saturating_sub(last_at) > timeout_ns {
             warn!(
                 silent_ms = (now - last_at) as f64 / 1e6,
-                timeout_ms = state_timeout_s * 1e3,
+                timeout_ms = runtime::cli::ms(state_timeout_s),
                 "no state for {:.0} ms (timeout {:.0} ms): publishing a zero command",
                 (now - last_at) as f64 / 1e6,
                 state_timeout_s * 1e3
@@ -167,6 +167,15 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
             if err_n > 0 || handled > 0 {
                 let clamped_total = ctl.telemetry().saturated_steps;
                 info!(
+                    compute_p50_us = compute.q_us(0.5),
+                    compute_p99_us = compute.q_us(0.99),
+                    compute_max_us = compute.max_us(),
+                    age_p50_us = age.q_us(0.5),
+                    age_p99_us = age.q_us(0.99),
+                    age_max_us = age.max_us(),
+                    n = handled,
+                    lost,
+                    mean_dist_error_m = err_sum / err_n.max(1) as f64,
                     clamped = clamped_total - clamped_at_summary,
                     "compute {} | state age at wake {} | states {} lost {} clamped {} | mean distance error {:.4} m",
                     compute.summary_us(),

@@ -15,7 +15,7 @@ use runtime::cli::{positive_ms, CommonArgs};
 
 /// The adaptive dynamic trajectory-tracking controller (Martins et al. 2008) on iceoryx2.
 #[derive(Parser, Debug)]
-#[command(version, about)]
+#[command(version)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -148,12 +148,13 @@ pub fn run(args: ArcosArgs) -> Result<(), Box<dyn std::error::Error>> {
     let stop = runtime::shutdown::Stop::on_signals()?;
     let mut port = match (&args.pty, &args.tcp) {
         (Some(path), _) => {
-            let p = Pty::open(path)?;
+            let p = Pty::open(path)
+                .map_err(|e| format!("--pty {}: cannot create the pseudo-terminal link: {e}", path.display()))?;
             info!(path = %path.display(), device = %p.slave_name, subclass, "firmware emulator on a pseudo-terminal");
             Port::Pty(p)
         }
         (_, Some(addr)) => {
-            let l = TcpListener::bind(addr)?;
+            let l = TcpListener::bind(addr).map_err(|e| format!("--tcp {addr}: cannot listen: {e}"))?;
             l.set_nonblocking(true)?;
             info!(%addr, subclass, "firmware emulator listening on TCP");
             Port::Tcp { listener: l, client: None }

@@ -19,7 +19,7 @@ use shared_types::config::WaitMode;
 
 /// The simulated Pioneer: the paper's dynamic model as a process on iceoryx2.
 #[derive(Parser, Debug)]
-#[command(version, about)]
+#[command(version)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

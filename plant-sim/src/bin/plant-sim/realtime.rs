@@ -52,8 +52,8 @@ pub fn run(
     let epoch = (start / 1_000_000) as u32 | 1;
     info!(
         robot = bus.robot(),
-        period_ms = s.period_s * 1e3,
-        command_timeout_ms = s.command_timeout_s * 1e3,
+        period_ms = runtime::cli::ms(s.period_s),
+        command_timeout_ms = runtime::cli::ms(s.command_timeout_s),
         mode = ?s.wait,
         "plant-sim running in real time"
     );
@@ -90,7 +90,7 @@ pub fn run(
             } else {
                 warn!(
                     last_command_age_ms = age_ms,
-                    timeout_ms = s.command_timeout_s * 1e3,
+                    timeout_ms = runtime::cli::ms(s.command_timeout_s),
                     "no fresh command for {age_ms:.0} ms (timeout {:.0} ms): stopping the robot",
                     s.command_timeout_s * 1e3
                 );
@@ -254,6 +254,18 @@ pub fn run(
         }
         if summary.due(monotonic_ns()) {
             info!(
+                latency_p50_us = latency.q_us(0.5),
+                latency_p99_us = latency.q_us(0.99),
+                latency_max_us = latency.max_us(),
+                jitter_p50_us = jitter.q_us(0.5),
+                jitter_p99_us = jitter.q_us(0.99),
+                jitter_max_us = jitter.max_us(),
+                n = latency.count(),
+                states = counts.states,
+                unanswered = counts.unanswered,
+                late = counts.late,
+                dropped = counts.dropped,
+                missed = counts.missed_ticks,
                 "state->command latency {} | period jitter {} | states {} answered {} unanswered {} late {} dropped {} missed ticks {}",
                 latency.summary_us(),
                 jitter.summary_us(),
