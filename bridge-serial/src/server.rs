@@ -234,7 +234,19 @@ impl Server {
         self.last_rx = now;
         if self.halted {
             self.halted = false;
-            self.event(ServerEvent::WatchdogResume);
+            if self.mode == Mode::Open && p.id() == 0 {
+                // After a watchdog halt a bare SYNC0 (the same ID as PULSE) is taken as a new
+                // client's handshake, not as the dead one's session coming back: the old session
+                // ends with the robot stopped, and the new client syncs at its first attempt.
+                // The spec only says motion resumes when communication is restored; a client
+                // that resumes with a command (VEL, ...) still resumes its session. This is the
+                // safe choice where the documents are silent: a silent client's velocity is
+                // never brought back by somebody else's sync.
+                self.close_session();
+                self.event(ServerEvent::Closed);
+            } else {
+                self.event(ServerEvent::WatchdogResume);
+            }
         }
         let arg = decode_arg(p.payload());
         match self.mode {

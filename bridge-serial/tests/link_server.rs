@@ -149,6 +149,32 @@ fn keepalive_holds_off_the_firmware_watchdog_and_its_absence_halts_then_resumes(
 }
 
 #[test]
+fn after_a_watchdog_halt_a_new_clients_sync_ends_the_old_session_and_connects_at_once() {
+    let mut w = World::new(LinkConfig::default());
+    w.link.start(0);
+    w.run(300);
+    w.link.set_velocity(w.now, 250, 0);
+    w.run(10);
+    assert!((w.server.wheel_setpoint().0 - 0.25).abs() < 1e-9);
+    // the client dies mid-drive: nothing more comes from it, the firmware halts
+    let t = w.now;
+    w.server.handle_timeout(t + 2100 * MS);
+    assert!(w.server.halted());
+    // a new client starts its handshake: SYNC0 is echoed, the old velocity never comes back
+    w.server.handle_input(t + 2200 * MS, command::bare(0).bytes());
+    assert_eq!(w.server.wheel_setpoint(), (0.0, 0.0), "the dead client's velocity stays stopped");
+    assert!(!w.server.is_open());
+    assert_eq!(w.server.poll_transmit().map(|p| p.id()), Some(0), "SYNC0 echoed at the first attempt");
+    w.server.handle_input(t + 2300 * MS, command::bare(1).bytes());
+    assert_eq!(w.server.poll_transmit().map(|p| p.id()), Some(1));
+    w.server.handle_input(t + 2400 * MS, command::bare(2).bytes());
+    assert!(w.server.poll_transmit().is_some(), "identity after SYNC2");
+    w.server.handle_input(t + 2500 * MS, command::bare(id::OPEN).bytes());
+    assert!(w.server.is_open());
+    assert_eq!(w.server.wheel_setpoint(), (0.0, 0.0), "a new session starts at rest, motors off");
+}
+
+#[test]
 fn silence_declares_the_link_lost_and_it_reconnects_with_backoff() {
     let mut w = World::new(LinkConfig::default());
     w.link.start(0);
