@@ -7,7 +7,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use controller::Controller;
 use plant_sim::Plant;
 use shared_types::config::{
-    DeadZoneConfig, DerivativeKind, LoadConfig, NoiseConfig, RampConfig, Scenario, TrajectoryConfig,
+    DeadZoneConfig, DerivativeKind, LoadConfig, NoiseConfig, PlantModel, Predictor, Quantization, RampConfig, Scenario,
+    TrajectoryConfig, UpdateLaw,
 };
 
 struct Counting;
@@ -82,6 +83,22 @@ fn a_control_step_allocates_nothing() {
             let n = count_steps(&s, kind, 2000);
             assert_eq!(n, 0, "{kind:?} on {:?}: {n} allocations in 2000 steps", s.trajectory);
         }
+    }
+    // the robust law with its delay pairing and predictor, on the servo plant with both delays
+    // and quantisation: the history is a fixed ring, the plant's queues are sized at setup
+    s.trajectory = TrajectoryConfig::default();
+    s.controller.adaptation.law = UpdateLaw::Robust;
+    s.controller.adaptation.robust.delay_s = 0.2;
+    s.controller.adaptation.robust.dead_zone = 0.001;
+    s.controller.adaptation.robust.normalization = 0.5;
+    s.plant.model = PlantModel::Servo;
+    s.plant.command_delay_s = 0.15;
+    s.plant.measurement_delay_s = 0.05;
+    s.plant.quantize = Quantization::MmDeg;
+    for predictor in [Predictor::Model, Predictor::Servo] {
+        s.controller.adaptation.robust.predictor = predictor;
+        let n = count_steps(&s, DerivativeKind::Backward, 2000);
+        assert_eq!(n, 0, "robust law, {predictor:?} predictor: {n} allocations in 2000 steps");
     }
     let _ = std::fs::remove_file(csv);
 }
