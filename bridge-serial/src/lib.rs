@@ -9,11 +9,13 @@
 //! - [`sip`]: server packets: standard SIP, SYNC2 identity, CONFIGpac, ENCODERpac, IOpac.
 //! - [`units`]: conversion factors by subclass, the 15-bit odometry unwrap.
 //! - [`link`]: the client link state machine (sync, open, keep-alive, loss, reconnect, close).
+//! - [`motion`]: the firmware's motion control: velocity and position modes, the profile.
 //! - [`server`]: the firmware side of the protocol, for the emulator around the plant model.
 //! - [`watchdog`]: the bridge's command watchdog, stale-command filter and limits.
 
 pub mod command;
 pub mod link;
+pub mod motion;
 pub mod packet;
 pub mod server;
 pub mod sip;

@@ -15,7 +15,7 @@ use std::collections::VecDeque;
 
 use crate::command::{self, id};
 use crate::packet::{DecodeStats, Decoder, Packet};
-use crate::sip::{ConfigPac, Identity, Sip, CONFIG_PAC, SIP_MOVING, SIP_STOPPED};
+use crate::sip::{ConfigPac, Identity, IoPac, Sip, CONFIG_PAC, IO_PAC, SIP_MOVING, SIP_STOPPED};
 use crate::units::Units;
 
 const MS: u64 = 1_000_000;
@@ -172,6 +172,8 @@ pub enum LinkEvent {
     },
     /// A standard SIP.
     Sip(Sip),
+    /// An IOpac (the answer to IOREQUEST).
+    Io(IoPac),
     /// No packet for `silent_ns`: link lost; reconnecting after the backoff.
     Lost {
         /// Time since the last packet [ns].
@@ -386,6 +388,10 @@ impl Link {
                     }
                 } else if p.id() == CONFIG_PAC {
                     self.config = ConfigPac::decode(p).ok();
+                } else if p.id() == IO_PAC {
+                    if let Ok(io) = IoPac::decode(p) {
+                        self.event(LinkEvent::Io(io));
+                    }
                 }
             }
             LinkState::Idle | LinkState::Draining { .. } | LinkState::Backoff { .. } => {}
@@ -442,6 +448,18 @@ impl Link {
         if self.state == LinkState::Connected {
             self.send_setpoint(now);
         }
+    }
+
+    /// Any other command (HEAD, MOVE, SETA, IOREQUEST, ...), sent at once when connected;
+    /// false (and nothing sent) otherwise. A later velocity setpoint, or its refresh, cancels a
+    /// position command in the firmware: a client steering by HEAD or MOVE sets
+    /// `setpoint_refresh_ns` out of the way, as ARIA reflects the heading instead.
+    pub fn command(&mut self, now: u64, p: Packet) -> bool {
+        if self.state != LinkState::Connected {
+            return false;
+        }
+        self.send(p, now);
+        true
     }
 
     /// The current setpoint (VEL mm/s, RVEL deg/s).

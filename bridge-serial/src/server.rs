@@ -1,13 +1,19 @@
 //! The firmware side of the protocol (ARCOS-like), sans-IO, for the robot-firmware emulator
 //! around the plant model: wait mode with sync echoes, the SYNC2 identity, OPEN/CLOSE with or
-//! without argument, CONFIG, the motion commands and limits, ENABLE, E_STOP, SETO, SONAR flags,
-//! IOREQUEST, ENCODER, and the real firmware watchdog (halt after WATCHDOG ms without any packet,
-//! resume when packets return). The emulator asks [`Server::wheel_setpoint`] what the wheels
-//! should do and hands the true pose to [`Server::sip`] every SIP cycle.
+//! without argument, CONFIG, the velocity and position commands (VEL, RVEL, ROTATE, VEL2, MOVE,
+//! HEAD, DHEAD, DCHEAD) through the firmware's profile ([`crate::motion`]), SETV/SETRV and
+//! SETA/SETRA with acceleration and deceleration apart, ENABLE, STOP, E_STOP at the top
+//! deceleration, SETO, SONAR flags, IOREQUEST 0/1/2, ENCODER, and the real firmware watchdog
+//! (halt after WATCHDOG ms without any packet, resume when packets return).
+//!
+//! The emulator calls [`Server::servo`] with the true pose at the firmware's servo rate and
+//! drives the wheels with what it returns, and hands the pose and the sensors to
+//! [`Server::sip`] every SIP cycle.
 
 use std::collections::VecDeque;
 
 use crate::command::{self, decode_arg, id, split_vel2, Arg};
+use crate::motion::{wrap, AxisLimits, AxisMode, Motion};
 use crate::packet::{DecodeStats, Decoder, Packet};
 use crate::sip::{self, ConfigPac, Identity, IoPac, Sip, SipTail, FLAG_ESTOP, FLAG_MOTORS};
 use crate::units::{rad_to_th, Units};
@@ -62,7 +68,8 @@ pub struct ServerConfig {
 
 impl ServerConfig {
     /// A P3-DX ("p3dx-sh": mm units) named `name`, serial "EMU" (not "SIM": ARIA would then
-    /// expect in-band laser packets), watchdog 2000 ms, SIP cycle 100 ms, limits as ARIA's.
+    /// expect in-band laser packets), watchdog 2000 ms, SIP cycle 100 ms, sonar cycle 40 ms,
+    /// limits as ARIA's defaults until [`ServerConfig::with_robot_limits`].
     pub fn p3dx(name: &str, subclass: &'static str) -> Self {
         let s = sip::ShortStr::new;
         let config = ConfigPac {
@@ -90,6 +97,15 @@ impl ServerConfig {
             stall_count: 150,
             front_bumps: 5,
             rear_bumps: 5,
+            sonar_cycle: 40,
+            // the working PID constants (ARCOS FLASH parameters): reported so that clients that
+            // show or tune them see plausible values; the emulated servo does not use them
+            rot_kp: 40,
+            rot_kv: 20,
+            rot_ki: 0,
+            trans_kp: 40,
+            trans_kv: 20,
+            trans_ki: 0,
             autobaud: 0,
             ticks_mm: 128,
             firmware_version: s(b"emu-1"),
@@ -102,20 +118,35 @@ impl ServerConfig {
             watchdog: true,
         }
     }
+
+    /// The robot's real limits (the scenario's): the TOP fields, which nothing exceeds, and the
+    /// working maxima, accelerations and decelerations the robot starts with. Velocities in
+    /// m/s and rad/s, accelerations in m/s^2 and rad/s^2.
+    pub fn with_robot_limits(mut self, u_max: f64, w_max: f64, du_max: f64, dw_max: f64) -> Self {
+        let mm = |v: f64| (v * 1000.0).round().clamp(1.0, u16::MAX as f64) as u16;
+        let deg = |v: f64| v.to_degrees().round().clamp(1.0, u16::MAX as f64) as u16;
+        let c = &mut self.config;
+        (c.trans_vel_top, c.trans_vel_max) = (mm(u_max), mm(u_max));
+        (c.trans_acc_top, c.trans_accel, c.trans_decel) = (mm(du_max), mm(du_max), mm(du_max));
+        (c.rot_vel_top, c.rot_vel_max) = (deg(w_max), deg(w_max));
+        (c.rot_acc_top, c.rot_accel, c.rot_decel) = (deg(dw_max), deg(dw_max), deg(dw_max));
+        self
+    }
 }
 
-/// Motion limits set by the client (SETV/SETA/SETRV/SETRA), SI units.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ServerLimits {
-    /// |u| [m/s].
-    pub u_max: f64,
-    /// Acceleration [m/s^2].
-    pub du_max: f64,
-    /// |w| [rad/s].
-    pub w_max: f64,
-    /// Angular acceleration [rad/s^2].
-    pub dw_max: f64,
+/// What the emulator's sensors report in a SIP.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Sensors<'a> {
+    /// New sonar readings since the last SIP: (disc number, range [mm]). At most 16 go in a
+    /// SIP (as AMRISim, to keep it under 200 bytes); the emulator fires no more than that.
+    pub sonars: &'a [(u8, u16)],
+    /// STALL AND BUMPERS: bit 0 left wheel stalled, bits 1-7 rear bumpers, bit 8 right wheel
+    /// stalled, bits 9-15 front bumpers.
+    pub stall_bumpers: u16,
 }
+
+/// Speeds below the SIP's resolution (1 mm/s per wheel, 0.1 deg/s ROTVEL) count as stopped.
+const STOPPED: (f64, f64) = (0.5e-3, 0.05 * core::f64::consts::PI / 180.0);
 
 /// The firmware state machine.
 pub struct Server {
@@ -129,9 +160,14 @@ pub struct Server {
     motors: bool,
     estop: bool,
     sonar_flags: u16,
-    /// VEL [mm/s], RVEL [deg/s].
-    setpoint: (f64, f64),
-    limits: ServerLimits,
+    motion: Motion,
+    /// The last servo call [ns] and the true pose then (x, y, psi) and velocities (u, w).
+    servo_at: Option<u64>,
+    pose: (f64, f64, f64),
+    vel: (f64, f64),
+    io_stream: bool,
+    /// The sensors' stall and bumper bits at the last SIP.
+    stall_bumpers: u16,
     encoders: u8,
     origin: (f64, f64, f64),
     wheel_mm: (f64, f64),
@@ -143,12 +179,13 @@ impl Server {
     /// A server in wait mode.
     pub fn new(cfg: ServerConfig) -> Self {
         let c = &cfg.config;
-        let limits = ServerLimits {
-            u_max: c.trans_vel_max as f64 / 1000.0,
-            du_max: c.trans_accel as f64 / 1000.0,
-            w_max: (c.rot_vel_max as f64).to_radians(),
-            dw_max: (c.rot_accel as f64).to_radians(),
-        };
+        let mm = |v: u16| v as f64 / 1000.0;
+        let deg = |v: u16| (v as f64).to_radians();
+        let motion = Motion::new(
+            AxisLimits { vel_max: mm(c.trans_vel_max), accel: mm(c.trans_accel), decel: mm(c.trans_decel) },
+            AxisLimits { vel_max: deg(c.rot_vel_max), accel: deg(c.rot_accel), decel: deg(c.rot_decel) },
+            [mm(c.trans_acc_top), deg(c.rot_acc_top)],
+        );
         Self {
             cfg,
             mode: Mode::Wait { next: 0 },
@@ -160,8 +197,12 @@ impl Server {
             motors: false,
             estop: false,
             sonar_flags: 0,
-            setpoint: (0.0, 0.0),
-            limits,
+            motion,
+            servo_at: None,
+            pose: (0.0, 0.0, 0.0),
+            vel: (0.0, 0.0),
+            io_stream: false,
+            stall_bumpers: 0,
             encoders: 0,
             origin: (0.0, 0.0, 0.0),
             wheel_mm: (0.0, 0.0),
@@ -186,9 +227,22 @@ impl Server {
     pub fn command_counts(&self) -> (u64, u64) {
         (self.commands, self.ignored)
     }
-    /// Limits set by the client.
-    pub fn limits(&self) -> ServerLimits {
-        self.limits
+    /// The translational (0) or rotational (1) limits in force (SETV/SETA/SETRV/SETRA).
+    pub fn limits(&self, axis: usize) -> AxisLimits {
+        self.motion.limits(axis)
+    }
+    /// The firmware's motion state (modes, profile).
+    pub fn motion(&self) -> &Motion {
+        &self.motion
+    }
+    /// Whether the robot may drive: open, motors on, no watchdog halt.
+    fn drive(&self) -> bool {
+        self.mode == Mode::Open && self.motors && !self.halted
+    }
+    /// Whether sonar disc `disc` fires: its array (discs 0-7 front: FLAGS bit 1; 8-15 rear:
+    /// bit 2) is enabled.
+    pub fn sonar_enabled(&self, disc: u8) -> bool {
+        self.mode == Mode::Open && self.sonar_flags & (1 << (1 + (disc / 8).min(3))) != 0
     }
     /// Whether the watchdog has halted the robot.
     pub fn halted(&self) -> bool {
@@ -218,9 +272,10 @@ impl Server {
 
     fn close_session(&mut self) {
         self.mode = Mode::Wait { next: 0 };
-        self.setpoint = (0.0, 0.0);
+        self.motion.stop();
         self.motors = false;
         self.encoders = 0;
+        self.io_stream = false;
     }
 
     /// Bytes from the client.
@@ -276,6 +331,8 @@ impl Server {
             Mode::Synced => match p.id() {
                 id::OPEN => {
                     self.mode = Mode::Open;
+                    // ARCOS starts the sonar with the servers (Player turns it off with SONAR 0)
+                    self.sonar_flags = sip::FLAG_SONARS;
                     self.event(ServerEvent::Opened);
                 }
                 0 => {
@@ -311,32 +368,28 @@ impl Server {
                     self.estop = false;
                 }
             }
-            (id::SETA, Some(a)) if a != 0 => {
-                self.limits.du_max = (a.unsigned_abs() as f64 / 1000.0).min(self.top_accel())
-            }
-            (id::SETV, Some(s)) => {
-                self.limits.u_max = (s.max(0) as f64 / 1000.0).min(self.cfg.config.trans_vel_top as f64 / 1000.0)
-            }
-            (id::SETRA, Some(a)) if a != 0 => {
-                self.limits.dw_max =
-                    (a.unsigned_abs() as f64).to_radians().min((self.cfg.config.rot_acc_top as f64).to_radians())
-            }
-            (id::SETRV, Some(s)) => {
-                self.limits.w_max =
-                    (s.max(0) as f64).to_radians().min((self.cfg.config.rot_vel_top as f64).to_radians())
-            }
-            (id::VEL, Some(vel)) => self.setpoint.0 = vel as f64,
-            (id::RVEL, Some(r)) | (id::ROTATE, Some(r)) => self.setpoint.1 = r as f64,
+            (id::SETA, Some(a)) => self.set_accel(0, a as f64 / 1000.0),
+            (id::SETRA, Some(a)) => self.set_accel(1, (a as f64).to_radians()),
+            (id::SETV, Some(v)) => self.set_vel_max(0, v.max(0) as f64 / 1000.0),
+            (id::SETRV, Some(v)) => self.set_vel_max(1, (v.max(0) as f64).to_radians()),
+            (id::VEL, Some(v)) => self.motion.set_velocity(v as f64 / 1000.0),
+            // ROTATE is RVEL (section 2.4: "same as RVEL in ARIA/AMRISim")
+            (id::RVEL, Some(r)) | (id::ROTATE, Some(r)) => self.motion.set_rot_velocity((r as f64).to_radians()),
             (id::VEL2, Some(word)) => {
                 // ARCOS recomposes VEL2 into translation and rotation
                 let (l, r) = split_vel2(word);
                 let div = self.cfg.units.vel2_divisor;
                 let (l, r) = (l as f64 * div, r as f64 * div);
-                self.setpoint = ((l + r) / 2.0, ((r - l) / 2.0 * self.cfg.units.diff_conv).to_degrees());
+                self.motion.set_velocity((l + r) / 2000.0);
+                self.motion.set_rot_velocity((r - l) / 2.0 * self.cfg.units.diff_conv);
             }
-            (id::STOP, _) => self.setpoint = (0.0, 0.0),
+            (id::MOVE, Some(mm)) => self.motion.move_by(mm as f64 / 1000.0),
+            (id::HEAD, Some(deg)) => self.motion.head_to((deg as f64).to_radians() + self.odometry_origin().2),
+            (id::DHEAD, Some(deg)) => self.motion.head_to(self.pose.2 + (deg as f64).to_radians()),
+            (id::DCHEAD, Some(deg)) => self.motion.adjust_heading((deg as f64).to_radians(), self.pose.2),
+            (id::STOP, _) => self.motion.stop(),
             (id::ESTOP, _) | (57, _) => {
-                self.setpoint = (0.0, 0.0);
+                self.motion.stop();
                 self.estop = true;
                 self.event(ServerEvent::EStop);
             }
@@ -358,17 +411,12 @@ impl Server {
                     self.event(ServerEvent::HostBaud(baud));
                 }
             }
-            (id::IOREQUEST, _) => {
-                let io = IoPac {
-                    n_dig_in: 4,
-                    dig_in: [0xFF, 0, 0, 0, 0, 0, 0, 0],
-                    n_dig_out: 1,
-                    dig_out: [0xFF; 8],
-                    n_analog: 0,
-                    ..Default::default()
-                };
-                if let Ok(p) = io.encode() {
-                    self.send(p);
+            (id::IOREQUEST, v) => {
+                // 0 stops the stream, 1 asks for one packet, 2 for one every SIP cycle
+                let v = v.unwrap_or(1);
+                self.io_stream = v >= 2;
+                if v >= 1 {
+                    self.send_io();
                 }
             }
             _ => {
@@ -378,8 +426,54 @@ impl Server {
         }
     }
 
-    fn top_accel(&self) -> f64 {
-        self.cfg.config.trans_acc_top as f64 / 1000.0
+    /// IOpac: DIGIN, FRONTBUMPS, REARBUMPS, IRS (section 2.9), one digital output.
+    fn send_io(&mut self) {
+        let sb = self.stall_bumpers;
+        let (front, rear) = (((sb >> 9) & 0x7F) as u8, ((sb >> 1) & 0x7F) as u8);
+        let io = IoPac {
+            n_dig_in: 4,
+            dig_in: [0xFF, front, rear, 0, 0, 0, 0, 0],
+            n_dig_out: 1,
+            dig_out: [0xFF; 8],
+            n_analog: 0,
+            ..Default::default()
+        };
+        if let Ok(p) = io.encode() {
+            self.send(p);
+        }
+    }
+
+    /// SETA / SETRA: positive sets the acceleration, negative the deceleration, 0 nothing;
+    /// never above the robot's top (CONFIG TRANSACCTOP / ROTACCTOP).
+    fn set_accel(&mut self, axis: usize, a: f64) {
+        let c = &self.cfg.config;
+        let top = if axis == 0 { c.trans_acc_top as f64 / 1000.0 } else { (c.rot_acc_top as f64).to_radians() };
+        let mut l = self.motion.limits(axis);
+        if a > 0.0 {
+            l.accel = a.min(top);
+        } else if a < 0.0 {
+            l.decel = (-a).min(top);
+        }
+        self.motion.set_limits(axis, l);
+    }
+
+    /// SETV / SETRV: the maximum speed, never above the robot's top (CONFIG TRANSVELTOP /
+    /// ROTVELTOP).
+    fn set_vel_max(&mut self, axis: usize, v: f64) {
+        let c = &self.cfg.config;
+        let top = if axis == 0 { c.trans_vel_top as f64 / 1000.0 } else { (c.rot_vel_top as f64).to_radians() };
+        let mut l = self.motion.limits(axis);
+        l.vel_max = v.min(top);
+        self.motion.set_limits(axis, l);
+    }
+
+    /// The odometry frame's origin in the true frame (x, y, psi): the pose at the last SETO.
+    fn odometry_origin(&self) -> (f64, f64, f64) {
+        if self.origin.0.is_nan() {
+            self.pose
+        } else {
+            self.origin
+        }
     }
 
     /// Checks the watchdog at `now`.
@@ -396,22 +490,53 @@ impl Server {
         }
     }
 
-    /// What the wheels' velocity loops should follow now: (u [m/s], w [rad/s]); zero unless
-    /// the session is open, the motors enabled, no e-stop and no watchdog halt. Clamped to the
-    /// client's SETV/SETRV.
+    /// The firmware's servo cycle at `now` [ns], with the true pose (x [m], y [m], psi [rad])
+    /// and velocities (u [m/s], w [rad/s]) of the axle centre: advances the position servos
+    /// and the profile, and returns the velocities the wheels follow from now on (zero unless
+    /// the session is open, the motors enabled and no watchdog halt; E_STOP at the top
+    /// deceleration). Call it at a steady rate (the emulator: every 5 ms) and after input.
+    pub fn servo(&mut self, now: u64, pose: (f64, f64, f64), vel: (f64, f64)) -> (f64, f64) {
+        let dt = self.servo_at.map_or(0.0, |t| now.saturating_sub(t) as f64 * 1e-9);
+        self.servo_at = Some(now);
+        self.pose = pose;
+        self.vel = vel;
+        let (drive, estop) = (self.drive(), self.estop);
+        self.motion.step(dt, pose.2, vel.0, drive, estop)
+    }
+
+    /// The emulator's wheels stalled against a wall: the profile restarts from rest.
+    pub fn wheels_stalled(&mut self) {
+        self.motion.stalled();
+    }
+
+    /// What the wheels follow: the profiled velocities (u [m/s], w [rad/s]) of the last servo
+    /// cycle.
     pub fn wheel_setpoint(&self) -> (f64, f64) {
-        if self.mode != Mode::Open || !self.motors || self.estop || self.halted {
-            return (0.0, 0.0);
-        }
-        let u = (self.setpoint.0 / 1000.0).clamp(-self.limits.u_max, self.limits.u_max);
-        let w = self.setpoint.1.to_radians().clamp(-self.limits.w_max, self.limits.w_max);
-        (u, w)
+        self.motion.profiled()
+    }
+
+    /// What the firmware aims for now, before the profile: (u [m/s], w [rad/s]), zero unless
+    /// the session is open, the motors enabled, no e-stop and no watchdog halt; velocities
+    /// clamped to SETV/SETRV, position commands as their servo's velocity. This changes the
+    /// moment a command arrives; the wheels follow it along the profile.
+    pub fn commanded(&self) -> (f64, f64) {
+        let (drive, estop) = (self.drive(), self.estop);
+        let dt = 0.005;
+        (self.motion.target(0, self.pose.2, drive, estop, dt), self.motion.target(1, self.pose.2, drive, estop, dt))
     }
 
     /// Queues the SIP for true pose (x [m], y [m], psi [rad]) and velocities (u [m/s], w
-    /// [rad/s]) of the axle centre, plus ENCODERpac when requested. Odometry is reported
-    /// relative to the last SETO, as wrapping 16-bit counters.
+    /// [rad/s]) of the axle centre, without sensors.
     pub fn sip(&mut self, pose: (f64, f64, f64), vel: (f64, f64)) {
+        self.sip_with(pose, vel, &Sensors::default());
+    }
+
+    /// Queues the SIP for the true pose and velocities, with the sonar readings and the stall
+    /// and bumper bits, then IOpac when streaming and ENCODERpac when requested. Odometry is
+    /// reported relative to the last SETO, as wrapping 16-bit counters; CONTROL is the heading
+    /// setpoint (the current heading when none is held). The SIP says "moving" while the
+    /// profile or the wheels are moving at the SIP's resolution or more.
+    pub fn sip_with(&mut self, pose: (f64, f64, f64), vel: (f64, f64), sensors: &Sensors) {
         if self.mode != Mode::Open {
             return;
         }
@@ -426,7 +551,16 @@ impl Server {
         let counter = |m: f64| ((m * 1000.0 / u.dist_conv).round() as i64) as u16;
         let v_mm = vel.0 * 1000.0;
         let half = vel.1 / u.diff_conv; // (R - L)/2 in mm/s
-        let moving = vel.0.abs() > 1e-4 || vel.1.abs() > 1e-4;
+        let (pu, pw) = self.motion.profiled();
+        let moving = pu != 0.0 || pw != 0.0 || vel.0.abs() >= STOPPED.0 || vel.1.abs() >= STOPPED.1;
+        let control = match self.motion.mode(1) {
+            AxisMode::Position(h) => wrap(h - oth),
+            AxisMode::Velocity(_) => th,
+        };
+        self.stall_bumpers = sensors.stall_bumpers;
+        let mut sonars = [(0u8, 0u16); 32];
+        let n = sensors.sonars.len().min(16);
+        sonars[..n].copy_from_slice(&sensors.sonars[..n]);
         let mut flags = self.sonar_flags;
         if self.motors {
             flags |= FLAG_MOTORS;
@@ -439,6 +573,10 @@ impl Server {
             x: counter(x),
             y: counter(y),
             th: rad_to_th(th),
+            control: rad_to_th(control),
+            stall_bumpers: sensors.stall_bumpers,
+            sonar_count: n as u8,
+            sonars,
             l_vel: ((v_mm - half) / u.vel_conv).round() as i16,
             r_vel: ((v_mm + half) / u.vel_conv).round() as i16,
             battery: 130,
@@ -457,6 +595,9 @@ impl Server {
         };
         if let Ok(p) = sip.encode() {
             self.send(p);
+        }
+        if self.io_stream {
+            self.send_io();
         }
         let cycle_s = self.cfg.config.sip_cycle_ms as f64 / 1000.0;
         self.wheel_mm.0 += (v_mm - half) * cycle_s;

@@ -65,10 +65,12 @@ impl World {
                 self.link.handle_timeout(self.now);
             }
             self.server.handle_timeout(self.now);
+            // a stiff servo: the wheels follow the profile exactly
+            let vel = self.server.wheel_setpoint();
+            self.server.servo(self.now, (1.0, 2.0, 0.5), vel);
             if self.now >= self.next_sip {
                 self.next_sip += 100 * MS;
-                let (u, w) = self.server.wheel_setpoint();
-                self.server.sip((1.0, 2.0, 0.5), (u, w));
+                self.server.sip((1.0, 2.0, 0.5), self.server.wheel_setpoint());
             }
             self.pump();
         }
@@ -96,9 +98,9 @@ fn handshake_connects_with_identity_config_and_limits() {
     assert!(units_known && units.dist_conv == 1.0);
     assert_eq!(config.expect("CONFIG answered").watchdog_ms, 2000);
     // SETA/SETV/SETRV from the link config reached the firmware
-    let l = w.server.limits();
-    assert!((l.u_max - 0.75).abs() < 1e-9 && (l.du_max - 0.3).abs() < 1e-9);
-    assert!((l.w_max - 100f64.to_radians()).abs() < 1e-9);
+    let (t, r) = (w.server.limits(0), w.server.limits(1));
+    assert!((t.vel_max - 0.75).abs() < 1e-9 && (t.accel - 0.3).abs() < 1e-9 && (t.decel - 0.3).abs() < 1e-9);
+    assert!((r.vel_max - 100f64.to_radians()).abs() < 1e-9);
     assert!(w.server.motors_enabled());
     // and SIPs flow as events
     assert!(w.events.iter().filter(|e| matches!(e, LinkEvent::Sip(_))).count() >= 2);
@@ -129,15 +131,15 @@ fn keepalive_holds_off_the_firmware_watchdog_and_its_absence_halts_then_resumes(
     w.run(300);
     w.link.set_velocity(w.now, 300, 10);
     w.run(10);
-    assert!((w.server.wheel_setpoint().0 - 0.3).abs() < 1e-9);
+    assert!((w.server.commanded().0 - 0.3).abs() < 1e-9);
     w.run(5000);
     assert!(!w.server.halted(), "PULSE and setpoint refresh keep the watchdog quiet");
-    assert!((w.server.wheel_setpoint().0 - 0.3).abs() < 1e-9);
+    assert!((w.server.commanded().0 - 0.3).abs() < 1e-9);
 
     w.link.set_keepalive(false);
     w.run(2500);
     assert!(w.server.halted(), "2 s of silence halts the robot");
-    assert_eq!(w.server.wheel_setpoint(), (0.0, 0.0));
+    assert_eq!(w.server.commanded(), (0.0, 0.0));
     assert!(w.server_events.contains(&ServerEvent::WatchdogHalt));
     // communication restored: motion resumes by itself
     w.link.set_keepalive(true);
@@ -145,7 +147,7 @@ fn keepalive_holds_off_the_firmware_watchdog_and_its_absence_halts_then_resumes(
     w.run(10);
     assert!(!w.server.halted());
     assert!(w.server_events.contains(&ServerEvent::WatchdogResume));
-    assert!((w.server.wheel_setpoint().0 - 0.3).abs() < 1e-9);
+    assert!((w.server.commanded().0 - 0.3).abs() < 1e-9);
 }
 
 #[test]
@@ -155,14 +157,14 @@ fn after_a_watchdog_halt_a_new_clients_sync_ends_the_old_session_and_connects_at
     w.run(300);
     w.link.set_velocity(w.now, 250, 0);
     w.run(10);
-    assert!((w.server.wheel_setpoint().0 - 0.25).abs() < 1e-9);
+    assert!((w.server.commanded().0 - 0.25).abs() < 1e-9);
     // the client dies mid-drive: nothing more comes from it, the firmware halts
     let t = w.now;
     w.server.handle_timeout(t + 2100 * MS);
     assert!(w.server.halted());
     // a new client starts its handshake: SYNC0 is echoed, the old velocity never comes back
     w.server.handle_input(t + 2200 * MS, command::bare(0).bytes());
-    assert_eq!(w.server.wheel_setpoint(), (0.0, 0.0), "the dead client's velocity stays stopped");
+    assert_eq!(w.server.commanded(), (0.0, 0.0), "the dead client's velocity stays stopped");
     assert!(!w.server.is_open());
     assert_eq!(w.server.poll_transmit().map(|p| p.id()), Some(0), "SYNC0 echoed at the first attempt");
     w.server.handle_input(t + 2300 * MS, command::bare(1).bytes());
@@ -171,7 +173,7 @@ fn after_a_watchdog_halt_a_new_clients_sync_ends_the_old_session_and_connects_at
     assert!(w.server.poll_transmit().is_some(), "identity after SYNC2");
     w.server.handle_input(t + 2500 * MS, command::bare(id::OPEN).bytes());
     assert!(w.server.is_open());
-    assert_eq!(w.server.wheel_setpoint(), (0.0, 0.0), "a new session starts at rest, motors off");
+    assert_eq!(w.server.commanded(), (0.0, 0.0), "a new session starts at rest, motors off");
 }
 
 #[test]
@@ -215,12 +217,12 @@ fn clean_close_stops_disables_and_closes() {
     w.run(300);
     w.link.set_velocity(w.now, 400, -30);
     w.run(10);
-    assert!(w.server.wheel_setpoint().0 > 0.0);
+    assert!(w.server.commanded().0 > 0.0);
     w.link.close(w.now);
     w.pump();
     assert_eq!(w.server.mode(), Mode::Wait { next: 0 });
     assert!(!w.server.motors_enabled());
-    assert_eq!(w.server.wheel_setpoint(), (0.0, 0.0));
+    assert_eq!(w.server.commanded(), (0.0, 0.0));
     assert!(w.server_events.contains(&ServerEvent::Closed));
 }
 
@@ -252,7 +254,7 @@ fn vel2_mode_reaches_the_same_wheel_setpoint() {
     w.run(300);
     w.link.set_velocity(w.now, 400, 20);
     w.run(10);
-    let (u, r) = w.server.wheel_setpoint();
+    let (u, r) = w.server.commanded();
     // VEL2 quantises each wheel to 20 mm/s
     assert!((u - 0.4).abs() <= 0.02, "u {u}");
     assert!((r - 20f64.to_radians()).abs() <= 0.02 * 0.0056 * 1000.0, "w {r}");
@@ -269,7 +271,7 @@ fn estop_sonar_and_io_requests() {
     w.link.set_velocity(w.now, 300, 0);
     w.run(10);
     w.server.handle_input(w.now, command::bare(id::ESTOP).bytes());
-    assert_eq!(w.server.wheel_setpoint(), (0.0, 0.0));
+    assert_eq!(w.server.commanded(), (0.0, 0.0));
     w.events.clear();
     w.run(200);
     let sip = w.events.iter().find_map(|e| if let LinkEvent::Sip(s) = e { Some(*s) } else { None }).unwrap();

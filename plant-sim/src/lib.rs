@@ -3,6 +3,9 @@
 //! delay, seeded measurement noise, firmware acceleration ramp, dead zone, disturbances, a load
 //! put on at a given time). Every option is off unless the scenario turns it on.
 //!
+//! For the firmware emulator: [`world`] (walls from an ARIA map) and [`sonar`] (the P3-DX ring
+//! on them).
+//!
 //! `experiment` runs whole scenarios in process (plant + controller, lock-step, deterministic)
 //! and writes the CSV logs, the summary and the plots.
 
@@ -14,6 +17,8 @@ pub mod noise;
 pub mod plant;
 pub mod quantize;
 pub mod servo;
+pub mod sonar;
+pub mod world;
 
 pub use model::{Model, ModelState};
 pub use plant::Plant;

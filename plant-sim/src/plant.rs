@@ -147,6 +147,13 @@ impl Plant {
         }
     }
 
+    /// A wall stops the robot: the true state goes back to `at` with both velocities zero (the
+    /// wheels stall), and the servo's profile restarts from rest.
+    pub fn stall(&mut self, at: &ModelState) {
+        self.state = ModelState::new(at[0], at[1], at[2], 0.0, 0.0);
+        self.servo_profile = [0.0; 2];
+    }
+
     /// Simulated time [s].
     pub fn time(&self) -> f64 {
         self.t

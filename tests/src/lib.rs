@@ -1,5 +1,7 @@
 //! Helpers for the system tests: where the shipped scenarios are, and the real binaries.
 
+pub mod aria_client;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;

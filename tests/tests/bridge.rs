@@ -27,7 +27,8 @@ fn free_port() -> u16 {
 
 fn emulator(name: &str, dir: &Path, port: &[&str], extra: &[&str]) -> Proc {
     let log = dir.join(format!("{name}.csv"));
-    let mut args = vec!["arcos", "--log", s(&log)];
+    // the paper's robot behind the firmware, as the in-process simulation they are compared with
+    let mut args = vec!["arcos", "--motion", "paper", "--log", s(&log)];
     args.extend_from_slice(port);
     args.extend_from_slice(extra);
     Proc::spawn(name, &bin("plant-sim"), &args, dir)

@@ -55,7 +55,7 @@ fn trial(mode: &str, k: u32, extra: &[String]) -> Result<StopTimes, String> {
             let e = Proc::spawn(
                 "emulator",
                 &bin("plant-sim"),
-                &["arcos", "--pty", s(&tty), "--log", s(&wheels)],
+                &["arcos", "--motion", "paper", "--pty", s(&tty), "--log", s(&wheels)],
                 dir.path(),
             );
             e.wait_for("firmware emulator", Duration::from_secs(20));

@@ -190,6 +190,8 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
                     }
                     transport = None;
                 }
+                // the bridge asks for no IOpac
+                LinkEvent::Io(_) => {}
                 LinkEvent::WasOpen => info!("the robot was still open from an earlier session: closing and resyncing"),
                 LinkEvent::SetBaud { baud } => {
                     info!(baud, "switching the serial line to {baud} baud (HOSTBAUD)");

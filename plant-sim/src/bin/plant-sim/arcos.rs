@@ -1,22 +1,38 @@
 //! `plant-sim arcos`: the robot-firmware emulator. The server side of the ARIA protocol
-//! (`bridge_serial::server`) around the plant model, on a pseudo-terminal or a TCP port, so
-//! that tests can swap the real robot for the simulator at the serial line.
+//! (`bridge_serial::server`) around a robot model, on a pseudo-terminal or a TCP port, so that
+//! tests and ARIA programs can swap the real robot for the simulator at the serial line.
 //!
-//! The wheels follow the firmware's setpoint (zero unless open, motors enabled, no e-stop, no
-//! watchdog halt) from the moment it changes, under the client's SETV/SETA/SETRV/SETRA limits
-//! (never above the robot's own); every SIP cycle (100 ms by default, absolute deadlines) a SIP
-//! reports the true axle-centre pose as wrapping odometry counters. The log has a row at every
-//! SIP and at every setpoint change, stamped with its monotonic time.
+//! Every 5 ms (the firmware's servo cycle) the firmware's motion control
+//! (`bridge_serial::motion`: velocity and position commands, the SETA/SETRA profile) turns the
+//! commands into wheel velocities, and the robot model follows them:
+//! - `--motion firmware` (default): the wheels reach the profiled velocity exactly (the
+//!   scenario's plant as `model = "servo"`), as the ARCOS speed loops do; a client that sends
+//!   VEL 300 gets 300 mm/s, a HEAD settles on its heading. This is what ARIA programs expect of
+//!   the firmware, so it is the default.
+//! - `--motion paper`: the profiled velocity drives the paper's eq. (1) (the scenario's theta):
+//!   the Pioneer as the paper identified it, for the control stack's tests through the serial
+//!   chain, which compare with the in-process simulation.
+//!
+//! With `--map`, the walls of an ARIA map give the sonar its echoes and stop the robot: a robot
+//! that drives into a wall stalls (its pose stays, the stall bits are set) and its bumpers
+//! report the contact. Every SIP cycle (100 ms, absolute deadlines) a SIP reports the true
+//! axle-centre pose as wrapping odometry counters, with the sonar readings fired since the last.
+//! The log has a row at every SIP and at every change of the firmware's commanded velocity
+//! (`u_ref`, `w_ref`: what it aims for before the profile), stamped with its monotonic time.
 
 use std::io::{self, Read, Write};
 use std::net::{TcpListener, TcpStream};
 use std::path::PathBuf;
 use std::time::Duration;
 
-use bridge_serial::server::{Server, ServerConfig, ServerEvent};
+use bridge_serial::motion::wrap;
+use bridge_serial::server::{Sensors, Server, ServerConfig, ServerEvent};
+use plant_sim::sonar::{SonarConfig, SonarRing};
+use plant_sim::world::Map;
+use plant_sim::{ModelState, Plant};
 use runtime::clock::{monotonic_ns, Ticker};
 use runtime::monitor::Every;
-use shared_types::config::Limits;
+use shared_types::config::PlantModel;
 use shared_types::VelocityCommand;
 use tracing::{info, warn};
 
@@ -52,12 +68,114 @@ pub struct ArcosArgs {
     /// ignores rates; the request is logged).
     #[arg(long)]
     autobaud: bool,
-    /// Record the true state and the wheel setpoint every SIP cycle into this CSV.
+    /// How the wheels follow the firmware: `firmware` (its speed loops reach the profiled
+    /// setpoint) or `paper` (eq. (1) with the scenario's theta behind the profile).
+    #[arg(long, value_enum, default_value_t = Motion::Firmware)]
+    motion: Motion,
+    /// World for the sonar and the bumpers: an ARIA map's LINES section (x1 y1 x2 y2 in mm,
+    /// the scenario's frame). Without it the world is empty: every sonar reads its maximum.
+    #[arg(long)]
+    map: Option<PathBuf>,
+    /// Sonar range noise, standard deviation [mm].
+    #[arg(long, default_value_t = 10.0, value_parser = non_negative)]
+    sonar_noise_mm: f64,
+    /// Sonar maximum range [mm]; no echo reads as this.
+    #[arg(long, default_value_t = 5000.0, value_parser = sonar_range)]
+    sonar_max_mm: f64,
+    /// Record the true state and the firmware's commanded velocity every SIP cycle and at
+    /// every change into this CSV.
     #[arg(long)]
     log: Option<PathBuf>,
     /// Log JSON lines.
     #[arg(long)]
     pub json: bool,
+}
+
+/// How the wheels follow the firmware's profiled setpoint.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Motion {
+    /// The firmware's speed loops: the wheels reach the profiled setpoint.
+    Firmware,
+    /// Paper eq. (1) behind the profile.
+    Paper,
+}
+
+fn non_negative(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && (0.0..=1e4).contains(&v) => Ok(v),
+        _ => Err(format!("`{s}` is not a noise level in mm within [0, 10000]")),
+    }
+}
+
+fn sonar_range(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && (100.0..=65000.0).contains(&v) => Ok(v),
+        _ => Err(format!("`{s}` is not a range in mm within [100, 65000]")),
+    }
+}
+
+/// The firmware's servo cycle [ns].
+const SERVO_NS: u64 = 5_000_000;
+/// The P3-DX's radius [m] (ARIA `RobotRadius 250`), the body the walls stop.
+const ROBOT_RADIUS: f64 = 0.25;
+/// A wall this close to the body [m] presses a bumper.
+const CONTACT: f64 = 0.005;
+
+/// The robot under the firmware: the model, the wheel command in force, the world.
+struct Robot {
+    plant: Plant,
+    /// The wheel velocities (u, w) the servo set, in force since `integrated_to` [ns].
+    acting: VelocityCommand,
+    integrated_to: u64,
+    map: Map,
+    sonar: SonarRing,
+    /// Stall and bumper bits since the last SIP.
+    stall_bumpers: u16,
+}
+
+impl Robot {
+    /// Integrates the model up to `to` [ns] with the wheel command in force; a wall stops it.
+    /// Returns whether the wheels stalled.
+    fn advance(&mut self, to: u64) -> bool {
+        if to <= self.integrated_to {
+            return false;
+        }
+        let before: ModelState = *self.plant.true_state();
+        self.plant.step((to - self.integrated_to) as f64 * 1e-9, &self.acting);
+        self.integrated_to = to;
+        let after = *self.plant.true_state();
+        let clearance = |s: &ModelState| self.map.nearest((s[0], s[1])).map_or(f64::INFINITY, |(_, d)| d);
+        let (d0, d1) = (clearance(&before), clearance(&after));
+        let mut stalled = false;
+        if d1 < ROBOT_RADIUS && d1 < d0 {
+            // the body would go into the wall: it stays, the pushing wheels stall
+            self.plant.stall(&before);
+            self.stall_bumpers |= 0x0101;
+            stalled = true;
+        }
+        let s = *self.plant.true_state();
+        if let Some((q, d)) = self.map.nearest((s[0], s[1])) {
+            if d <= ROBOT_RADIUS + CONTACT {
+                self.stall_bumpers |= bumper_bit(wrap((q.1 - s[1]).atan2(q.0 - s[0]) - s[2]));
+            }
+        }
+        stalled
+    }
+}
+
+/// The bumper segment that a contact at `bearing` [rad, robot frame] presses: 5 front segments
+/// (bits 9-13) across -90..90 deg and 5 rear ones (bits 1-5), each numbered from the robot's
+/// right.
+fn bumper_bit(bearing: f64) -> u16 {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let (front, b) = if bearing.abs() <= FRAC_PI_2 { (true, bearing) } else { (false, wrap(bearing - PI)) };
+    let seg = (((b + FRAC_PI_2) / (PI / 5.0)).floor() as i32).clamp(0, 4) as u16;
+    if front {
+        1 << (9 + seg)
+    } else {
+        // behind the robot, its right is on the left of the rear-facing bearing
+        1 << (1 + (4 - seg))
+    }
 }
 
 enum Port {
@@ -131,32 +249,48 @@ pub fn run(args: ArcosArgs) -> Result<(), Box<dyn std::error::Error>> {
     };
     let loaded = common.load()?;
     let run = &loaded.run;
-    let robot_limits = run.plant.limits;
-    let mut plant = plant_sim::Plant::new(&run.plant, run.controller.a)?;
+    let lim = run.plant.limits;
+    let mut plant_cfg = run.plant.clone();
+    plant_cfg.model = match args.motion {
+        Motion::Firmware => PlantModel::Servo,
+        Motion::Paper => PlantModel::Paper,
+    };
+    let map = match &args.map {
+        Some(p) => Map::load(p)?,
+        None => Map::default(),
+    };
     let subclass: &'static str = match args.subclass.as_str() {
         "p3dx-sh" => "p3dx-sh",
         "p3dx" => "p3dx",
         other => return Err(format!("--subclass `{other}` is not emulated: use p3dx-sh or p3dx").into()),
     };
-    let mut cfg = ServerConfig::p3dx(&args.name, subclass);
+    let mut cfg =
+        ServerConfig::p3dx(&args.name, subclass).with_robot_limits(lim.u_max, lim.w_max, lim.du_max, lim.dw_max);
     cfg.watchdog = !args.no_watchdog;
     if args.autobaud {
         cfg.config.autobaud = 2;
     }
     let cycle_s = cfg.config.sip_cycle_ms as f64 / 1000.0;
+    let sonar = SonarRing::new(SonarConfig {
+        cycle_ms: cfg.config.sonar_cycle as f64,
+        max_range_mm: args.sonar_max_mm,
+        noise_mm: args.sonar_noise_mm,
+        ..Default::default()
+    });
+    let watchdog_ms = cfg.config.watchdog_ms;
     let mut server = Server::new(cfg);
     let stop = runtime::shutdown::Stop::on_signals()?;
     let mut port = match (&args.pty, &args.tcp) {
         (Some(path), _) => {
             let p = Pty::open(path)
                 .map_err(|e| format!("--pty {}: cannot create the pseudo-terminal link: {e}", path.display()))?;
-            info!(path = %path.display(), device = %p.slave_name, subclass, "firmware emulator on a pseudo-terminal");
+            info!(path = %path.display(), device = %p.slave_name, subclass, motion = ?args.motion, walls = map.lines.len(), "firmware emulator on a pseudo-terminal");
             Port::Pty(p)
         }
         (_, Some(addr)) => {
             let l = TcpListener::bind(addr).map_err(|e| format!("--tcp {addr}: cannot listen: {e}"))?;
             l.set_nonblocking(true)?;
-            info!(%addr, subclass, "firmware emulator listening on TCP");
+            info!(%addr, subclass, motion = ?args.motion, walls = map.lines.len(), "firmware emulator listening on TCP");
             Port::Tcp { listener: l, client: None }
         }
         _ => unreachable!("clap requires --pty or --tcp"),
@@ -167,51 +301,60 @@ pub fn run(args: ArcosArgs) -> Result<(), Box<dyn std::error::Error>> {
     let mut ticker = Ticker::new(start, (cycle_s * 1e9) as u64);
     let mut buf = [0u8; 512];
     let mut sip_seq = 0u64;
-
-    // the wheels act on a new setpoint when it arrives, as the firmware does: the plant is
-    // integrated up to that moment with the old one
-    let mut acting = VelocityCommand::default();
-    let mut integrated_to = start;
-    let wheel_limits = |server: &Server| {
-        let l = server.limits();
-        Limits {
-            u_max: l.u_max.min(robot_limits.u_max),
-            w_max: l.w_max.min(robot_limits.w_max),
-            du_max: l.du_max.min(robot_limits.du_max),
-            dw_max: l.dw_max.min(robot_limits.dw_max),
-        }
+    let mut robot = Robot {
+        plant: Plant::new(&plant_cfg, run.controller.a)?,
+        acting: VelocityCommand::default(),
+        integrated_to: start,
+        map,
+        sonar,
+        stall_bumpers: 0,
     };
-    let advance = |plant: &mut plant_sim::Plant, to: u64, from: &mut u64, cmd: &VelocityCommand| {
-        if to > *from {
-            plant.step((to - *from) as f64 * 1e-9, cmd);
-            *from = to;
+    let mut next_servo = start;
+    let mut logged = (f64::NAN, f64::NAN);
+
+    // the firmware's servo cycle at `at`: the model up to now, then the new wheel command
+    let servo = |robot: &mut Robot, server: &mut Server, at: u64| {
+        if robot.advance(at) {
+            server.wheels_stalled();
         }
+        let s = *robot.plant.true_state();
+        let pose = (s[0], s[1], s[2]);
+        let (u, w) = server.servo(at, pose, (s[3], s[4]));
+        robot.acting = VelocityCommand { u_ref: u, w_ref: w, ..Default::default() };
+        let srv: &Server = server;
+        robot.sonar.fire_due(at, &robot.map, pose, |d| srv.sonar_enabled(d));
     };
 
     while !stop.requested() {
         ticker.wait();
         let tick_at = monotonic_ns();
-        advance(&mut plant, tick_at, &mut integrated_to, &acting);
-        let s = *plant.true_state();
+        servo(&mut robot, &mut server, tick_at);
+        let s = *robot.plant.true_state();
         if server.is_open() {
             sip_seq += 1;
         }
-        server.sip((s[0], s[1], s[2]), (s[3], s[4]));
+        let (readings, n) = robot.sonar.take();
+        let sensors = Sensors { sonars: &readings[..n], stall_bumpers: robot.stall_bumpers };
+        server.sip_with((s[0], s[1], s[2]), (s[3], s[4]), &sensors);
+        robot.stall_bumpers = 0;
         while let Some(p) = server.poll_transmit() {
             port.write(p.bytes());
         }
         if let Some(lg) = &mut log {
-            lg.row(tick_at.saturating_sub(start) as f64 * 1e-9, sip_seq, plant.true_state(), &acting, tick_at)?;
+            let (u, w) = server.commanded();
+            let cmd = VelocityCommand { u_ref: u, w_ref: w, ..Default::default() };
+            lg.row(tick_at.saturating_sub(start) as f64 * 1e-9, sip_seq, robot.plant.true_state(), &cmd, tick_at)?;
         }
-        // take commands until the next SIP is due
+        // take commands and run the servo until the next SIP is due
         loop {
             let now = monotonic_ns();
-            let next = ticker.next_deadline_ns();
-            if now >= next || stop.requested() {
+            let next_sip = ticker.next_deadline_ns();
+            if now >= next_sip || stop.requested() {
                 break;
             }
             let mut gone = false;
-            let n = port.read(&mut buf, Duration::from_nanos(next - now), &mut gone)?;
+            let wake = next_sip.min(next_servo);
+            let n = port.read(&mut buf, Duration::from_nanos(wake.saturating_sub(now)), &mut gone)?;
             if gone {
                 server.handle_client_gone();
             }
@@ -224,24 +367,31 @@ pub fn run(args: ArcosArgs) -> Result<(), Box<dyn std::error::Error>> {
             server.handle_timeout(monotonic_ns());
             while let Some(e) = server.poll_event() {
                 match e {
-                    ServerEvent::WatchdogHalt => warn!("firmware watchdog: no command for 2 s, robot halted"),
+                    ServerEvent::WatchdogHalt => {
+                        warn!("firmware watchdog: no command for {watchdog_ms} ms, robot halted")
+                    }
                     ServerEvent::WatchdogResume => info!("firmware watchdog: commands are back, motion resumes"),
                     ServerEvent::Opened => info!("session open: streaming SIPs"),
                     ServerEvent::Closed => info!("session closed: back to wait mode, robot stopped"),
                     ServerEvent::IgnoredPreSyncClose => info!("ignored a CLOSE before sync"),
-                    ServerEvent::EStop => warn!("E_STOP: robot stopped"),
+                    ServerEvent::EStop => warn!("E_STOP: robot stopping at the top deceleration"),
                     ServerEvent::HostBaud(b) => info!(baud = b, "HOSTBAUD: client switches to {b} baud"),
                 }
             }
-            let (u, w) = server.wheel_setpoint();
-            let limits = wheel_limits(&server);
-            if (u, w) != (acting.u_ref, acting.w_ref) || limits != plant.limits() {
-                let at = monotonic_ns();
-                advance(&mut plant, at, &mut integrated_to, &acting);
-                plant.set_limits(limits);
-                acting = VelocityCommand { u_ref: u, w_ref: w, ..Default::default() };
+            let at = monotonic_ns();
+            if n > 0 || gone || at >= next_servo {
+                // a command acts the moment it arrives, as the firmware's does
+                servo(&mut robot, &mut server, at);
+                if at >= next_servo {
+                    next_servo = if at - next_servo > SERVO_NS { at + SERVO_NS } else { next_servo + SERVO_NS };
+                }
+            }
+            let commanded = server.commanded();
+            if commanded != logged {
+                logged = commanded;
                 if let Some(lg) = &mut log {
-                    lg.row(at.saturating_sub(start) as f64 * 1e-9, sip_seq, plant.true_state(), &acting, at)?;
+                    let cmd = VelocityCommand { u_ref: commanded.0, w_ref: commanded.1, ..Default::default() };
+                    lg.row(at.saturating_sub(start) as f64 * 1e-9, sip_seq, robot.plant.true_state(), &cmd, at)?;
                 }
             }
         }

@@ -1,0 +1,202 @@
+//! The P3-DX sonar ring on a [`Map`]: 8 front and 8 rear transducers at the poses of ARIA's
+//! `p3dx-sh.p` (`SonarUnit` table), fired as ARCOS fires them: every sonar cycle (CONFIG
+//! SONARCYCLE, 40 ms) each enabled array fires its next disc in its polling sequence (front
+//! 0..7, rear 8..15), and the SIP carries the readings taken since the last one.
+//!
+//! A reading is the nearest wall within the beam (a cone of [`SonarConfig::cone_deg`], sampled
+//! by rays), plus Gaussian noise; no echo within the maximum range reads as the maximum (as
+//! AMRISim reports 5000 mm).
+
+use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+use rand_pcg::Pcg64Mcg;
+
+use crate::world::Map;
+
+/// One transducer: position on the robot [mm] (x forward, y left, from the centre of
+/// rotation) and the direction it faces [deg, + = CCW].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SonarUnit {
+    /// Forward [mm].
+    pub x_mm: f64,
+    /// Left [mm].
+    pub y_mm: f64,
+    /// Heading [deg].
+    pub th_deg: f64,
+}
+
+const fn unit(x_mm: f64, y_mm: f64, th_deg: f64) -> SonarUnit {
+    SonarUnit { x_mm, y_mm, th_deg }
+}
+
+/// The P3-DX's 16 discs (ARIA `p3dx-sh.p`, `SonarUnit <n> <x> <y> <th>`): 0-7 the front array
+/// from left to right, 8-15 the rear array from right to left.
+pub const P3DX: [SonarUnit; 16] = [
+    unit(69.0, 136.0, 90.0),
+    unit(114.0, 119.0, 50.0),
+    unit(148.0, 78.0, 30.0),
+    unit(166.0, 27.0, 10.0),
+    unit(166.0, -27.0, -10.0),
+    unit(148.0, -78.0, -30.0),
+    unit(114.0, -119.0, -50.0),
+    unit(69.0, -136.0, -90.0),
+    unit(-157.0, -136.0, -90.0),
+    unit(-203.0, -119.0, -130.0),
+    unit(-237.0, -78.0, -150.0),
+    unit(-255.0, -27.0, -170.0),
+    unit(-255.0, 27.0, 170.0),
+    unit(-237.0, 78.0, 150.0),
+    unit(-203.0, 119.0, 130.0),
+    unit(-157.0, 136.0, 90.0),
+];
+
+/// Sonar settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SonarConfig {
+    /// Time between firings of one array [ms] (SONARCYCLE).
+    pub cycle_ms: f64,
+    /// Maximum range [mm]; no echo reads as this.
+    pub max_range_mm: f64,
+    /// Standard deviation of the range noise [mm].
+    pub noise_mm: f64,
+    /// Full beam width [deg].
+    pub cone_deg: f64,
+    /// Noise seed (the same seed gives the same readings).
+    pub seed: u64,
+}
+
+impl Default for SonarConfig {
+    fn default() -> Self {
+        Self { cycle_ms: 40.0, max_range_mm: 5000.0, noise_mm: 10.0, cone_deg: 30.0, seed: 1 }
+    }
+}
+
+/// Rays per beam.
+const RAYS: usize = 7;
+
+/// The ring: its schedule, the readings waiting for the next SIP.
+#[derive(Debug, Clone)]
+pub struct SonarRing {
+    cfg: SonarConfig,
+    next_fire_ns: Option<u64>,
+    /// Position in each array's polling sequence (front, rear).
+    index: [usize; 2],
+    rng: Pcg64Mcg,
+    readings: [(u8, u16); 16],
+    count: usize,
+}
+
+impl SonarRing {
+    /// A ring with these settings.
+    pub fn new(cfg: SonarConfig) -> Self {
+        Self {
+            cfg,
+            next_fire_ns: None,
+            index: [0, 0],
+            rng: Pcg64Mcg::seed_from_u64(cfg.seed),
+            readings: [(0, 0); 16],
+            count: 0,
+        }
+    }
+
+    /// The range [mm] disc `disc` reads at robot pose (x [m], y [m], psi [rad]), noise-free.
+    pub fn range_mm(&self, map: &Map, pose: (f64, f64, f64), disc: usize) -> f64 {
+        let u = P3DX[disc];
+        let (s, c) = pose.2.sin_cos();
+        let (sx, sy) = (u.x_mm / 1000.0, u.y_mm / 1000.0);
+        let o = (pose.0 + c * sx - s * sy, pose.1 + s * sx + c * sy);
+        let max = self.cfg.max_range_mm / 1000.0;
+        let half = self.cfg.cone_deg.to_radians() / 2.0;
+        let dir = pose.2 + u.th_deg.to_radians();
+        let hit = (0..RAYS)
+            .filter_map(|i| {
+                let off = if RAYS > 1 { -half + 2.0 * half * i as f64 / (RAYS - 1) as f64 } else { 0.0 };
+                map.ray(o, dir + off, max)
+            })
+            .fold(f64::INFINITY, f64::min);
+        if hit.is_finite() {
+            hit * 1000.0
+        } else {
+            self.cfg.max_range_mm
+        }
+    }
+
+    /// Fires every array whose cycle is due at `now` [ns] (`enabled` tells whether a disc's
+    /// array is on), at robot pose `pose`, and keeps the readings for the next SIP.
+    pub fn fire_due(&mut self, now: u64, map: &Map, pose: (f64, f64, f64), enabled: impl Fn(u8) -> bool) {
+        let cycle = (self.cfg.cycle_ms * 1e6) as u64;
+        let next = *self.next_fire_ns.get_or_insert(now);
+        if now < next {
+            return;
+        }
+        // one firing per due cycle; after a stall, no burst of catch-up firings
+        self.next_fire_ns = Some(if now - next > cycle { now + cycle } else { next + cycle });
+        for array in 0..2 {
+            let disc = (array * 8 + self.index[array]) as u8;
+            self.index[array] = (self.index[array] + 1) % 8;
+            if !enabled(disc) {
+                continue;
+            }
+            let clean = self.range_mm(map, pose, disc as usize);
+            let noisy = if clean < self.cfg.max_range_mm && self.cfg.noise_mm > 0.0 {
+                let z: f64 = StandardNormal.sample(&mut self.rng);
+                clean + self.cfg.noise_mm * z
+            } else {
+                clean
+            };
+            let r = noisy.round().clamp(0.0, self.cfg.max_range_mm.min(u16::MAX as f64)) as u16;
+            if self.count == self.readings.len() {
+                self.readings.copy_within(1.., 0);
+                self.count -= 1;
+            }
+            self.readings[self.count] = (disc, r);
+            self.count += 1;
+        }
+    }
+
+    /// The readings since the last call (for the SIP), oldest first; clears them.
+    pub fn take(&mut self) -> ([(u8, u16); 16], usize) {
+        let out = (self.readings, self.count);
+        self.count = 0;
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn wall() -> Map {
+        Map::parse("LINES\n2000 -3000 2000 3000\n").unwrap()
+    }
+
+    #[test]
+    fn front_discs_see_the_wall_at_its_perpendicular_distance_and_rear_ones_see_nothing() {
+        let ring = SonarRing::new(SonarConfig::default());
+        let m = wall();
+        // discs 3 and 4 face +-10 deg: the 30 deg beam contains the perpendicular
+        for d in [3, 4] {
+            assert!((ring.range_mm(&m, (0.0, 0.0, 0.0), d) - 1834.0).abs() < 1e-6);
+        }
+        assert_eq!(ring.range_mm(&m, (0.0, 0.0, 0.0), 11), 5000.0);
+        // turned around, the rear array sees it
+        assert!(ring.range_mm(&m, (0.0, 0.0, std::f64::consts::PI), 11) < 2000.0);
+    }
+
+    #[test]
+    fn each_array_fires_one_disc_per_cycle_in_sequence() {
+        let mut ring = SonarRing::new(SonarConfig { noise_mm: 0.0, ..Default::default() });
+        let m = wall();
+        for k in 0..3u64 {
+            ring.fire_due(k * 40_000_000, &m, (0.0, 0.0, 0.0), |_| true);
+            ring.fire_due(k * 40_000_000 + 1, &m, (0.0, 0.0, 0.0), |_| true); // not due again
+        }
+        let (r, n) = ring.take();
+        let discs: Vec<u8> = r[..n].iter().map(|x| x.0).collect();
+        assert_eq!(discs, [0, 8, 1, 9, 2, 10]);
+        assert_eq!(ring.take().1, 0);
+        ring.fire_due(120_000_000, &m, (0.0, 0.0, 0.0), |d| d < 8);
+        let (r, n) = ring.take();
+        assert_eq!(&r[..n], &[(3, 1834)], "rear array off: only the front fired");
+    }
+}
