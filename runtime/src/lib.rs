@@ -8,14 +8,18 @@
 //! - [`monitor`]: latency histograms (p50/p90/p99/p99.9/max) and rate-limited warnings.
 //! - [`logging`]: `tracing-subscriber` setup (RUST_LOG filtering; human or JSON lines).
 //! - [`shutdown`]: the Ctrl-C / SIGTERM stop flag.
+//! - [`realtime`]: `--rt-priority`, `--cpu`, `--mlock` for each process.
+//! - [`launch`]: the launchers' children (bound to the launcher's life) and their stop.
 //!
 //! Nothing here knows about control laws or models.
 
 pub mod bus;
 pub mod cli;
 pub mod clock;
+pub mod launch;
 pub mod logging;
 pub mod monitor;
+pub mod realtime;
 pub mod shutdown;
 
 pub use bus::{Bus, BusError};

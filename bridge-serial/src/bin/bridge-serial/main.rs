@@ -32,6 +32,8 @@ enum Command {
 pub struct RunArgs {
     #[command(flatten)]
     common: CommonArgs,
+    #[command(flatten)]
+    rt: runtime::realtime::RtArgs,
     /// Robot (or simulator) over TCP, host:port (MobileSim/AMRISim: localhost:8101).
     #[arg(long)]
     tcp: Option<String>,
@@ -63,6 +65,7 @@ pub struct RunArgs {
 fn main() -> ExitCode {
     let Command::Run(args) = Cli::parse().command;
     runtime::logging::init(args.common.json);
+    args.rt.apply("bridge-serial");
     match bridge_loop::run(args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => runtime::cli::fail("bridge-serial", e),

@@ -38,6 +38,8 @@ enum Command {
 pub struct RunArgs {
     #[command(flatten)]
     common: CommonArgs,
+    #[command(flatten)]
+    rt: runtime::realtime::RtArgs,
     /// Report loss and publish a zero command when no state came within this time [ms]
     /// (default: runtime.state_timeout_s, else 3 state periods).
     #[arg(long, value_parser = positive_ms)]
@@ -54,6 +56,7 @@ fn main() -> ExitCode {
     match Cli::parse().command {
         Command::Run(args) => {
             runtime::logging::init(args.common.json);
+            args.rt.apply("controller");
             match control_loop::run(args) {
                 Ok(()) => ExitCode::SUCCESS,
                 Err(e) => runtime::cli::fail("controller", e),

@@ -39,6 +39,8 @@ enum Command {
 pub struct RunArgs {
     #[command(flatten)]
     common: CommonArgs,
+    #[command(flatten)]
+    rt: runtime::realtime::RtArgs,
     /// State period [ms] (default: runtime.period_s, else the scenario's control period;
     /// 1 ms = 1 kHz at most).
     #[arg(long, value_parser = positive_ms)]
@@ -103,6 +105,7 @@ fn main() -> ExitCode {
     let result = match Cli::parse().command {
         Command::Run(args) => {
             runtime::logging::init(args.common.json);
+            args.rt.apply("plant-sim");
             run(args)
         }
         Command::Arcos(args) => {

@@ -1,0 +1,170 @@
+//! `robot-system`: the real robot in one command, onboard. Starts `bridge-serial run` on the
+//! robot's link (serial port, TCP simulator, or an emulator's pseudo-terminal) and then
+//! `controller run` on the same robot id, lets their live summaries through, and stops them as
+//! `sim-system` does: SIGINT to the controller (its final zero command), then to the bridge (it
+//! stops the robot and closes the link).
+//!
+//! The scenario, the robot id and the link are checked before anything starts. The children die
+//! with the launcher, even on kill -9 (PR_SET_PDEATHSIG = SIGINT); if either child exits, the
+//! other is stopped and `robot-system` exits non-zero, so that a supervisor (systemd, see
+//! `deploy/`) restarts the pair.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitCode};
+use std::time::{Duration, Instant};
+
+use clap::{ArgGroup, Parser};
+use runtime::launch::{self, interrupt, reap};
+use runtime::realtime::RtArgs;
+
+/// Runs bridge-serial and controller for one robot over iceoryx2.
+#[derive(Parser, Debug)]
+#[command(version)]
+#[command(group(ArgGroup::new("link").required(true).args(["tcp", "serial", "pty"])))]
+struct Args {
+    /// Robot id (names the iceoryx2 services).
+    #[arg(long, default_value = "pioneer")]
+    robot: String,
+    /// Scenario file (default: the built-in author-eight scenario).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Which run of the scenario (default: the first).
+    #[arg(long)]
+    run: Option<String>,
+    /// The robot over RS-232: the serial device (e.g. /dev/ttyS0).
+    #[arg(long)]
+    serial: Option<String>,
+    /// Baud rate of the serial link.
+    #[arg(long, default_value = "9600")]
+    baud: u32,
+    /// A simulator over TCP, host:port (MobileSim/AMRISim: localhost:8101).
+    #[arg(long)]
+    tcp: Option<String>,
+    /// The firmware emulator's pseudo-terminal (`plant-sim arcos --pty PATH`).
+    #[arg(long)]
+    pty: Option<String>,
+    /// Stop after this long [s] (default: run until Ctrl-C or SIGTERM).
+    #[arg(long, value_parser = runtime::cli::positive_seconds, allow_negative_numbers = true)]
+    duration_s: Option<f64>,
+    /// Where the controller's log goes.
+    #[arg(long, default_value = "out/robot")]
+    out: PathBuf,
+    /// Log JSON lines (both processes).
+    #[arg(long)]
+    json: bool,
+    /// SCHED_FIFO priority for both processes (1-99; needs CAP_SYS_NICE).
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=99))]
+    rt_priority: Option<u8>,
+    /// Pin the bridge to this CPU.
+    #[arg(long)]
+    bridge_cpu: Option<usize>,
+    /// Pin the controller to this CPU.
+    #[arg(long)]
+    controller_cpu: Option<usize>,
+    /// Lock both processes' memory (needs CAP_IPC_LOCK).
+    #[arg(long)]
+    mlock: bool,
+}
+
+fn main() -> ExitCode {
+    match run(Args::parse()) {
+        Ok(code) => code,
+        Err(e) => runtime::cli::fail("robot-system", e),
+    }
+}
+
+fn common(cmd: &mut Command, args: &Args, cpu: Option<usize>) {
+    cmd.args(["run", "--robot", &args.robot]);
+    if let Some(c) = &args.config {
+        cmd.arg("--config").arg(c);
+    }
+    if let Some(r) = &args.run {
+        cmd.args(["--run", r]);
+    }
+    if args.json {
+        cmd.arg("--json");
+    }
+    cmd.args(RtArgs { rt_priority: args.rt_priority, cpu, mlock: args.mlock }.to_args());
+}
+
+fn bridge(bin: &Path, args: &Args) -> Result<Child, String> {
+    let mut cmd = Command::new(bin);
+    common(&mut cmd, args, args.bridge_cpu);
+    match (&args.serial, &args.tcp, &args.pty) {
+        (Some(dev), _, _) => cmd.args(["--serial", dev, "--baud", &args.baud.to_string()]),
+        (_, Some(addr), _) => cmd.args(["--tcp", addr]),
+        (_, _, Some(p)) => cmd.args(["--pty", p]),
+        _ => unreachable!("clap requires a link"),
+    };
+    launch::spawn_bound(cmd)
+}
+
+fn controller(bin: &Path, args: &Args, log: &Path) -> Result<Child, String> {
+    let mut cmd = Command::new(bin);
+    common(&mut cmd, args, args.controller_cpu);
+    cmd.arg("--log").arg(log);
+    launch::spawn_bound(cmd)
+}
+
+fn run(args: Args) -> Result<ExitCode, String> {
+    // everything that can be checked before a robot moves is checked first
+    runtime::bus::ServiceNames::for_robot(&args.robot).map_err(|e| e.to_string())?;
+    let common = runtime::cli::CommonArgs {
+        robot: args.robot.clone(),
+        config: args.config.clone(),
+        run: args.run.clone(),
+        json: false,
+    };
+    common.load().map_err(|e| e.to_string())?;
+    if let Some(dev) = &args.serial {
+        if !Path::new(dev).exists() {
+            return Err(format!("--serial `{dev}`: no such device"));
+        }
+    }
+    let bins = launch::sibling_binaries(&[("bridge-serial", "bridge-serial"), ("controller", "controller")])?;
+    std::fs::create_dir_all(&args.out).map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
+    let stop = runtime::shutdown::Stop::on_signals().map_err(|e| format!("cannot install signal handler: {e}"))?;
+    let ctl_log = args.out.join("controller.csv");
+    eprintln!("robot-system: robot `{}`; controller log in {}", args.robot, ctl_log.display());
+    // the bridge first: it owns the wheels, and the controller waits for its states
+    let mut b = bridge(&bins[0], &args)?;
+    std::thread::sleep(Duration::from_millis(300));
+    if let Ok(Some(st)) = b.try_wait() {
+        return Err(format!("bridge-serial exited at start ({st})"));
+    }
+    let mut c = match controller(&bins[1], &args, &ctl_log) {
+        Ok(c) => c,
+        Err(e) => {
+            interrupt(&b);
+            reap(&mut b, Duration::from_secs(10));
+            return Err(e);
+        }
+    };
+    let started = Instant::now();
+    let mut early = None;
+    while !stop.requested() && args.duration_s.is_none_or(|d| started.elapsed().as_secs_f64() < d) {
+        if let Ok(Some(st)) = c.try_wait() {
+            early = Some(format!("controller exited ({st}); bridge stopped"));
+            break;
+        }
+        if let Ok(Some(st)) = b.try_wait() {
+            early = Some(format!("bridge-serial exited ({st}); controller stopped"));
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    interrupt(&c);
+    let c_code = reap(&mut c, Duration::from_secs(5));
+    interrupt(&b);
+    let b_code = reap(&mut b, Duration::from_secs(10));
+    eprintln!(
+        "robot-system: controller exit {}, bridge-serial exit {}; log: {}",
+        launch::describe(c_code),
+        launch::describe(b_code),
+        ctl_log.display()
+    );
+    if let Some(e) = early {
+        return Err(e);
+    }
+    Ok(if c_code == Some(0) && b_code == Some(0) { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+}

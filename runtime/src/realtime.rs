@@ -1,0 +1,140 @@
+//! Real-time options of each process: SCHED_FIFO priority, CPU affinity and memory locking.
+//! Each is applied once at start; a missing privilege is a warning that names the capability,
+//! and the process runs on without it.
+//!
+//! - `--rt-priority N` (1-99): `sched_setscheduler(SCHED_FIFO, N)`; needs CAP_SYS_NICE (or an
+//!   RLIMIT_RTPRIO of at least N).
+//! - `--cpu N`: `sched_setaffinity` to CPU N (pair it with `isolcpus=` or a cpuset).
+//! - `--mlock`: `mlockall(MCL_CURRENT | MCL_FUTURE)`: no page fault on the loop's memory;
+//!   needs CAP_IPC_LOCK (or an RLIMIT_MEMLOCK that covers the process).
+
+use tracing::{info, warn};
+
+/// The options, flattened into each process's `run` arguments.
+#[derive(clap::Args, Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RtArgs {
+    /// Run the loop thread under SCHED_FIFO at this priority (1-99); needs CAP_SYS_NICE.
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=99))]
+    pub rt_priority: Option<u8>,
+    /// Pin the process to this CPU (0-based).
+    #[arg(long)]
+    pub cpu: Option<usize>,
+    /// Lock all memory (current and future) in RAM; needs CAP_IPC_LOCK.
+    #[arg(long)]
+    pub mlock: bool,
+}
+
+/// What was applied and what was not.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Applied {
+    /// SCHED_FIFO at this priority.
+    pub priority: Option<u8>,
+    /// Pinned to this CPU.
+    pub cpu: Option<usize>,
+    /// Memory locked.
+    pub mlock: bool,
+    /// One line per option that could not be applied.
+    pub warnings: Vec<String>,
+}
+
+fn errno() -> std::io::Error {
+    std::io::Error::last_os_error()
+}
+
+impl RtArgs {
+    /// Applies the options to the calling thread and process, logging what happened; never
+    /// fails: each option it cannot apply is a warning naming what is missing.
+    pub fn apply(&self, process: &str) -> Applied {
+        let mut a = Applied::default();
+        if let Some(cpu) = self.cpu {
+            let n = std::thread::available_parallelism().map_or(1, |n| n.get());
+            // SAFETY: a zeroed cpu_set_t is the empty set; CPU_SET writes within it for
+            // cpu < CPU_SETSIZE, checked first.
+            let r = unsafe {
+                let mut set: libc::cpu_set_t = std::mem::zeroed();
+                if cpu < libc::CPU_SETSIZE as usize {
+                    libc::CPU_SET(cpu, &mut set);
+                    libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+                } else {
+                    -1
+                }
+            };
+            if r == 0 {
+                a.cpu = Some(cpu);
+            } else {
+                a.warnings.push(format!(
+                    "--cpu {cpu}: cannot pin to CPU {cpu} ({}; this machine shows {n} CPUs, 0-{}): running unpinned",
+                    errno(),
+                    n.saturating_sub(1)
+                ));
+            }
+        }
+        if self.mlock {
+            // SAFETY: mlockall has no memory-safety preconditions.
+            if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0 {
+                a.mlock = true;
+            } else {
+                a.warnings.push(format!(
+                    "--mlock: mlockall failed ({}): needs CAP_IPC_LOCK or a larger RLIMIT_MEMLOCK \
+                     (systemd: LimitMEMLOCK=infinity); running with pageable memory",
+                    errno()
+                ));
+            }
+        }
+        if let Some(p) = self.rt_priority {
+            let param = libc::sched_param { sched_priority: p as i32 };
+            // SAFETY: a valid sched_param for the calling thread.
+            if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0 {
+                a.priority = Some(p);
+            } else {
+                a.warnings.push(format!(
+                    "--rt-priority {p}: SCHED_FIFO refused ({}): needs CAP_SYS_NICE or RLIMIT_RTPRIO >= {p} \
+                     (systemd: AmbientCapabilities=CAP_SYS_NICE or LimitRTPRIO={p}); running under SCHED_OTHER",
+                    errno()
+                ));
+            }
+        }
+        for w in &a.warnings {
+            warn!(process, "{w}");
+        }
+        if a.priority.is_some() || a.cpu.is_some() || a.mlock {
+            info!(process, rt_priority = ?a.priority, cpu = ?a.cpu, mlock = a.mlock, "real-time options applied");
+        }
+        a
+    }
+
+    /// The options as command-line arguments (for a launcher to pass on).
+    pub fn to_args(&self) -> Vec<String> {
+        let mut v = vec![];
+        if let Some(p) = self.rt_priority {
+            v.extend(["--rt-priority".to_string(), p.to_string()]);
+        }
+        if let Some(c) = self.cpu {
+            v.extend(["--cpu".to_string(), c.to_string()]);
+        }
+        if self.mlock {
+            v.push("--mlock".into());
+        }
+        v
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cpu_that_does_not_exist_is_a_warning_and_the_process_runs_on() {
+        let a = RtArgs { cpu: Some(4000), ..Default::default() }.apply("test");
+        assert_eq!(a.cpu, None);
+        assert!(a.warnings[0].contains("--cpu 4000") && a.warnings[0].contains("unpinned"), "{:?}", a.warnings);
+    }
+
+    #[test]
+    fn nothing_asked_nothing_done() {
+        assert_eq!(RtArgs::default().apply("test"), Applied::default());
+        assert!(RtArgs::default().to_args().is_empty());
+        let r = RtArgs { rt_priority: Some(10), cpu: Some(1), mlock: true };
+        assert_eq!(r.to_args(), ["--rt-priority", "10", "--cpu", "1", "--mlock"]);
+    }
+}

@@ -1,0 +1,189 @@
+//! The onboard side as an operator runs it: `robot-system` (bridge + controller) on the
+//! firmware emulator's pseudo-terminal standing in for the robot's serial port; a launcher
+//! killed with -9 that leaves the robot stopped; the real-time options without the privilege;
+//! and the systemd units in `deploy/`, checked by `systemd-analyze verify`.
+
+use std::process::{Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use system_tests::{bin, robot_id, workspace_root, Csv, Proc, TempDir};
+
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+const S: Duration = Duration::from_secs(1);
+
+fn emulator(dir: &TempDir) -> (Proc, String, std::path::PathBuf) {
+    let tty = dir.path().join("robot-tty").to_str().unwrap().to_string();
+    let log = dir.path().join("emulator.csv");
+    let e = Proc::spawn(
+        "emulator",
+        &bin("plant-sim"),
+        &["arcos", "--motion", "paper", "--pty", &tty, "--log", log.to_str().unwrap()],
+        dir.path(),
+    );
+    e.wait_for("firmware emulator", 20 * S);
+    (e, tty, log)
+}
+
+#[test]
+fn robot_system_drives_the_robot_over_its_serial_link_and_stops_cleanly() {
+    let _g = serial();
+    let dir = TempDir::new("robot-system");
+    let (mut e, tty, log) = emulator(&dir);
+    let robot = robot_id("robotsys");
+    let out_dir = dir.path().join("out");
+    let out = Command::new(bin("robot-system"))
+        .args(["--robot", &robot, "--pty", &tty, "--duration-s", "6", "--out"])
+        .arg(&out_dir)
+        .env("RUST_LOG", "info")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("robot connected"), "the bridge's summaries come through:\n{stderr}");
+    assert!(stderr.contains("sent a final zero command"), "{stderr}");
+    assert!(stderr.contains("controller exit 0, bridge-serial exit 0"), "{stderr}");
+    let ctl = Csv::read(&out_dir.join("controller.csv"));
+    assert!(ctl.rows.len() > 20, "the controller answered the SIPs: {} rows", ctl.rows.len());
+    // the bridge's CLOSE stops the robot: the profile decelerates, eq. (1) decays (tau 0.26 s)
+    std::thread::sleep(3 * S);
+    assert!(e.stderr().contains("session closed"), "the bridge closed the session:\n{}", e.stderr());
+    e.interrupt();
+    e.wait_exit(10 * S);
+    let emu = Csv::read(&log);
+    let (u_ref, u) = (emu.f64s("u_ref"), emu.f64s("u"));
+    assert!(u_ref.iter().any(|v| *v > 0.05), "the robot was driven");
+    assert_eq!(*u_ref.last().unwrap(), 0.0, "stopped at the end");
+    assert!(u.last().unwrap().abs() < 1e-3, "at rest at the end");
+}
+
+#[test]
+fn killing_robot_system_stops_the_robot_through_its_children() {
+    let _g = serial();
+    let dir = TempDir::new("robot-system-kill");
+    let (mut e, tty, log) = emulator(&dir);
+    let robot = robot_id("robotsyskill");
+    let mut launcher = Command::new(bin("robot-system"))
+        .args(["--robot", &robot, "--pty", &tty, "--out"])
+        .arg(dir.path().join("out"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // tracking for a while
+    let t = Instant::now();
+    while t.elapsed() < 20 * S && !e.stderr().contains("session open") {
+        std::thread::sleep(S / 10);
+    }
+    std::thread::sleep(4 * S);
+    let pid = launcher.id();
+    let kids: Vec<u32> = std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children"))
+        .unwrap_or_default()
+        .split_whitespace()
+        .filter_map(|p| p.parse().ok())
+        .collect();
+    assert_eq!(kids.len(), 2, "bridge and controller");
+    let killed = runtime::clock::monotonic_ns();
+    launcher.kill().unwrap();
+    launcher.wait().unwrap();
+    let t = Instant::now();
+    while t.elapsed() < 10 * S && kids.iter().any(|k| std::path::Path::new(&format!("/proc/{k}/cmdline")).exists()) {
+        std::thread::sleep(S / 10);
+    }
+    std::thread::sleep(S);
+    e.interrupt();
+    e.wait_exit(10 * S);
+    let emu = Csv::read(&log);
+    let (mono, u_ref) = (emu.f64s("mono_ns"), emu.f64s("u_ref"));
+    let zero = (0..mono.len()).find(|&i| mono[i] >= killed as f64 && u_ref[i] == 0.0).expect("a zero setpoint");
+    let ms = (mono[zero] - killed as f64) / 1e6;
+    // the children get SIGINT: the controller's final zero reaches the wheels through the bridge
+    assert!(ms < 300.0, "zero setpoint {ms:.0} ms after the launcher's kill -9");
+    assert!((zero..mono.len()).all(|i| u_ref[i] == 0.0), "stays stopped");
+    assert!(e.stderr().contains("session closed"), "the bridge closed the link:\n{}", e.stderr());
+}
+
+#[test]
+fn real_time_options_without_their_privilege_warn_and_run_on() {
+    // a CPU that does not exist is refused by the kernel for root too; the process runs on
+    let dir = TempDir::new("rt-options");
+    let robot = robot_id("rtopt");
+    let out = Command::new(bin("plant-sim"))
+        .args(["run", "--robot", &robot, "--duration-s", "0.5", "--cpu", "4000"])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("--cpu 4000") && stderr.contains("running unpinned"), "{stderr}");
+    // unprivileged (a user without CAP_SYS_NICE): SCHED_FIFO and mlockall are refused with the
+    // capability named, and the process still starts
+    // without the capabilities (root with an empty bounding set: CAP_SYS_NICE and CAP_IPC_LOCK
+    // gone), SCHED_FIFO and mlockall are refused with the capability named, and the plant runs
+    let o = Command::new("setpriv")
+        .args(["--inh-caps=-all", "--bounding-set=-all"])
+        .arg(bin("plant-sim"))
+        .args(["run", "--robot", &robot, "--rt-priority", "50", "--mlock", "--duration-s", "1"])
+        .env("RUST_LOG", "info")
+        .current_dir(dir.path())
+        .output()
+        .expect("setpriv (util-linux)");
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    assert!(stderr.contains("CAP_SYS_NICE") && stderr.contains("running under SCHED_OTHER"), "{stderr}");
+    assert!(stderr.contains("CAP_IPC_LOCK"), "{stderr}");
+    assert!(stderr.contains("plant-sim running in real time") && stderr.contains("robot at rest"), "ran on:\n{stderr}");
+}
+
+#[test]
+fn the_systemd_units_verify_and_bind_the_controller_to_the_bridge() {
+    let deploy = workspace_root().join("deploy");
+    let dir = TempDir::new("units");
+    let bins = bin("controller").parent().unwrap().to_path_buf();
+    let mut paths = vec![];
+    for unit in ["bridge", "controller"] {
+        let text = std::fs::read_to_string(deploy.join(format!("pioneer-{unit}@.service"))).unwrap();
+        assert!(text.contains("/usr/local/bin/"), "units run the installed binaries");
+        // an instance of the template, running the binaries just built (verify checks they exist)
+        let p = dir.path().join(format!("pioneer-{unit}@ci.service"));
+        std::fs::write(&p, text.replace("/usr/local/bin/", &format!("{}/", bins.display()))).unwrap();
+        paths.push(p);
+    }
+    let out = Command::new("systemd-analyze").arg("verify").args(&paths).output().expect("systemd-analyze (systemd)");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    // verify only warns about unknown keys and bad values: any line about our units fails
+    assert!(!stderr.contains("pioneer-"), "systemd-analyze warnings:\n{stderr}");
+    let ctl = std::fs::read_to_string(&paths[1]).unwrap();
+    for line in ["BindsTo=pioneer-bridge@%i.service", "After=pioneer-bridge@%i.service", "Restart=on-failure"] {
+        assert!(ctl.lines().any(|l| l == line), "controller unit lacks `{line}`");
+    }
+    for p in &paths {
+        let t = std::fs::read_to_string(p).unwrap();
+        assert!(t.contains("StartLimitBurst=") && t.contains("EnvironmentFile=/etc/pioneer/%i.env"));
+        assert!(t.contains("KillSignal=SIGINT"), "the clean stop");
+    }
+    // every option the example environment file passes exists in the binaries' `run --help`
+    let env = std::fs::read_to_string(deploy.join("pioneer.env.example")).unwrap();
+    let help = |b: &str| {
+        let o = Command::new(bin(b)).args(["run", "--help"]).output().unwrap();
+        String::from_utf8_lossy(&o.stdout).to_string()
+    };
+    let (bh, ch) = (help("bridge-serial"), help("controller"));
+    for line in env.lines().filter(|l| l.starts_with("PIONEER_")) {
+        let (var, value) = line.split_once('=').unwrap();
+        for flag in value.split_whitespace().filter(|w| w.starts_with("--")) {
+            let in_bridge = bh.contains(flag);
+            let in_ctl = ch.contains(flag);
+            match var {
+                "PIONEER_LINK" | "PIONEER_BRIDGE_RT" => assert!(in_bridge, "{var}: bridge-serial has no {flag}"),
+                "PIONEER_CONTROLLER_RT" => assert!(in_ctl, "{var}: controller has no {flag}"),
+                _ => assert!(in_bridge && in_ctl, "{var}: {flag} missing in one binary"),
+            }
+        }
+    }
+}
