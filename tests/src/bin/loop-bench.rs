@@ -38,6 +38,12 @@ struct Cli {
     /// Skip the 20-hour lock-step run.
     #[arg(long)]
     no_lockstep: bool,
+    /// Measure only this wait mode: `busy-poll` or `event` (default: both).
+    #[arg(long)]
+    only: Option<String>,
+    /// Run the harness and both peers under SCHED_FIFO at this priority (their `--rt-priority`).
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=99))]
+    rt_priority: Option<u8>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -48,6 +54,8 @@ enum Cmd {
         robot: String,
         #[arg(long)]
         busy_poll: bool,
+        #[command(flatten)]
+        rt: runtime::realtime::RtArgs,
     },
 }
 
@@ -223,15 +231,22 @@ fn row(name: &str, h: &Latency) {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let cli = Cli::parse();
-    if let Some(Cmd::Echo { robot, busy_poll }) = &cli.command {
+    if let Some(Cmd::Echo { robot, busy_poll, rt }) = &cli.command {
         if cores() >= 2 {
             pin_self(1);
         }
+        rt.apply("loop-bench echo");
         return echo(robot, *busy_poll);
     }
     if cores() >= 2 {
         pin_self(0);
     }
+    let rt = runtime::realtime::RtArgs { rt_priority: cli.rt_priority, ..Default::default() };
+    let applied = rt.apply("loop-bench");
+    if let Some(w) = applied.warnings.first() {
+        return Err(w.clone().into());
+    }
+    println!("scheduling: {}", cli.rt_priority.map_or("SCHED_OTHER".to_string(), |p| format!("SCHED_FIFO {p}")));
     let controller = sibling("controller");
     if !controller.exists() {
         return Err(
@@ -242,6 +257,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("{:<34} {:>9} {:>9} {:>9} {:>9} {:>10}", "configuration [us]", "p50", "p90", "p99", "p99.9", "max");
     for busy in [true, false] {
         let mode = if busy { "busy-poll" } else { "event" };
+        if cli.only.as_deref().is_some_and(|o| o != mode) {
+            continue;
+        }
         // both peers run at once on the peer core; the one not being measured is paused
         // (SIGSTOP), and the two are measured in alternating blocks, so that both see the same
         // machine (the VM's load changes from second to second)
@@ -255,6 +273,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             cmd.arg("--busy-poll");
             c2.arg("--busy-poll");
         }
+        cmd.args(rt.to_args());
+        c2.args(rt.to_args());
         let echo_child = spawn_pinned(cmd);
         let ctl_child = spawn_pinned(c2);
         let run = || -> Result<(Latency, Latency, f64), Box<dyn std::error::Error>> {
