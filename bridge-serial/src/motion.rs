@@ -118,7 +118,9 @@ impl Motion {
     }
     /// HEAD: turn to the absolute heading `h` [rad, odometry frame]; cancels a RVEL.
     pub fn head_to(&mut self, h: f64) {
-        self.modes[1] = AxisMode::Position(wrap(h));
+        if h.is_finite() {
+            self.modes[1] = AxisMode::Position(wrap(h));
+        }
     }
     /// DCHEAD: moves the heading setpoint by `dh` [rad]; from the current heading `heading`
     /// when no heading is held.
@@ -140,8 +142,13 @@ impl Motion {
         if !(dt.is_finite() && dt > 0.0) {
             return self.profiled();
         }
+        // a non-finite measurement (a model that blew up, a corrupt pose) never reaches the
+        // servos: they hold what they had
+        let heading = if heading.is_finite() { heading } else { self.heading_setpoint().unwrap_or(0.0) };
         if let AxisMode::Position(r) = &mut self.modes[0] {
-            *r -= u_meas * dt;
+            if u_meas.is_finite() {
+                *r -= u_meas * dt;
+            }
         }
         for axis in 0..2 {
             let l = self.limits[axis];
@@ -159,7 +166,7 @@ impl Motion {
     /// the servo period (it sets when a target counts as reached).
     pub fn target(&self, axis: usize, heading: f64, drive: bool, estop: bool, dt: f64) -> f64 {
         let l = self.limits[axis];
-        if !drive || estop {
+        if !drive || estop || !heading.is_finite() {
             return 0.0;
         }
         match self.modes[axis] {

@@ -48,8 +48,26 @@ fn packet_seeds() -> Vec<Vec<u8>> {
     for id in [0u8, 1, 2] {
         v.push(command::bare(id).bytes().to_vec());
     }
-    for (id, arg) in [(4u8, 1), (11, 300), (11, -300), (21, -20), (18, 2000), (12, 90), (8, 500), (5, 100), (6, -1000)]
-    {
+    for (id, arg) in [
+        (4u8, 1),
+        (11, 300),
+        (11, -300),
+        (21, -20),
+        (18, 2000),
+        (12, 90),
+        (8, 500),
+        (5, 100),
+        (6, -1000),
+        (13, -45),
+        (22, 30),
+        (23, -100),
+        (9, 40),
+        (40, 2),
+        (28, 1),
+        (29, 0),
+        (55, 0),
+        (7, 0),
+    ] {
         v.push(command::int(id, arg).bytes().to_vec());
     }
     v.push(command::string(42, b"hi").unwrap().bytes().to_vec());
@@ -189,8 +207,16 @@ fn link(input: &[u8], rng: &mut Pcg64Mcg) -> Result<(), String> {
 }
 
 fn server(input: &[u8], rng: &mut Pcg64Mcg) -> Result<(), String> {
+    let top = ServerConfig::p3dx("fuzz", "p3dx-sh").config;
     let mut s = Server::new(ServerConfig::p3dx("fuzz", "p3dx-sh"));
     let mut t = 0u64;
+    // half the inputs meet an open session with the motors on, so that the commands reach the
+    // motion control
+    if rng.random_bool(0.5) {
+        for p in [command::bare(0), command::bare(1), command::bare(2), command::bare(1), command::int(4, 1)] {
+            s.handle_input(t, p.bytes());
+        }
+    }
     let mut rest = input;
     let specials = [0.0, 1e20, -1e20, f64::INFINITY, f64::NAN, f64::MAX, 5e-324];
     for _ in 0..200 {
@@ -209,10 +235,17 @@ fn server(input: &[u8], rng: &mut Pcg64Mcg) -> Result<(), String> {
                 rng.random_range(-5.0..5.0)
             }
         };
-        s.sip((pick(rng), pick(rng), pick(rng)), (pick(rng), pick(rng)));
-        let (u, w) = s.wheel_setpoint();
-        if !(u.is_finite() && w.is_finite()) {
-            return Err(format!("non-finite wheel setpoint ({u}, {w})"));
+        let (pose, vel) = ((pick(rng), pick(rng), pick(rng)), (pick(rng), pick(rng)));
+        let (u, w) = s.servo(t, pose, vel);
+        s.sip(pose, vel);
+        let (cu, cw) = s.commanded();
+        if !(u.is_finite() && w.is_finite() && cu.is_finite() && cw.is_finite()) {
+            return Err(format!("non-finite wheel setpoint ({u}, {w}) or command ({cu}, {cw})"));
+        }
+        // a lowered SETV is reached along the deceleration; the robot's TOP is never exceeded
+        let (top_u, top_w) = (top.trans_vel_top as f64 / 1000.0, (top.rot_vel_top as f64).to_radians());
+        if u.abs() > top_u + 1e-9 || w.abs() > top_w + 1e-9 {
+            return Err(format!("wheel setpoint ({u}, {w}) beyond the TOP ({top_u}, {top_w})"));
         }
         while s.poll_transmit().is_some() {}
         while s.poll_event().is_some() {}
