@@ -4,6 +4,8 @@
 //! sequence number of the state it answers. Latency monitoring, lock-step and stale-command
 //! checks are built on that pair (see DESIGN.md).
 //!
+//! They are also serde types: the recorder keeps them as postcard records.
+//!
 //! With the `ipc` feature the messages are iceoryx2 payloads (`ZeroCopySend`, with stable type
 //! names so that every process agrees on them).
 
@@ -15,7 +17,7 @@ use iceoryx2::prelude::ZeroCopySend;
 /// The pose is the wheel-axle centre (point B of the paper's Fig. 1), not the point of interest
 /// h: the controller owns the distance `a` and computes h itself.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 #[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("pioneer::RobotState"))]
 pub struct RobotState {
     /// Monotonic time of the measurement [ns].
@@ -44,7 +46,7 @@ pub struct RobotState {
 
 /// A velocity command for the robot's own velocity loops: the paper's v_ref = [u_ref, w_ref].
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 #[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("pioneer::VelocityCommand"))]
 pub struct VelocityCommand {
     /// Monotonic time at which the command was computed [ns].
@@ -81,7 +83,7 @@ pub const TELEMETRY_NONFINITE: u32 = 1 << 3;
 
 /// What the controller computed for one state: for recording, plotting and monitoring.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 #[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("pioneer::Telemetry"))]
 pub struct Telemetry {
     /// Monotonic time of the step [ns] (same as the command's).
@@ -125,7 +127,7 @@ pub const DIAG_WATCHDOG_STOP: u32 = 1 << 4;
 
 /// The robot link's health, published by the bridge with every SIP and on link changes.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 #[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("pioneer::Diagnostics"))]
 pub struct Diagnostics {
     /// Monotonic time [ns].

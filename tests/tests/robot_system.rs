@@ -87,7 +87,7 @@ fn killing_robot_system_stops_the_robot_through_its_children() {
         .split_whitespace()
         .filter_map(|p| p.parse().ok())
         .collect();
-    assert_eq!(kids.len(), 2, "bridge and controller");
+    assert_eq!(kids.len(), 3, "recorder, bridge and controller");
     let killed = runtime::clock::monotonic_ns();
     launcher.kill().unwrap();
     launcher.wait().unwrap();

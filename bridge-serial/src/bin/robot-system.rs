@@ -2,7 +2,8 @@
 //! robot's link (serial port, TCP simulator, or an emulator's pseudo-terminal) and then
 //! `controller run` on the same robot id, lets their live summaries through, and stops them as
 //! `sim-system` does: SIGINT to the controller (its final zero command), then to the bridge (it
-//! stops the robot and closes the link).
+//! stops the robot and closes the link). A `recorder`, started first and stopped last, records
+//! every message into `--out`/recording unless `--no-record`.
 //!
 //! The scenario, the robot id and the link are checked before anything starts. The children die
 //! with the launcher, even on kill -9 (PR_SET_PDEATHSIG = SIGINT); if either child exits, the
@@ -49,6 +50,9 @@ struct Args {
     /// Where the controller's log goes.
     #[arg(long, default_value = "out/robot")]
     out: PathBuf,
+    /// Do not record the services (by default a recorder writes `<out>/recording`).
+    #[arg(long)]
+    no_record: bool,
     /// Log JSON lines (both processes).
     #[arg(long)]
     json: bool,
@@ -121,15 +125,49 @@ fn run(args: Args) -> Result<ExitCode, String> {
             return Err(format!("--serial `{dev}`: no such device"));
         }
     }
-    let bins = launch::sibling_binaries(&[("bridge-serial", "bridge-serial"), ("controller", "controller")])?;
+    let bins = launch::sibling_binaries(&[
+        ("bridge-serial", "bridge-serial"),
+        ("controller", "controller"),
+        ("recorder", "recorder"),
+    ])?;
     std::fs::create_dir_all(&args.out).map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
     let stop = runtime::shutdown::Stop::on_signals().map_err(|e| format!("cannot install signal handler: {e}"))?;
     let ctl_log = args.out.join("controller.csv");
     eprintln!("robot-system: robot `{}`; controller log in {}", args.robot, ctl_log.display());
+    let recording = args.out.join("recording");
+    let mut rec = if args.no_record {
+        None
+    } else {
+        let mut cmd = Command::new(&bins[2]);
+        cmd.args(["--robot", &args.robot]).arg("--out").arg(&recording);
+        if let Some(c) = &args.config {
+            cmd.arg("--config").arg(c);
+        }
+        if args.json {
+            cmd.arg("--json");
+        }
+        let r = launch::spawn_bound(cmd)?;
+        eprintln!("robot-system: recording into {}", recording.display());
+        Some(r)
+    };
+    let stop_recorder = |rec: &mut Option<Child>| {
+        rec.as_mut().map(|r| {
+            std::thread::sleep(Duration::from_millis(100));
+            interrupt(r);
+            reap(r, Duration::from_secs(5))
+        })
+    };
     // the bridge first: it owns the wheels, and the controller waits for its states
-    let mut b = bridge(&bins[0], &args)?;
+    let mut b = match bridge(&bins[0], &args) {
+        Ok(b) => b,
+        Err(e) => {
+            stop_recorder(&mut rec);
+            return Err(e);
+        }
+    };
     std::thread::sleep(Duration::from_millis(300));
     if let Ok(Some(st)) = b.try_wait() {
+        stop_recorder(&mut rec);
         return Err(format!("bridge-serial exited at start ({st})"));
     }
     let mut c = match controller(&bins[1], &args, &ctl_log) {
@@ -137,6 +175,7 @@ fn run(args: Args) -> Result<ExitCode, String> {
         Err(e) => {
             interrupt(&b);
             reap(&mut b, Duration::from_secs(10));
+            stop_recorder(&mut rec);
             return Err(e);
         }
     };
@@ -157,6 +196,9 @@ fn run(args: Args) -> Result<ExitCode, String> {
     let c_code = reap(&mut c, Duration::from_secs(5));
     interrupt(&b);
     let b_code = reap(&mut b, Duration::from_secs(10));
+    if let Some(code) = stop_recorder(&mut rec) {
+        eprintln!("robot-system: recorder exit {}; recording: {}", launch::describe(code), recording.display());
+    }
     eprintln!(
         "robot-system: controller exit {}, bridge-serial exit {}; log: {}",
         launch::describe(c_code),

@@ -1,0 +1,221 @@
+//! `replay <recording>`: runs the controller again on the recorded states.
+//!
+//! The control law takes time as an argument and allocates nothing, so given the same states
+//! in the same order it gives the same commands. Replay feeds a fresh controller, built from
+//! the scenario in the recording's header, exactly the states the recorded controller
+//! answered (each command names its state), and the stop commands where it sent them, then
+//! compares every command bit for bit. A complete recording of a deterministic run (lock-step,
+//! or real time with nothing lost) replays bit-identically, and replay says so.
+//!
+//! With `--config` (and `--run`) it is a what-if: the same states through another scenario or
+//! other gains. It prints both runs' metrics side by side. With `--out DIR` it writes the CSV
+//! of both, row by row. The what-if is open loop: the states are the recorded robot's, not the
+//! robot's answer to the new commands.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Parser;
+use controller::Controller;
+use recorder::record::Record;
+use shared_types::config::Scenario;
+use shared_types::{RobotState, VelocityCommand};
+
+/// Runs the controller again on a recording's states.
+#[derive(Parser, Debug)]
+#[command(version)]
+struct Args {
+    /// The recording: a folder of rec-NNNNN.rec files, or one file.
+    recording: PathBuf,
+    /// What-if: this scenario instead of the recorded one.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// What-if: this run of the scenario.
+    #[arg(long)]
+    run: Option<String>,
+    /// Write replay.csv (recorded and replayed command and error per step) into this folder.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+fn main() -> ExitCode {
+    match run(Args::parse()) {
+        Ok(code) => code,
+        Err(e) => runtime::cli::fail("replay", e),
+    }
+}
+
+/// One replayed step.
+struct Step {
+    state: RobotState,
+    recorded: VelocityCommand,
+    recorded_error: Option<f64>,
+    replayed: VelocityCommand,
+    replayed_error: f64,
+    t: f64,
+}
+
+fn same(a: &VelocityCommand, b: &VelocityCommand) -> bool {
+    a.seq == b.seq
+        && a.state_seq == b.state_seq
+        && a.u_ref.to_bits() == b.u_ref.to_bits()
+        && a.w_ref.to_bits() == b.w_ref.to_bits()
+}
+
+fn mean(v: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = v.fold((0.0, 0u64), |(s, n), x| (s + x, n + 1));
+    if n == 0 {
+        f64::NAN
+    } else {
+        s / n as f64
+    }
+}
+
+fn run(args: Args) -> Result<ExitCode, String> {
+    let rec = recorder::reader::read(&args.recording)?;
+    let header = rec.header_of(&args.recording)?.clone();
+    let what_if = args.config.is_some() || args.run.is_some();
+    let (scenario, base_dir) = match &args.config {
+        Some(p) => {
+            (Scenario::load(p).map_err(|e| e.to_string())?, p.parent().unwrap_or(std::path::Path::new(".")).into())
+        }
+        None if header.scenario_toml.is_empty() => (Scenario::default(), PathBuf::from(&header.scenario_dir)),
+        None => (
+            Scenario::from_toml_str(&header.scenario_toml, "the recording's scenario").map_err(|e| e.to_string())?,
+            PathBuf::from(&header.scenario_dir),
+        ),
+    };
+    let run_name = args.run.clone().or_else(|| (!what_if).then(|| header.run.clone()));
+    let run = scenario.run_named(run_name.as_deref()).map_err(|e| e.to_string())?;
+    let mut ctl = Controller::new(&run.controller, &scenario.trajectory, &base_dir).map_err(|e| e.to_string())?;
+
+    // pair every recorded command with the state it answers, in recording order
+    let mut states: std::collections::HashMap<u64, RobotState> = Default::default();
+    let mut tel_error: std::collections::HashMap<u64, f64> = Default::default();
+    for r in &rec.records {
+        if let Record::Telemetry { msg, .. } = r {
+            tel_error.insert(msg.state_seq, msg.dist_error);
+        }
+    }
+    let mut answered: Option<u64> = None;
+    let (mut steps, mut stops, mut missing, mut differ) = (vec![], 0u64, 0u64, 0u64);
+    let mut first_diff: Option<String> = None;
+    for r in &rec.records {
+        match r {
+            Record::State { msg, .. } => {
+                states.insert(msg.seq, *msg);
+            }
+            Record::Command { msg, .. } => {
+                let new_state = answered != Some(msg.state_seq);
+                let replayed = if new_state {
+                    let Some(state) = states.get(&msg.state_seq).copied() else {
+                        missing += 1;
+                        answered = Some(msg.state_seq);
+                        continue;
+                    };
+                    answered = Some(msg.state_seq);
+                    let c = ctl.step(state.timestamp_ns, &state);
+                    steps.push(Step {
+                        state,
+                        recorded: *msg,
+                        recorded_error: tel_error.get(&msg.state_seq).copied(),
+                        replayed: c,
+                        replayed_error: ctl.telemetry().dist_error,
+                        t: ctl.telemetry().t,
+                    });
+                    c
+                } else {
+                    // a stop the controller sent without a new state (timeout, final zero)
+                    stops += 1;
+                    ctl.stop_command(msg.timestamp_ns)
+                };
+                if !same(&replayed, msg) {
+                    differ += 1;
+                    if first_diff.is_none() {
+                        first_diff = Some(format!(
+                            "command {} (state {}): recorded ({:?}, {:?}), replayed ({:?}, {:?}) seq {}",
+                            msg.seq, msg.state_seq, msg.u_ref, msg.w_ref, replayed.u_ref, replayed.w_ref, replayed.seq
+                        ));
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+    let n = steps.len() as u64 + stops;
+    if n == 0 {
+        return Err(format!("{}: no command answers a recorded state: nothing to replay", args.recording.display()));
+    }
+    println!("replay: {}", rec.describe(&args.recording));
+    if missing > 0 {
+        println!("  {missing} commands answer states the recording lacks: those steps cannot be replayed");
+    }
+    let rec_err = mean(steps.iter().filter_map(|s| s.recorded_error));
+    let rep_err = mean(steps.iter().map(|s| s.replayed_error));
+    if what_if {
+        println!(
+            "  what-if: `{}` run `{}` on the recorded states ({} steps, open loop)",
+            scenario.name,
+            run.name,
+            steps.len()
+        );
+        println!("  {:<28} {:>12} {:>12}", "", "recorded", "what-if");
+        println!("  {:<28} {:>12.4} {:>12.4}", "mean distance error [m]", rec_err, rep_err);
+        let last = |f: &dyn Fn(&Step) -> f64| steps.last().map_or(f64::NAN, f);
+        println!(
+            "  {:<28} {:>12.4} {:>12.4}",
+            "final distance error [m]",
+            last(&|s| s.recorded_error.unwrap_or(f64::NAN)),
+            last(&|s| s.replayed_error)
+        );
+        println!(
+            "  {:<28} {:>12.4} {:>12.4}",
+            "mean |u_ref| [m/s]",
+            mean(steps.iter().map(|s| s.recorded.u_ref.abs())),
+            mean(steps.iter().map(|s| s.replayed.u_ref.abs()))
+        );
+        println!("  commands that differ: {differ} of {n}");
+    } else if differ == 0 && missing == 0 {
+        println!("  {n} commands ({} steps, {stops} stops): all bit-identical to the recording", steps.len());
+    } else {
+        println!("  {differ} of {n} commands differ from the recording; first: {}", first_diff.unwrap_or_default());
+    }
+    if let Some(dir) = &args.out {
+        std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        let path = dir.join("replay.csv");
+        let mut w = csv::Writer::from_path(&path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+        let io = |e: csv::Error| format!("cannot write {}: {e}", path.display());
+        w.write_record([
+            "t",
+            "state_seq",
+            "x",
+            "y",
+            "u_ref_recorded",
+            "w_ref_recorded",
+            "u_ref_replayed",
+            "w_ref_replayed",
+            "dist_error_recorded",
+            "dist_error_replayed",
+        ])
+        .map_err(io)?;
+        for s in &steps {
+            let f = |v: f64| format!("{v:?}");
+            w.write_record([
+                f(s.t),
+                s.state.seq.to_string(),
+                f(s.state.x),
+                f(s.state.y),
+                f(s.recorded.u_ref),
+                f(s.recorded.w_ref),
+                f(s.replayed.u_ref),
+                f(s.replayed.w_ref),
+                s.recorded_error.map_or(String::new(), f),
+                f(s.replayed_error),
+            ])
+            .map_err(io)?;
+        }
+        w.flush().map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        println!("  wrote {}", path.display());
+    }
+    Ok(if what_if || (differ == 0 && missing == 0) { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+}

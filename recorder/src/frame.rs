@@ -1,0 +1,88 @@
+//! Frames: `COBS(postcard(record) ++ crc32_le(postcard(record))) ++ 0x00`.
+//!
+//! The zero byte delimits frames (COBS output has none), so a reader finds the next frame after
+//! any damage. The CRC-32 (IEEE) tells a whole frame from a torn or corrupted one.
+
+use crate::record::Record;
+
+/// A record larger than this is refused (the largest, a header with a big scenario, is far
+/// below).
+pub const MAX_RECORD: usize = 1 << 20;
+
+/// Why a frame was not read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameError {
+    /// COBS decoding failed.
+    Cobs,
+    /// Shorter than a CRC.
+    Short,
+    /// The CRC does not match.
+    Crc,
+    /// postcard could not decode the payload.
+    Decode,
+}
+
+/// Encodes records into frames, reusing its buffers.
+#[derive(Debug, Default)]
+pub struct Encoder {
+    raw: Vec<u8>,
+    out: Vec<u8>,
+}
+
+impl Encoder {
+    /// The frame for `r`, delimiter included.
+    pub fn frame(&mut self, r: &Record) -> Result<&[u8], postcard::Error> {
+        self.raw.clear();
+        self.raw = postcard::to_extend(r, std::mem::take(&mut self.raw))?;
+        if self.raw.len() > MAX_RECORD {
+            return Err(postcard::Error::SerializeBufferFull);
+        }
+        let crc = crc32fast::hash(&self.raw);
+        self.raw.extend_from_slice(&crc.to_le_bytes());
+        self.out.resize(cobs::max_encoding_length(self.raw.len()) + 1, 0);
+        let n = cobs::encode(&self.raw, &mut self.out);
+        self.out[n] = 0;
+        Ok(&self.out[..=n])
+    }
+}
+
+/// Decodes one frame's bytes (without its delimiter) in place.
+pub fn decode(frame: &mut [u8]) -> Result<Record, FrameError> {
+    let n = cobs::decode_in_place(frame).map_err(|_| FrameError::Cobs)?;
+    if n < 4 {
+        return Err(FrameError::Short);
+    }
+    let (body, crc) = frame[..n].split_at(n - 4);
+    let want = u32::from_le_bytes([crc[0], crc[1], crc[2], crc[3]]);
+    if crc32fast::hash(body) != want {
+        return Err(FrameError::Crc);
+    }
+    postcard::from_bytes(body).map_err(|_| FrameError::Decode)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared_types::RobotState;
+
+    #[test]
+    fn a_frame_round_trips_and_any_flipped_bit_is_caught() {
+        let r = Record::State { rx_ns: 7, msg: RobotState { seq: 3, x: 1.5, ..Default::default() } };
+        let mut enc = Encoder::default();
+        let f = enc.frame(&r).unwrap().to_vec();
+        assert_eq!(*f.last().unwrap(), 0);
+        assert!(!f[..f.len() - 1].contains(&0), "COBS leaves no zero inside the frame");
+        let mut body = f[..f.len() - 1].to_vec();
+        assert_eq!(decode(&mut body).unwrap(), r);
+        for i in 0..f.len() - 1 {
+            for bit in 0..8 {
+                let mut b = f[..f.len() - 1].to_vec();
+                b[i] ^= 1 << bit;
+                if b.contains(&0) {
+                    continue; // a new delimiter: the reader splits there
+                }
+                assert!(decode(&mut b).is_err(), "flip of bit {bit} in byte {i} went unnoticed");
+            }
+        }
+    }
+}

@@ -1,0 +1,17 @@
+//! The flight recorder of a robot: every message that crossed its services, kept so that a run
+//! can be read back, replayed and exported after the fact, even after a crash.
+//!
+//! - [`record`]: what is recorded: a [`record::Header`] (format version, robot id, scenario,
+//!   software version), then the messages, each with the time the recorder received it.
+//! - [`frame`]: the file format. Each record is encoded with postcard, followed by its CRC-32,
+//!   COBS-encoded and terminated by a zero byte. A frame is written with one `write(2)`, so a
+//!   kill -9 at any moment loses at most the frame being written. The reader skips a torn last
+//!   frame (and a corrupt one anywhere) and counts it.
+//! - [`writer`]: the files of a recording, rotated by size and by time under a total size
+//!   bound (the oldest files go first).
+//! - [`reader`]: a recording (one file or a folder of rotated files) back as records.
+
+pub mod frame;
+pub mod reader;
+pub mod record;
+pub mod writer;

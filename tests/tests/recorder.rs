@@ -1,0 +1,205 @@
+//! The flight recorder as real processes: `recorder` next to `plant-sim run` and `controller
+//! run`, killed with -9 twenty times in the middle of writing (every file reads back, at most
+//! its last frame torn); `replay` bit-identical on a complete recording and a what-if with other
+//! gains; `export --csv` with one row per recorded message; `sim-system` recording by default.
+
+use std::path::Path;
+use std::process::Command;
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use rand::{Rng, SeedableRng};
+use recorder::record::Record;
+use system_tests::{bin, robot_id, scenario_path, Csv, Proc, TempDir};
+
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+const S: Duration = Duration::from_secs(1);
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+fn stop(p: &mut Proc) {
+    p.interrupt();
+    let st = p.wait_exit(15 * S).unwrap_or_else(|| panic!("{} did not stop:\n{}", p.name, p.stderr()));
+    assert_eq!(st.code(), Some(0), "{} exit {st}:\n{}", p.name, p.stderr());
+}
+
+/// plant and controller on `robot` at `period_ms`.
+fn system(robot: &str, dir: &Path, period_ms: &str) -> (Proc, Proc) {
+    let plant = Proc::spawn("plant", &bin("plant-sim"), &["run", "--robot", robot, "--period-ms", period_ms], dir);
+    plant.wait_for("running in real time", 20 * S);
+    let ctl = Proc::spawn("controller", &bin("controller"), &["run", "--robot", robot], dir);
+    ctl.wait_for("tracking started", 20 * S);
+    (plant, ctl)
+}
+
+#[test]
+fn twenty_kill_9s_in_the_middle_of_writing_leave_every_file_readable() {
+    let _g = serial();
+    let dir = TempDir::new("rec-kill");
+    let robot = robot_id("reckill");
+    // 1 kHz: about 3000 frames a second, so a kill lands while frames are being written
+    let (mut plant, mut ctl) = system(&robot, dir.path(), "1");
+    let out = dir.path().join("recording");
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(9);
+    for _ in 0..20 {
+        let mut r = Proc::spawn("recorder", &bin("recorder"), &["--robot", &robot, "--out", s(&out)], dir.path());
+        r.wait_for("recording", 20 * S);
+        std::thread::sleep(Duration::from_millis(rng.random_range(50..250)));
+        r.kill9();
+    }
+    stop(&mut ctl);
+    stop(&mut plant);
+    let files = recorder::writer::files(&out).unwrap();
+    assert_eq!(files.len(), 20, "one file per recorder run, none overwritten");
+    let mut torn = 0;
+    for (i, p) in &files {
+        let rec = recorder::reader::read(p).unwrap_or_else(|e| panic!("{e}"));
+        let h = rec.header.as_ref().unwrap_or_else(|| panic!("{}: no header", p.display()));
+        assert_eq!((h.file_index, h.robot.as_str()), (*i, robot.as_str()));
+        assert_eq!(rec.stats.corrupt, 0, "{}: corrupt frames", p.display());
+        assert!(rec.stats.torn <= 1, "{}: at most the frame being written is torn", p.display());
+        torn += rec.stats.torn;
+        let seqs: Vec<u64> = rec
+            .records
+            .iter()
+            .filter_map(|r| if let Record::State { msg, .. } = r { Some(msg.seq) } else { None })
+            .collect();
+        assert!(seqs.len() > 20, "{}: {} states", p.display(), seqs.len());
+        assert!(seqs.windows(2).all(|w| w[1] > w[0]), "{}: states in order", p.display());
+        // a write(2) per frame is not torn by a kill; a crash of the machine can cut a file
+        // anywhere: cut a copy at a random byte and it reads up to the cut
+        let bytes = std::fs::read(p).unwrap();
+        let cut = rng.random_range(1..bytes.len());
+        let mut part = recorder::reader::Recording::default();
+        recorder::reader::read_bytes(&mut bytes[..cut].to_vec(), &mut part).unwrap();
+        assert_eq!(part.stats.corrupt, 0);
+        assert!(part.stats.torn <= 1);
+        assert_eq!(part.records[..], rec.records[..part.records.len()], "a cut file reads as a prefix");
+    }
+    eprintln!("20 kills: {torn} files ended in a torn frame");
+    // the folder reads as one recording too
+    let all = recorder::reader::read(&out).unwrap();
+    assert_eq!(all.stats.files, 20);
+}
+
+/// A recorded run: plant + controller + recorder for `secs`, the recorder stopped last.
+fn recorded_run(dir: &Path, robot: &str, secs: u32) -> std::path::PathBuf {
+    let out = dir.join("recording");
+    let mut r = Proc::spawn("recorder", &bin("recorder"), &["--robot", robot, "--out", s(&out)], dir);
+    r.wait_for("recording", 20 * S);
+    let (mut plant, mut ctl) = system(robot, dir, "20");
+    std::thread::sleep(secs * S);
+    stop(&mut ctl);
+    stop(&mut plant);
+    std::thread::sleep(S / 5);
+    stop(&mut r);
+    assert!(r.stderr().contains("recorder stopped"), "{}", r.stderr());
+    out
+}
+
+#[test]
+fn replay_is_bit_identical_and_a_what_if_shows_both_runs() {
+    let _g = serial();
+    let dir = TempDir::new("rec-replay");
+    let robot = robot_id("recreplay");
+    let out = recorded_run(dir.path(), &robot, 4);
+    let o = Command::new(bin("replay")).arg(&out).output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{stdout}{}", String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("all bit-identical to the recording"), "{stdout}");
+    let steps: u64 =
+        stdout.split(" steps").next().and_then(|a| a.rsplit('(').next()).and_then(|n| n.parse().ok()).unwrap();
+    assert!(steps > 100, "{stdout}");
+    // what-if: three times the kinematic gains on the same states
+    let text = std::fs::read_to_string(scenario_path("author-eight")).unwrap();
+    let stiffer = text.replace("kx = 0.1, ky = 0.1", "kx = 0.3, ky = 0.3");
+    assert_ne!(text, stiffer);
+    let cfg = dir.path().join("stiffer.toml");
+    std::fs::write(&cfg, stiffer).unwrap();
+    let csv_dir = dir.path().join("whatif");
+    let o = Command::new(bin("replay")).arg(&out).args(["--config", s(&cfg), "--out", s(&csv_dir)]).output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{stdout}{}", String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("what-if") && stdout.contains("mean distance error"), "{stdout}");
+    let differ: u64 = stdout
+        .split("commands that differ: ")
+        .nth(1)
+        .and_then(|x| x.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap();
+    assert!(differ > 0, "other gains give other commands:\n{stdout}");
+    let csv = Csv::read(&csv_dir.join("replay.csv"));
+    assert_eq!(csv.rows.len() as u64, steps);
+    let (a, b) = (csv.f64s("u_ref_recorded"), csv.f64s("u_ref_replayed"));
+    assert!(a.iter().zip(&b).any(|(x, y)| x != y));
+}
+
+#[test]
+fn export_writes_one_row_per_message_and_the_latency_histogram() {
+    let _g = serial();
+    let dir = TempDir::new("rec-export");
+    let robot = robot_id("recexport");
+    let out = recorded_run(dir.path(), &robot, 2);
+    let rec = recorder::reader::read(&out).unwrap();
+    let count = |k: &str| rec.records.iter().filter(|r| r.stream() == k).count();
+    let csv_dir = dir.path().join("csv");
+    let o = Command::new(bin("export")).arg(&out).args(["--csv", s(&csv_dir)]).output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{stdout}{}", String::from_utf8_lossy(&o.stderr));
+    for k in ["state", "cmd", "telemetry"] {
+        let c = Csv::read(&csv_dir.join(format!("{k}.csv")));
+        assert_eq!(c.rows.len(), count(k), "{k}");
+        assert!(c.rows.len() > 50, "{k}: {}", c.rows.len());
+    }
+    assert!(stdout.contains("state -> command") && stdout.contains("samples"), "{stdout}");
+    // the histogram was rebuilt from the recording: one sample per answered state
+    let n: usize = stdout
+        .lines()
+        .find(|l| l.contains("state -> command"))
+        .and_then(|l| l.rsplit('(').next())
+        .and_then(|x| x.split(' ').next())
+        .and_then(|x| x.parse().ok())
+        .unwrap();
+    assert!(n > 50 && n <= count("cmd"), "{stdout}");
+    // a file that is not a recording is refused with its name
+    let bad = dir.path().join("bad.rec");
+    std::fs::write(&bad, b"not a recording\n").unwrap();
+    let o = Command::new(bin("export")).arg(&bad).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("bad.rec"), "{err}");
+}
+
+#[test]
+fn sim_system_records_by_default_and_not_with_no_record() {
+    let _g = serial();
+    let dir = TempDir::new("rec-simsys");
+    let robot = robot_id("recsimsys");
+    let t = Instant::now();
+    let o = Command::new(bin("sim-system"))
+        .args(["--robot", &robot, "--duration-s", "3", "--out", s(dir.path())])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    let rec = recorder::reader::read(&dir.path().join("recording")).unwrap_or_else(|e| panic!("{e}\n{stderr}"));
+    assert!(rec.records.iter().filter(|r| r.stream() == "state").count() > 20, "{stderr}");
+    assert!(rec.records.iter().any(|r| r.stream() == "cmd"));
+    let o = Command::new(bin("replay")).arg(dir.path().join("recording")).output().unwrap();
+    assert!(String::from_utf8_lossy(&o.stdout).contains("bit-identical"), "{}", String::from_utf8_lossy(&o.stdout));
+    let dir2 = TempDir::new("rec-simsys-off");
+    let o = Command::new(bin("sim-system"))
+        .args(["--robot", &robot, "--duration-s", "2", "--no-record", "--out", s(dir2.path())])
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    assert!(!dir2.path().join("recording").exists());
+    eprintln!("{:.1} s", t.elapsed().as_secs_f64());
+}
