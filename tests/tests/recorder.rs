@@ -184,7 +184,7 @@ fn sim_system_records_by_default_and_not_with_no_record() {
     let robot = robot_id("recsimsys");
     let t = Instant::now();
     let o = Command::new(bin("sim-system"))
-        .args(["--robot", &robot, "--duration-s", "3", "--out", s(dir.path())])
+        .args(["--robot", &robot, "--duration-s", "3", "--time-scale", "1", "--out", s(dir.path())])
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&o.stderr);
@@ -196,7 +196,7 @@ fn sim_system_records_by_default_and_not_with_no_record() {
     assert!(String::from_utf8_lossy(&o.stdout).contains("bit-identical"), "{}", String::from_utf8_lossy(&o.stdout));
     let dir2 = TempDir::new("rec-simsys-off");
     let o = Command::new(bin("sim-system"))
-        .args(["--robot", &robot, "--duration-s", "2", "--no-record", "--out", s(dir2.path())])
+        .args(["--robot", &robot, "--duration-s", "2", "--time-scale", "1", "--no-record", "--out", s(dir2.path())])
         .output()
         .unwrap();
     assert!(o.status.success());

@@ -35,7 +35,7 @@ fn a_short_run_drives_the_robot_and_stops_cleanly() {
     let dir = TempDir::new("sim-system");
     let robot = robot_id("simsys");
     let out = Command::new(bin("sim-system"))
-        .args(["--robot", &robot, "--duration-s", "4", "--out"])
+        .args(["--robot", &robot, "--duration-s", "4", "--time-scale", "1", "--out"])
         .arg(dir.path())
         .env("RUST_LOG", "info")
         .output()
@@ -54,12 +54,42 @@ fn a_short_run_drives_the_robot_and_stops_cleanly() {
 }
 
 #[test]
+fn the_default_run_shows_the_headline_before_and_after_adaptation() {
+    let _g = serial();
+    let dir = TempDir::new("sim-system-default");
+    let robot = robot_id("simsysdefault");
+    let t = Instant::now();
+    let out = Command::new(bin("sim-system")).args(["--robot", &robot, "--out"]).arg(dir.path()).output().unwrap();
+    let wall = t.elapsed().as_secs_f64();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("200 s of `author-eight` at 10x"), "{stderr}");
+    assert!(wall < 40.0, "the default run takes about 20 s: {wall:.1} s");
+    let window = |label: &str| -> f64 {
+        let line = stderr.lines().find(|l| l.contains(label)).unwrap_or_else(|| panic!("no `{label}` line:\n{stderr}"));
+        line.split(": ").nth(1).and_then(|x| x.split(' ').next()).and_then(|x| x.parse().ok()).unwrap()
+    };
+    // the author's figures (controller-reference.md section 4), through the processes at 10x
+    let before = window("before adaptation");
+    let after = window("with adaptation");
+    assert!((0.16..0.23).contains(&before), "60-100 s: {before}");
+    assert!(after < 0.045, "170-200 s: {after}");
+    for plot in ["distance_error.png", "adaptive_path.png", "adaptive_theta.png"] {
+        assert!(dir.path().join(plot).exists(), "{plot}");
+        assert!(stderr.contains(plot));
+    }
+    let ctl = Csv::read(&dir.path().join("controller.csv"));
+    let t = ctl.f64s("t");
+    assert!(t[0] < 0.15, "the first state is answered: the trajectory starts at {}", t[0]);
+}
+
+#[test]
 fn killing_the_launcher_stops_its_children() {
     let _g = serial();
     let dir = TempDir::new("sim-system-kill");
     let robot = robot_id("simsyskill");
     let mut launcher = Command::new(bin("sim-system"))
-        .args(["--robot", &robot, "--duration-s", "60", "--out"])
+        .args(["--robot", &robot, "--duration-s", "60", "--time-scale", "1", "--out"])
         .arg(dir.path())
         .stderr(Stdio::null())
         .spawn()
@@ -67,12 +97,12 @@ fn killing_the_launcher_stops_its_children() {
     let t = Instant::now();
     let kids = loop {
         let k = children(launcher.id());
-        if k.len() >= 2 || t.elapsed() > Duration::from_secs(30) {
+        if k.len() >= 3 || t.elapsed() > Duration::from_secs(30) {
             break k;
         }
         std::thread::sleep(Duration::from_millis(100));
     };
-    assert_eq!(kids.len(), 2, "plant and controller started: {kids:?}");
+    assert_eq!(kids.len(), 3, "recorder, controller and plant started: {kids:?}");
     std::thread::sleep(Duration::from_secs(2));
     launcher.kill().unwrap();
     launcher.wait().unwrap();

@@ -1,10 +1,15 @@
-//! `sim-system`: the whole simulated system in one command. Starts `plant-sim run` and
-//! `controller run` as two separate processes on the same robot id, lets their live summaries
+//! `sim-system`: the whole simulated system in one command. Starts `controller run` and
+//! `plant-sim run` as two separate processes on the same robot id, lets their live summaries
 //! through, and after `--duration-s` (or on Ctrl-C) stops them the way an operator would:
 //! SIGINT to the controller (it sends a final zero command), then to the plant (it brings the
 //! robot to rest). Both record their logs into `--out`, and a `recorder` (started first, stopped
 //! last) records every message of the robot's services into `--out`/recording, unless
 //! `--no-record`.
+//!
+//! By default the plant runs 10 times faster than real time (`--time-scale`) for the scenario's
+//! duration: the built-in author-eight's 200 s take 20 s, long enough to see adaptation (from
+//! 100 s) bring the error down. It ends with the mean distance error in the scenario's windows
+//! and the plots, from the controller's log.
 //!
 //! The scenario and the robot id are checked before anything starts, and the children die with
 //! the launcher, even on kill -9: each is started with PR_SET_PDEATHSIG = SIGINT, so it stops as
@@ -28,9 +33,14 @@ struct Args {
     /// Scenario file (default: the built-in author-eight scenario).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// How long to run [s] (real time; finite and positive).
-    #[arg(long, default_value_t = 60.0, value_parser = runtime::cli::positive_seconds, allow_negative_numbers = true)]
-    duration_s: f64,
+    /// How long to run [s of simulated time] (default: the scenario's duration, 200 s for the
+    /// built-in author-eight).
+    #[arg(long, value_parser = runtime::cli::positive_seconds, allow_negative_numbers = true)]
+    duration_s: Option<f64>,
+    /// Run the plant's fixed rate this many times faster than real time (1-100; 1 = real
+    /// time). The processes and their deadlines are the same, on a faster grid.
+    #[arg(long, default_value_t = 10.0)]
+    time_scale: f64,
     /// Busy-poll instead of event wake-ups (needs two free cores).
     #[arg(long)]
     busy_poll: bool,
@@ -58,7 +68,47 @@ fn spawn(bin: &Path, args: &Args, log: &Path) -> Result<Child, String> {
     if args.busy_poll {
         cmd.arg("--busy-poll");
     }
+    if bin.file_name().is_some_and(|n| n == "plant-sim") {
+        cmd.args(["--time-scale", &args.time_scale.to_string()]);
+    }
     launch::spawn_bound(cmd)
+}
+
+/// The run's headline from the controller's log: the mean distance error in the scenario's
+/// windows (before and after adaptation for the built-in default), and the plots.
+fn summarize(ctl_log: &Path, loaded: &runtime::cli::Loaded, out: &Path) {
+    let sc = &loaded.scenario;
+    let result = match plant_sim::experiment::from_log::controller_log(ctl_log, sc, &loaded.run) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("sim-system: no summary: {e}");
+            return;
+        }
+    };
+    let start = loaded.run.controller.adaptation.start_s;
+    let adapting = loaded.run.controller.adaptation.enabled;
+    let last_t = result.samples.last().map_or(0.0, |s| s.t);
+    eprintln!("sim-system: mean distance error over {:.0} s of `{}`: {:.4} m", last_t, sc.name, result.metrics.mean());
+    for w in result.metrics.windows() {
+        if w.to_s > last_t + sc.control_period_s + 1e-6 {
+            eprintln!("  {:>5.0}-{:<5.0} s: not reached (the run ended at {:.0} s)", w.from_s, w.to_s, last_t);
+            continue;
+        }
+        let phase = match (adapting, w.to_s <= start + 1e-9) {
+            (true, true) => "before adaptation",
+            (true, false) => "with adaptation",
+            (false, _) => "",
+        };
+        eprintln!("  {:>5.0}-{:<5.0} s: {:.4} m  {phase}", w.from_s, w.to_s, w.mean_dist_error_m);
+    }
+    match plant_sim::experiment::plot::write_all(out, sc, std::slice::from_ref(&result)) {
+        Ok(files) => {
+            for f in files {
+                eprintln!("  plot: {}", f.display());
+            }
+        }
+        Err(e) => eprintln!("sim-system: no plots: {e}"),
+    }
 }
 
 fn run(args: Args) -> Result<ExitCode, String> {
@@ -66,7 +116,13 @@ fn run(args: Args) -> Result<ExitCode, String> {
     runtime::bus::ServiceNames::for_robot(&args.robot).map_err(|e| e.to_string())?;
     let common =
         runtime::cli::CommonArgs { robot: args.robot.clone(), config: args.config.clone(), run: None, json: false };
-    common.load().map_err(|e| e.to_string())?;
+    let loaded = common.load().map_err(|e| e.to_string())?;
+    if !(args.time_scale.is_finite() && (1.0..=100.0).contains(&args.time_scale)) {
+        return Err(format!("--time-scale {}: must be within [1, 100]", args.time_scale));
+    }
+    let duration_s = args.duration_s.unwrap_or(loaded.scenario.duration_s);
+    // one period more, so that the scenario's last window is reached
+    let wall_s = (duration_s + loaded.scenario.process_period_s()) / args.time_scale;
     let bins = launch::sibling_binaries(&[
         ("controller", "controller"),
         ("plant-sim", "plant-sim"),
@@ -77,9 +133,12 @@ fn run(args: Args) -> Result<ExitCode, String> {
     let stop = runtime::shutdown::Stop::on_signals().map_err(|e| format!("cannot install signal handler: {e}"))?;
     let (plant_log, ctl_log) = (args.out.join("plant.csv"), args.out.join("controller.csv"));
     eprintln!(
-        "sim-system: robot `{}`, {} s; logs in {} and {}",
+        "sim-system: robot `{}`, {} s of `{}` at {}x ({:.1} s); logs in {} and {}",
         args.robot,
-        args.duration_s,
+        duration_s,
+        loaded.scenario.name,
+        args.time_scale,
+        wall_s,
         plant_log.display(),
         ctl_log.display()
     );
@@ -98,8 +157,10 @@ fn run(args: Args) -> Result<ExitCode, String> {
         std::thread::sleep(Duration::from_millis(200));
         Some(r)
     };
-    let mut plant = match spawn(plant_bin, &args, &plant_log) {
-        Ok(p) => p,
+    // the controller first: it waits for the first state, so the plant's first state is
+    // answered and the trajectory starts with the plant's session
+    let mut ctl = match spawn(ctl_bin, &args, &ctl_log) {
+        Ok(c) => c,
         Err(e) => {
             if let Some(r) = &mut rec {
                 interrupt(r);
@@ -109,11 +170,11 @@ fn run(args: Args) -> Result<ExitCode, String> {
         }
     };
     std::thread::sleep(Duration::from_millis(300));
-    let mut ctl = match spawn(ctl_bin, &args, &ctl_log) {
-        Ok(c) => c,
+    let mut plant = match spawn(plant_bin, &args, &plant_log) {
+        Ok(p) => p,
         Err(e) => {
-            interrupt(&plant);
-            reap(&mut plant, Duration::from_secs(10));
+            interrupt(&ctl);
+            reap(&mut ctl, Duration::from_secs(5));
             if let Some(r) = &mut rec {
                 interrupt(r);
                 reap(r, Duration::from_secs(5));
@@ -123,7 +184,7 @@ fn run(args: Args) -> Result<ExitCode, String> {
     };
     let started = Instant::now();
     let mut early = None;
-    while !stop.requested() && started.elapsed().as_secs_f64() < args.duration_s {
+    while !stop.requested() && started.elapsed().as_secs_f64() < wall_s {
         if let Ok(Some(st)) = ctl.try_wait() {
             early = Some(format!("controller exited early ({st})"));
             break;
@@ -157,5 +218,6 @@ fn run(args: Args) -> Result<ExitCode, String> {
     if let Some(e) = early {
         return Err(e);
     }
+    summarize(&ctl_log, &loaded, &args.out);
     Ok(if ctl_code == Some(0) && plant_code == Some(0) { ExitCode::SUCCESS } else { ExitCode::FAILURE })
 }

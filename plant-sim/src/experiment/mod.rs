@@ -4,6 +4,7 @@
 //! and the plant advances T with the command held. Results are deterministic (noise is seeded);
 //! the multi-process lock-step mode drives the same `step` functions and must match bit for bit.
 
+pub mod from_log;
 pub mod metrics;
 pub mod output;
 pub mod plot;

@@ -64,6 +64,19 @@ pub struct RunArgs {
     /// Record every period (true state and the command applied) into this CSV file.
     #[arg(long)]
     log: Option<PathBuf>,
+    /// Run the fixed rate this many times faster than real time (1-100): each tick still
+    /// advances one period of simulated time, states are stamped with simulated time, and the
+    /// deadlines stay absolute and monitored on the faster grid. `--duration-s` counts simulated
+    /// seconds.
+    #[arg(long, default_value_t = 1.0, value_parser = time_scale)]
+    time_scale: f64,
+}
+
+fn time_scale(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && (1.0..=100.0).contains(&v) => Ok(v),
+        _ => Err(format!("`{s}` is not a time scale within [1, 100]")),
+    }
 }
 
 /// Settings resolved from the scenario and the flags.
@@ -75,6 +88,8 @@ pub struct Settings {
     pub duration_s: Option<f64>,
     pub log: Option<PathBuf>,
     pub summary_every_s: f64,
+    /// Simulated seconds per wall second.
+    pub time_scale: f64,
 }
 
 /// What both loops start from: the plant, its ports on the bus, and the optional log.
@@ -126,17 +141,31 @@ fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     if !(0.001 - 1e-12..=1.0).contains(&period_s) {
         return Err(format!("--period-ms = {} is invalid: must be within [1, 1000] ms", period_s * 1e3).into());
     }
+    let wall_period_s = period_s / args.time_scale;
+    if wall_period_s < 0.001 - 1e-12 {
+        return Err(format!(
+            "--time-scale {} with a {} ms period ticks every {:.3} ms: the fastest tick is 1 ms",
+            args.time_scale,
+            period_s * 1e3,
+            wall_period_s * 1e3
+        )
+        .into());
+    }
+    if args.lockstep && args.time_scale != 1.0 {
+        return Err("--time-scale is for real time; --lockstep already runs as fast as it can".into());
+    }
     let settings = Settings {
         command_timeout_s: runtime::cli::safety_timeout(
             "--command-timeout-ms",
             args.command_timeout_ms,
             rt.command_timeout_s,
-            period_s,
+            wall_period_s,
         )?,
         wait: if args.busy_poll { WaitMode::BusyPoll } else { rt.wait },
         duration_s: args.duration_s,
         log: args.log.clone(),
         summary_every_s: rt.summary_every_s,
+        time_scale: args.time_scale,
         period_s,
         loaded,
     };

@@ -43,10 +43,13 @@ pub fn run(
 ) -> Result<(), Box<dyn std::error::Error>> {
     let Parts { mut plant, state_pub, state_ready, cmd_sub, cmd_ready, mut log } = parts;
 
-    let period_ns = (s.period_s * 1e9).round() as u64;
+    // the wall-clock grid: a period of simulated time per tick, `time_scale` times faster
+    let period_ns = (s.period_s / s.time_scale * 1e9).round() as u64;
     let timeout_ns = (s.command_timeout_s * 1e9).round() as u64;
     let start = monotonic_ns();
-    let end = s.duration_s.map(|d| start + (d * 1e9) as u64);
+    let end = s.duration_s.map(|d| start + (d / s.time_scale * 1e9) as u64);
+    // states carry simulated time: the controller's clock (time is its argument)
+    let sim_ns = |wall: u64| start + ((wall.saturating_sub(start)) as f64 * s.time_scale) as u64;
     let mut ticker = Ticker::new(start, period_ns);
     // a restarted plant is a new odometry frame (and a new session)
     let epoch = (start / 1_000_000) as u32 | 1;
@@ -55,7 +58,9 @@ pub fn run(
         period_ms = runtime::cli::ms(s.period_s),
         command_timeout_ms = runtime::cli::ms(s.command_timeout_s),
         mode = ?s.wait,
-        "plant-sim running in real time"
+        time_scale = s.time_scale,
+        "plant-sim running in real time{}",
+        if s.time_scale != 1.0 { format!(", {}x faster", s.time_scale) } else { String::new() }
     );
 
     // the newest accepted command; it acts while fresh (younger than the timeout)
@@ -140,7 +145,7 @@ pub fn run(
             };
             match stale_at.take() {
                 Some(at) if acting != zero => {
-                    let head = (at.saturating_sub(from_ns) as f64 * 1e-9).clamp(0.0, total);
+                    let head = (at.saturating_sub(from_ns) as f64 * 1e-9 * s.time_scale).clamp(0.0, total);
                     if let Some(l) = &mut log {
                         l.row(t, seq, &true_state, &acting, from_ns)?;
                     }
@@ -169,7 +174,8 @@ pub fn run(
             }
         }
 
-        let mut state = plant.measure(monotonic_ns());
+        let published_at = monotonic_ns();
+        let mut state = plant.measure(sim_ns(published_at));
         state.session_start_ns = start;
         state.epoch = epoch;
         state_pub.send(state)?;
@@ -180,7 +186,7 @@ pub fn run(
             state.seq,
             *plant.true_state(),
             state.timestamp_ns.saturating_sub(start) as f64 * 1e-9,
-            state.timestamp_ns,
+            published_at,
         ));
 
         // Wait for the answer until the next deadline, or until the command goes stale.
@@ -226,7 +232,7 @@ pub fn run(
                     continue;
                 }
                 if c.state_seq == state.seq {
-                    let lat = arrival.saturating_sub(state.timestamp_ns);
+                    let lat = arrival.saturating_sub(published_at);
                     latency.record_ns(lat);
                     answered = true;
                     counts.answered += 1;
