@@ -10,8 +10,10 @@
 //! - [`writer`]: the files of a recording, rotated by size and by time under a total size
 //!   bound (the oldest files go first).
 //! - [`reader`]: a recording (one file or a folder of rotated files) back as records.
+//! - [`mcap_export`]: a recording as MCAP with Foxglove's well-known schemas.
 
 pub mod frame;
+pub mod mcap_export;
 pub mod reader;
 pub mod record;
 pub mod writer;

@@ -43,6 +43,30 @@ pub fn bin(name: &str) -> PathBuf {
     dir.join(name)
 }
 
+/// The tests' Python: a virtual environment in `target/test-venv` with the PyPI packages the
+/// interoperability tests use (created here when missing; `.ci/run` creates it up front):
+/// the `soar` ARCOS client without its plotting dependencies, `pyserial`, and the official
+/// `mcap` reader.
+pub fn test_python() -> PathBuf {
+    let venv = workspace_root().join("target").join("test-venv");
+    let python = venv.join("bin").join("python");
+    let ready = Command::new(&python).args(["-c", "import serial, soar, mcap"]).status().is_ok_and(|s| s.success());
+    if !ready {
+        let st = Command::new("python3").args(["-m", "venv"]).arg(&venv).status().expect("python3 -m venv");
+        assert!(st.success(), "creating the venv at {} failed (Debian: apt-get install python3-venv)", venv.display());
+        // soar last and without its dependencies (plotting), so that pip has nothing to complain about
+        for args in [&["pyserial>=3,<4", "mcap==1.6.0"][..], &["--no-deps", "soar==1.5.2"][..]] {
+            let st = Command::new(&python)
+                .args(["-m", "pip", "install", "--quiet"])
+                .args(args)
+                .status()
+                .expect("pip install");
+            assert!(st.success(), "pip install {args:?} into {} failed", venv.display());
+        }
+    }
+    python
+}
+
 /// A fresh temporary folder for one test, removed when dropped.
 pub struct TempDir(PathBuf);
 

@@ -178,6 +178,45 @@ fn export_writes_one_row_per_message_and_the_latency_histogram() {
 }
 
 #[test]
+fn the_mcap_export_passes_the_official_reader() {
+    let _g = serial();
+    let dir = TempDir::new("rec-mcap");
+    let robot = robot_id("recmcap");
+    let out = recorded_run(dir.path(), &robot, 2);
+    let rec = recorder::reader::read(&out).unwrap();
+    let count = |k: &str| rec.records.iter().filter(|r| r.stream() == k).count();
+    // the latency channel: every command answering a recorded state
+    let mut states = std::collections::HashMap::new();
+    let mut answered = 0;
+    for r in &rec.records {
+        match r {
+            Record::State { msg, .. } => {
+                states.insert(msg.seq, msg.timestamp_ns);
+            }
+            Record::Command { msg, .. } if states.get(&msg.state_seq).is_some_and(|&ts| msg.timestamp_ns >= ts) => {
+                answered += 1;
+            }
+            _ => {}
+        }
+    }
+    let expected = format!(
+        r#"{{"/robot/pose": {st}, "/state": {st}, "/cmd": {cmd}, "/telemetry": {tel}, "/reference/pose": {tel}, "/reference/path": 1, "/latency": {answered}}}"#,
+        st = count("state"),
+        cmd = count("cmd"),
+        tel = count("telemetry"),
+    );
+    let mcap = dir.path().join("run.mcap");
+    let o = Command::new(bin("export")).arg(&out).args(["--mcap", s(&mcap)]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let py = system_tests::test_python();
+    let script = system_tests::workspace_root().join("tests").join("interop").join("check_mcap.py");
+    let o = Command::new(py).arg(script).arg(&mcap).arg(&expected).output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{stdout}{}", String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("mcap check: ok"), "{stdout}");
+}
+
+#[test]
 fn sim_system_records_by_default_and_not_with_no_record() {
     let _g = serial();
     let dir = TempDir::new("rec-simsys");

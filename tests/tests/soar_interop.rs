@@ -2,35 +2,16 @@
 //! serial only) drives our firmware emulator through a pseudo-terminal: CLOSE before sync,
 //! sync, bare OPEN, PULSE thread, SONAR flags, CONFIG, IOREQUEST, and a VEL that moves the robot.
 //!
-//! The client runs from a virtual environment in `target/soar-venv`, created here when missing
-//! (`.ci/run` creates it up front): `soar==1.5.2` without its plotting dependencies, and
-//! `pyserial<4`.
+//! The client runs from the tests' virtual environment (`system_tests::test_python`).
 
-use std::path::PathBuf;
 use std::process::Command;
 use std::time::Duration;
 
-use system_tests::{bin, workspace_root, Proc, TempDir};
-
-fn soar_python() -> PathBuf {
-    let venv = workspace_root().join("target").join("soar-venv");
-    let python = venv.join("bin").join("python");
-    let ready = Command::new(&python).args(["-c", "import serial, soar"]).status().is_ok_and(|s| s.success());
-    if !ready {
-        let st = Command::new("python3").args(["-m", "venv"]).arg(&venv).status().expect("python3 -m venv");
-        assert!(st.success(), "creating the venv at {} failed", venv.display());
-        let st = Command::new(&python)
-            .args(["-m", "pip", "install", "--quiet", "--no-deps", "soar==1.5.2", "pyserial>=3,<4"])
-            .status()
-            .expect("pip install");
-        assert!(st.success(), "installing soar into {} failed", venv.display());
-    }
-    python
-}
+use system_tests::{bin, test_python, workspace_root, Proc, TempDir};
 
 #[test]
 fn the_soar_arcos_client_drives_our_emulator_over_a_pty() {
-    let python = soar_python();
+    let python = test_python();
     let dir = TempDir::new("soar");
     let tty = dir.path().join("robot-tty");
     let tty_s = tty.to_str().unwrap();

@@ -1,8 +1,12 @@
+//! `export <recording> --mcap FILE`: the recording as MCAP (Foxglove's PoseInFrame and
+//! PosesInFrame for the pose and the reference, JSON messages with JSON Schemas for the rest;
+//! see `recorder::mcap_export`).
+//!
 //! `export <recording> --csv DIR`: one CSV per stream (state.csv, cmd.csv, telemetry.csv,
 //! diagnostics.csv), every field of every message plus the time the recorder received it. It
 //! also prints the run's latency histograms, rebuilt from the recording: state to command
-//! (the command's stamp minus the state's, both CLOCK_MONOTONIC), the controller's compute
-//! time, and what the recorder saw of the round trip.
+//! (the command's stamp minus the state's, both CLOCK_MONOTONIC) and the controller's compute
+//! time.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -20,6 +24,9 @@ struct Args {
     /// Write one CSV per stream into this folder.
     #[arg(long)]
     csv: Option<PathBuf>,
+    /// Write an MCAP file (open it in Foxglove).
+    #[arg(long)]
+    mcap: Option<PathBuf>,
 }
 
 fn main() -> ExitCode {
@@ -52,6 +59,16 @@ impl Out {
     }
 }
 
+/// The controller's `a` in the recorded scenario (the built-in default's when it has none).
+fn scenario_a(h: &recorder::record::Header) -> f64 {
+    let sc = if h.scenario_toml.is_empty() {
+        Some(shared_types::config::Scenario::default())
+    } else {
+        shared_types::config::Scenario::from_toml_str(&h.scenario_toml, "the recording's scenario").ok()
+    };
+    sc.and_then(|s| s.run_named(Some(&h.run)).ok()).map_or(0.0, |r| r.controller.a)
+}
+
 fn f(v: f64) -> String {
     format!("{v:?}")
 }
@@ -60,21 +77,21 @@ fn run(args: Args) -> Result<(), String> {
     let rec = recorder::reader::read(&args.recording)?;
     rec.header_of(&args.recording)?;
     println!("{}", rec.describe(&args.recording));
-    let (mut round_trip, mut compute, mut seen) = (Latency::new(), Latency::new(), Latency::new());
-    let mut state_at: std::collections::HashMap<u64, (u64, u64)> = Default::default();
+    let (mut round_trip, mut compute) = (Latency::new(), Latency::new());
+    let mut state_at: std::collections::HashMap<u64, u64> = Default::default();
+    let mut commands = 0u64;
     for r in &rec.records {
         match r {
-            Record::State { rx_ns, msg } => {
-                state_at.insert(msg.seq, (msg.timestamp_ns, *rx_ns));
+            Record::State { msg, .. } => {
+                state_at.insert(msg.seq, msg.timestamp_ns);
             }
-            Record::Command { rx_ns, msg } => {
-                if let Some(&(ts, srx)) = state_at.get(&msg.state_seq) {
-                    // lock-step stamps states with simulated time: only real-time pairs count
+            Record::Command { msg, .. } => {
+                commands += 1;
+                if let Some(&ts) = state_at.get(&msg.state_seq) {
+                    // lock-step and time-scaled runs stamp states with simulated time: only
+                    // real-time pairs count
                     if msg.timestamp_ns >= ts && msg.timestamp_ns - ts < 10_000_000_000 {
                         round_trip.record_ns(msg.timestamp_ns - ts);
-                    }
-                    if *rx_ns >= srx {
-                        seen.record_ns(rx_ns - srx);
                     }
                 }
             }
@@ -83,10 +100,23 @@ fn run(args: Args) -> Result<(), String> {
         }
     }
     println!("latency [us]                    p50 / p90 / p99 / p99.9 / max");
-    for (name, h) in
-        [("state -> command", &round_trip), ("controller compute", &compute), ("as the recorder saw it", &seen)]
-    {
+    for (name, h) in [("state -> command", &round_trip), ("controller compute", &compute)] {
         println!("  {name:<28}  {} ({} samples)", h.summary_us(), h.count());
+    }
+    if round_trip.count() == 0 && commands > 0 {
+        println!("  (no state -> command pairs: the states carry simulated time, a lock-step or time-scaled run)");
+    }
+    if let Some(path) = &args.mcap {
+        // the point of interest's offset a, from the recorded scenario
+        let a = scenario_a(rec.header_of(&args.recording)?);
+        let f = std::fs::File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+        let counts = recorder::mcap_export::write(std::io::BufWriter::new(f), &rec.records, a)
+            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        let total: u64 = counts.values().sum();
+        println!("  wrote {} ({total} messages)", path.display());
+        for (topic, n) in &counts {
+            println!("    {topic:<18} {n}");
+        }
     }
     let Some(dir) = &args.csv else { return Ok(()) };
     std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;

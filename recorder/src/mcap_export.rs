@@ -1,0 +1,241 @@
+//! A recording as MCAP for Foxglove and the other MCAP tools: JSON messages with JSON Schemas,
+//! one time base (the recorder's receive time, CLOCK_MONOTONIC, as `log_time`; the message's
+//! own stamp as `publish_time`).
+//!
+//! Channels (the live view serves the same ones):
+//! - `/robot/pose` (`foxglove.PoseInFrame`, frame `world`): the robot's point of interest h
+//!   from each state, heading psi;
+//! - `/reference/pose` (`foxglove.PoseInFrame`): the reference h_d of each step;
+//! - `/reference/path` (`foxglove.PosesInFrame`): the whole reference path, once, at the first
+//!   step;
+//! - `/state`, `/cmd`, `/telemetry`, `/diagnostics`: every field, plottable (`pioneer.*`
+//!   schemas);
+//! - `/latency`: per answered state, the state-to-command round trip [us] and the controller's
+//!   compute time [us].
+
+use std::collections::BTreeMap;
+use std::io::{Seek, Write};
+
+use serde_json::{json, Value};
+
+use crate::record::Record;
+
+/// The pose of a planar robot as a Foxglove pose (z = 0, yaw about z).
+fn pose(x: f64, y: f64, yaw: f64) -> Value {
+    let (s, c) = (yaw / 2.0).sin_cos();
+    json!({"position": {"x": x, "y": y, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": s, "w": c}})
+}
+
+fn stamp(ns: u64) -> Value {
+    json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
+}
+
+const TIME: &str =
+    r#"{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0}}}"#;
+const VEC3: &str =
+    r#"{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}}"#;
+const QUAT: &str = r#"{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}"#;
+
+fn pose_schema() -> String {
+    format!(r#"{{"type":"object","properties":{{"position":{VEC3},"orientation":{QUAT}}}}}"#)
+}
+
+/// foxglove.PoseInFrame as JSON Schema.
+fn pose_in_frame_schema() -> String {
+    format!(
+        r#"{{"title":"foxglove.PoseInFrame","type":"object","properties":{{"timestamp":{TIME},"frame_id":{{"type":"string"}},"pose":{}}}}}"#,
+        pose_schema()
+    )
+}
+
+/// foxglove.PosesInFrame as JSON Schema.
+fn poses_in_frame_schema() -> String {
+    format!(
+        r#"{{"title":"foxglove.PosesInFrame","type":"object","properties":{{"timestamp":{TIME},"frame_id":{{"type":"string"}},"poses":{{"type":"array","items":{}}}}}}}"#,
+        pose_schema()
+    )
+}
+
+/// A flat object of numbers (and arrays of numbers) as JSON Schema.
+fn flat_schema(title: &str, fields: &[&str], arrays: &[&str]) -> String {
+    let mut props: Vec<String> = fields.iter().map(|f| format!(r#""{f}":{{"type":"number"}}"#)).collect();
+    props.extend(arrays.iter().map(|f| format!(r#""{f}":{{"type":"array","items":{{"type":"number"}}}}"#)));
+    format!(r#"{{"title":"{title}","type":"object","properties":{{{}}}}}"#, props.join(","))
+}
+
+/// The channels: topic, schema name, schema.
+pub fn channels() -> Vec<(&'static str, &'static str, String)> {
+    vec![
+        ("/robot/pose", "foxglove.PoseInFrame", pose_in_frame_schema()),
+        ("/reference/pose", "foxglove.PoseInFrame", pose_in_frame_schema()),
+        ("/reference/path", "foxglove.PosesInFrame", poses_in_frame_schema()),
+        (
+            "/state",
+            "pioneer.RobotState",
+            flat_schema("pioneer.RobotState", &["timestamp_ns", "seq", "x", "y", "psi", "u", "w", "epoch"], &[]),
+        ),
+        (
+            "/cmd",
+            "pioneer.VelocityCommand",
+            flat_schema("pioneer.VelocityCommand", &["timestamp_ns", "seq", "state_seq", "u_ref", "w_ref"], &[]),
+        ),
+        (
+            "/telemetry",
+            "pioneer.Telemetry",
+            flat_schema(
+                "pioneer.Telemetry",
+                &["timestamp_ns", "state_seq", "compute_ns", "t", "dist_error", "flags", "saturated_steps"],
+                &["h_d", "h", "v_c", "v_tilde", "theta_hat"],
+            ),
+        ),
+        (
+            "/diagnostics",
+            "pioneer.Diagnostics",
+            flat_schema(
+                "pioneer.Diagnostics",
+                &[
+                    "timestamp_ns",
+                    "battery_v",
+                    "stall_bumpers",
+                    "flags",
+                    "link_state",
+                    "packets",
+                    "bad_checksum",
+                    "bad_length",
+                    "garbage_bytes",
+                    "link_losses",
+                    "stale_commands",
+                ],
+                &[],
+            ),
+        ),
+        (
+            "/latency",
+            "pioneer.Latency",
+            flat_schema("pioneer.Latency", &["state_seq", "round_trip_us", "compute_us"], &[]),
+        ),
+    ]
+}
+
+/// One MCAP message: topic, log time [ns], publish time [ns], JSON.
+pub type Message = (&'static str, u64, u64, Value);
+
+/// The MCAP messages of `records`, in recording order. `a` places the point of interest ahead
+/// of the axle (the pose channel shows h, as the reference does).
+pub fn messages(records: &[Record], a: f64) -> Vec<Message> {
+    let mut out = vec![];
+    let mut state_at: std::collections::HashMap<u64, u64> = Default::default();
+    let mut compute: std::collections::HashMap<u64, u64> = Default::default();
+    for r in records {
+        if let Record::Telemetry { msg, .. } = r {
+            compute.insert(msg.state_seq, msg.compute_ns);
+        }
+    }
+    // the reference path once, from every step's h_d (at most 2000 poses)
+    let h_d: Vec<(u64, [f64; 2])> = records
+        .iter()
+        .filter_map(|r| if let Record::Telemetry { rx_ns, msg } = r { Some((*rx_ns, msg.h_d)) } else { None })
+        .collect();
+    if let Some(&(first, _)) = h_d.first() {
+        let stride = h_d.len().div_ceil(2000).max(1);
+        let poses: Vec<Value> = h_d.iter().step_by(stride).map(|(_, p)| pose(p[0], p[1], 0.0)).collect();
+        out.push((
+            "/reference/path",
+            first,
+            first,
+            json!({"timestamp": stamp(first), "frame_id": "world", "poses": poses}),
+        ));
+    }
+    for r in records {
+        match r {
+            Record::State { rx_ns, msg: m } => {
+                state_at.insert(m.seq, m.timestamp_ns);
+                let (hx, hy) = (m.x + a * m.psi.cos(), m.y + a * m.psi.sin());
+                out.push((
+                    "/robot/pose",
+                    *rx_ns,
+                    m.timestamp_ns,
+                    json!({"timestamp": stamp(m.timestamp_ns), "frame_id": "world", "pose": pose(hx, hy, m.psi)}),
+                ));
+                out.push((
+                    "/state",
+                    *rx_ns,
+                    m.timestamp_ns,
+                    json!({"timestamp_ns": m.timestamp_ns, "seq": m.seq, "x": m.x, "y": m.y, "psi": m.psi, "u": m.u, "w": m.w, "epoch": m.epoch}),
+                ));
+            }
+            Record::Command { rx_ns, msg: m } => {
+                out.push((
+                    "/cmd",
+                    *rx_ns,
+                    m.timestamp_ns,
+                    json!({"timestamp_ns": m.timestamp_ns, "seq": m.seq, "state_seq": m.state_seq, "u_ref": m.u_ref, "w_ref": m.w_ref}),
+                ));
+                if let (Some(&ts), Some(&c)) = (state_at.get(&m.state_seq), compute.get(&m.state_seq)) {
+                    if m.timestamp_ns >= ts && m.timestamp_ns - ts < 10_000_000_000 {
+                        out.push((
+                            "/latency",
+                            *rx_ns,
+                            m.timestamp_ns,
+                            json!({"state_seq": m.state_seq, "round_trip_us": (m.timestamp_ns - ts) as f64 / 1e3, "compute_us": c as f64 / 1e3}),
+                        ));
+                    }
+                }
+            }
+            Record::Telemetry { rx_ns, msg: m } => {
+                out.push((
+                    "/reference/pose",
+                    *rx_ns,
+                    m.timestamp_ns,
+                    json!({"timestamp": stamp(m.timestamp_ns), "frame_id": "world", "pose": pose(m.h_d[0], m.h_d[1], 0.0)}),
+                ));
+                out.push((
+                    "/telemetry",
+                    *rx_ns,
+                    m.timestamp_ns,
+                    json!({
+                        "timestamp_ns": m.timestamp_ns, "state_seq": m.state_seq, "compute_ns": m.compute_ns, "t": m.t,
+                        "dist_error": m.dist_error, "flags": m.flags, "saturated_steps": m.saturated_steps,
+                        "h_d": m.h_d, "h": m.h, "v_c": m.v_c, "v_tilde": m.v_tilde, "theta_hat": m.theta_hat,
+                    }),
+                ));
+            }
+            Record::Diagnostics { rx_ns, msg: m } => out.push((
+                "/diagnostics",
+                *rx_ns,
+                m.timestamp_ns,
+                json!({
+                    "timestamp_ns": m.timestamp_ns, "battery_v": m.battery_v, "stall_bumpers": m.stall_bumpers,
+                    "flags": m.flags, "link_state": m.link_state, "packets": m.packets, "bad_checksum": m.bad_checksum,
+                    "bad_length": m.bad_length, "garbage_bytes": m.garbage_bytes, "link_losses": m.link_losses,
+                    "stale_commands": m.stale_commands,
+                }),
+            )),
+            Record::Header(_) => {}
+        }
+    }
+    out
+}
+
+/// Writes `records` as MCAP into `w`; returns the message count per topic.
+pub fn write<W: Write + Seek>(w: W, records: &[Record], a: f64) -> Result<BTreeMap<String, u64>, String> {
+    let err = |e: mcap::McapError| e.to_string();
+    let mut out = mcap::WriteOptions::new().compression(None).profile("").create(w).map_err(err)?;
+    let mut ids = BTreeMap::new();
+    for (topic, name, schema) in channels() {
+        let sid = out.add_schema(name, "jsonschema", schema.as_bytes()).map_err(err)?;
+        let cid = out.add_channel(sid, topic, "json", &BTreeMap::new()).map_err(err)?;
+        ids.insert(topic, cid);
+    }
+    let mut counts: BTreeMap<String, u64> = BTreeMap::new();
+    for (topic, log_time, publish_time, v) in messages(records, a) {
+        let n = counts.entry(topic.to_string()).or_default();
+        let header =
+            mcap::records::MessageHeader { channel_id: ids[topic], sequence: *n as u32, log_time, publish_time };
+        let data = serde_json::to_vec(&v).map_err(|e| e.to_string())?;
+        out.write_to_known_channel(&header, &data).map_err(err)?;
+        *n += 1;
+    }
+    out.finish().map_err(err)?;
+    Ok(counts)
+}
