@@ -10,10 +10,12 @@
 //! - [`writer`]: the files of a recording, rotated by size and by time under a total size
 //!   bound (the oldest files go first).
 //! - [`reader`]: a recording (one file or a folder of rotated files) back as records.
+//! - [`tap`]: the subscribers to a robot's services, drained as records.
 //! - [`mcap_export`]: a recording as MCAP with Foxglove's well-known schemas.
 
 pub mod frame;
 pub mod mcap_export;
 pub mod reader;
 pub mod record;
+pub mod tap;
 pub mod writer;

@@ -21,7 +21,7 @@ use serde_json::{json, Value};
 use crate::record::Record;
 
 /// The pose of a planar robot as a Foxglove pose (z = 0, yaw about z).
-fn pose(x: f64, y: f64, yaw: f64) -> Value {
+pub fn pose(x: f64, y: f64, yaw: f64) -> Value {
     let (s, c) = (yaw / 2.0).sin_cos();
     json!({"position": {"x": x, "y": y, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": s, "w": c}})
 }
@@ -117,40 +117,63 @@ pub fn channels() -> Vec<(&'static str, &'static str, String)> {
     ]
 }
 
-/// One MCAP message: topic, log time [ns], publish time [ns], JSON.
+/// One message: topic, log time [ns], publish time [ns], JSON.
 pub type Message = (&'static str, u64, u64, Value);
 
-/// The MCAP messages of `records`, in recording order. `a` places the point of interest ahead
-/// of the axle (the pose channel shows h, as the reference does).
-pub fn messages(records: &[Record], a: f64) -> Vec<Message> {
-    let mut out = vec![];
-    let mut state_at: std::collections::HashMap<u64, u64> = Default::default();
-    let mut compute: std::collections::HashMap<u64, u64> = Default::default();
-    for r in records {
-        if let Record::Telemetry { msg, .. } = r {
-            compute.insert(msg.state_seq, msg.compute_ns);
+/// Turns records into messages one by one, as they come (the live view) or from a file.
+#[derive(Debug, Default)]
+pub struct Converter {
+    a: f64,
+    /// Recorded states' stamps by seq.
+    state_at: BTreeMap<u64, u64>,
+    /// Per state: the answering command's stamp, or the step's compute time, whichever came
+    /// first; the latency message goes out when both are known.
+    cmd_at: BTreeMap<u64, u64>,
+    compute: BTreeMap<u64, u64>,
+}
+
+/// Entries kept for pairing, per map (older ones never pair: stop commands, lost states).
+const PAIRING: usize = 4096;
+
+fn bounded(m: &mut BTreeMap<u64, u64>, k: u64, v: u64) {
+    m.insert(k, v);
+    while m.len() > PAIRING {
+        m.pop_first();
+    }
+}
+
+impl Converter {
+    /// `a` places the point of interest ahead of the axle (the pose channel shows h, as the
+    /// reference does).
+    pub fn new(a: f64) -> Self {
+        Self { a, ..Default::default() }
+    }
+
+    fn latency(&mut self, seq: u64, log_time: u64, out: &mut Vec<Message>) {
+        let (Some(&ts), Some(&cmd), Some(&c)) =
+            (self.state_at.get(&seq), self.cmd_at.get(&seq), self.compute.get(&seq))
+        else {
+            return;
+        };
+        self.cmd_at.remove(&seq);
+        self.compute.remove(&seq);
+        // lock-step and time-scaled runs stamp states with simulated time: no round trip
+        if cmd >= ts && cmd - ts < 10_000_000_000 {
+            out.push((
+                "/latency",
+                log_time,
+                cmd,
+                json!({"state_seq": seq, "round_trip_us": (cmd - ts) as f64 / 1e3, "compute_us": c as f64 / 1e3}),
+            ));
         }
     }
-    // the reference path once, from every step's h_d (at most 2000 poses)
-    let h_d: Vec<(u64, [f64; 2])> = records
-        .iter()
-        .filter_map(|r| if let Record::Telemetry { rx_ns, msg } = r { Some((*rx_ns, msg.h_d)) } else { None })
-        .collect();
-    if let Some(&(first, _)) = h_d.first() {
-        let stride = h_d.len().div_ceil(2000).max(1);
-        let poses: Vec<Value> = h_d.iter().step_by(stride).map(|(_, p)| pose(p[0], p[1], 0.0)).collect();
-        out.push((
-            "/reference/path",
-            first,
-            first,
-            json!({"timestamp": stamp(first), "frame_id": "world", "poses": poses}),
-        ));
-    }
-    for r in records {
+
+    /// The messages of one record.
+    pub fn convert(&mut self, r: &Record, out: &mut Vec<Message>) {
         match r {
             Record::State { rx_ns, msg: m } => {
-                state_at.insert(m.seq, m.timestamp_ns);
-                let (hx, hy) = (m.x + a * m.psi.cos(), m.y + a * m.psi.sin());
+                bounded(&mut self.state_at, m.seq, m.timestamp_ns);
+                let (hx, hy) = (m.x + self.a * m.psi.cos(), m.y + self.a * m.psi.sin());
                 out.push((
                     "/robot/pose",
                     *rx_ns,
@@ -171,15 +194,9 @@ pub fn messages(records: &[Record], a: f64) -> Vec<Message> {
                     m.timestamp_ns,
                     json!({"timestamp_ns": m.timestamp_ns, "seq": m.seq, "state_seq": m.state_seq, "u_ref": m.u_ref, "w_ref": m.w_ref}),
                 ));
-                if let (Some(&ts), Some(&c)) = (state_at.get(&m.state_seq), compute.get(&m.state_seq)) {
-                    if m.timestamp_ns >= ts && m.timestamp_ns - ts < 10_000_000_000 {
-                        out.push((
-                            "/latency",
-                            *rx_ns,
-                            m.timestamp_ns,
-                            json!({"state_seq": m.state_seq, "round_trip_us": (m.timestamp_ns - ts) as f64 / 1e3, "compute_us": c as f64 / 1e3}),
-                        ));
-                    }
+                if self.state_at.contains_key(&m.state_seq) && !self.cmd_at.contains_key(&m.state_seq) {
+                    bounded(&mut self.cmd_at, m.state_seq, m.timestamp_ns);
+                    self.latency(m.state_seq, *rx_ns, out);
                 }
             }
             Record::Telemetry { rx_ns, msg: m } => {
@@ -199,6 +216,8 @@ pub fn messages(records: &[Record], a: f64) -> Vec<Message> {
                         "h_d": m.h_d, "h": m.h, "v_c": m.v_c, "v_tilde": m.v_tilde, "theta_hat": m.theta_hat,
                     }),
                 ));
+                bounded(&mut self.compute, m.state_seq, m.compute_ns);
+                self.latency(m.state_seq, *rx_ns, out);
             }
             Record::Diagnostics { rx_ns, msg: m } => out.push((
                 "/diagnostics",
@@ -213,6 +232,31 @@ pub fn messages(records: &[Record], a: f64) -> Vec<Message> {
             )),
             Record::Header(_) => {}
         }
+    }
+}
+
+/// The reference path as one `foxglove.PosesInFrame` from the steps' h_d (at most 2000 poses),
+/// stamped `at` [ns].
+pub fn reference_path(h_d: &[[f64; 2]], at: u64) -> Value {
+    let stride = h_d.len().div_ceil(2000).max(1);
+    let poses: Vec<Value> = h_d.iter().step_by(stride).map(|p| pose(p[0], p[1], 0.0)).collect();
+    json!({"timestamp": stamp(at), "frame_id": "world", "poses": poses})
+}
+
+/// The messages of a whole recording, in order: the reference path first, then each record's.
+pub fn messages(records: &[Record], a: f64) -> Vec<Message> {
+    let mut out = vec![];
+    let h_d: Vec<[f64; 2]> = records
+        .iter()
+        .filter_map(|r| if let Record::Telemetry { msg, .. } = r { Some(msg.h_d) } else { None })
+        .collect();
+    let first = records.iter().find_map(|r| if let Record::Telemetry { rx_ns, .. } = r { Some(*rx_ns) } else { None });
+    if let Some(first) = first {
+        out.push(("/reference/path", first, first, reference_path(&h_d, first)));
+    }
+    let mut c = Converter::new(a);
+    for r in records {
+        c.convert(r, &mut out);
     }
     out
 }

@@ -185,20 +185,22 @@ fn the_mcap_export_passes_the_official_reader() {
     let out = recorded_run(dir.path(), &robot, 2);
     let rec = recorder::reader::read(&out).unwrap();
     let count = |k: &str| rec.records.iter().filter(|r| r.stream() == k).count();
-    // the latency channel: every command answering a recorded state
+    // the latency channel: one message per recorded state answered by a command (a stop
+    // command after it is not an answer)
     let mut states = std::collections::HashMap::new();
-    let mut answered = 0;
+    let mut answered = std::collections::HashSet::new();
     for r in &rec.records {
         match r {
             Record::State { msg, .. } => {
                 states.insert(msg.seq, msg.timestamp_ns);
             }
             Record::Command { msg, .. } if states.get(&msg.state_seq).is_some_and(|&ts| msg.timestamp_ns >= ts) => {
-                answered += 1;
+                answered.insert(msg.state_seq);
             }
             _ => {}
         }
     }
+    let answered = answered.len();
     let expected = format!(
         r#"{{"/robot/pose": {st}, "/state": {st}, "/cmd": {cmd}, "/telemetry": {tel}, "/reference/pose": {tel}, "/reference/path": 1, "/latency": {answered}}}"#,
         st = count("state"),
@@ -214,6 +216,26 @@ fn the_mcap_export_passes_the_official_reader() {
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{stdout}{}", String::from_utf8_lossy(&o.stderr));
     assert!(stdout.contains("mcap check: ok"), "{stdout}");
+}
+
+#[test]
+fn the_live_view_serves_decodable_messages_to_a_foxglove_websocket_client() {
+    let _g = serial();
+    let dir = TempDir::new("viewer");
+    let robot = robot_id("viewer");
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port().to_string();
+    let mut v = Proc::spawn("viewer", &bin("viewer"), &["--robot", &robot, "--port", &port], dir.path());
+    v.wait_for("serving the robot live", 20 * S);
+    let (mut plant, mut ctl) = system(&robot, dir.path(), "50");
+    let py = system_tests::test_python();
+    let script = system_tests::workspace_root().join("tests").join("interop").join("foxglove_client.py");
+    let o = Command::new(py).arg(script).arg(&port).output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{stdout}{}\nviewer:\n{}", String::from_utf8_lossy(&o.stderr), v.stderr());
+    assert!(stdout.contains("foxglove client: ok, 8 channels"), "{stdout}");
+    stop(&mut ctl);
+    stop(&mut plant);
+    stop(&mut v);
 }
 
 #[test]

@@ -142,11 +142,7 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     };
     let stop = runtime::shutdown::Stop::on_signals()?;
     let bus = runtime::Bus::open(&args.common.robot, "recorder")?;
-    let states = bus.state_subscriber(64)?;
-    let cmds = bus.command_subscriber()?;
-    let tel = bus.telemetry_subscriber()?;
-    let diag = bus.diagnostics_subscriber()?;
-    let wake = bus.state_ready_listener()?;
+    let tap = recorder::tap::Tap::open(&bus)?;
     let mut w = Writer::create(&args.out, header, rotation, started)?;
     info!(robot = bus.robot(), out = %args.out.display(), file = %w.path().display(), "recording");
 
@@ -157,25 +153,19 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     loop {
         let stopping = stop.requested();
         if !stopping {
-            wake.wait(Duration::from_millis(1))?;
+            tap.wait(Duration::from_millis(1))?;
         }
         // drain everything buffered, stopping or not: a clean stop loses nothing
-        while let Some(msg) = states.receive()? {
-            s_st.seen(msg.seq);
-            sink.put(&mut w, &Record::State { rx_ns: monotonic_ns(), msg });
-        }
-        while let Some(msg) = cmds.receive()? {
-            s_cmd.seen(msg.seq);
-            sink.put(&mut w, &Record::Command { rx_ns: monotonic_ns(), msg });
-        }
-        while let Some(msg) = tel.receive()? {
-            s_tel.n += 1;
-            sink.put(&mut w, &Record::Telemetry { rx_ns: monotonic_ns(), msg });
-        }
-        while let Some(msg) = diag.receive()? {
-            s_diag.n += 1;
-            sink.put(&mut w, &Record::Diagnostics { rx_ns: monotonic_ns(), msg });
-        }
+        tap.drain(monotonic_ns, |r| {
+            match &r {
+                Record::State { msg, .. } => s_st.seen(msg.seq),
+                Record::Command { msg, .. } => s_cmd.seen(msg.seq),
+                Record::Telemetry { .. } => s_tel.n += 1,
+                Record::Diagnostics { .. } => s_diag.n += 1,
+                Record::Header(_) => {}
+            }
+            sink.put(&mut w, &r);
+        })?;
         if summary.due(monotonic_ns()) {
             report(&[&s_st, &s_cmd, &s_tel, &s_diag], &w, sink.errors, "recorded");
         }

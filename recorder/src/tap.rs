@@ -1,0 +1,55 @@
+//! A tap on a robot's services: a subscriber to each (state, commands, telemetry,
+//! diagnostics) and the wake-up on new states, drained as [`Record`]s. The recorder and the
+//! live view both read the bus through it.
+
+use std::time::Duration;
+
+use runtime::bus::{CommandSubscriber, DiagnosticsSubscriber, StateSubscriber, TelemetrySubscriber, WakeupListener};
+use runtime::{Bus, BusError};
+
+use crate::record::Record;
+
+/// The subscribers.
+pub struct Tap {
+    states: StateSubscriber,
+    cmds: CommandSubscriber,
+    tel: TelemetrySubscriber,
+    diag: DiagnosticsSubscriber,
+    wake: WakeupListener,
+}
+
+impl Tap {
+    /// Subscribes to every service of the bus's robot.
+    pub fn open(bus: &Bus) -> Result<Tap, BusError> {
+        Ok(Tap {
+            states: bus.state_subscriber(64)?,
+            cmds: bus.command_subscriber()?,
+            tel: bus.telemetry_subscriber()?,
+            diag: bus.diagnostics_subscriber()?,
+            wake: bus.state_ready_listener()?,
+        })
+    }
+
+    /// Waits for a new state, at most `timeout`.
+    pub fn wait(&self, timeout: Duration) -> Result<(), BusError> {
+        self.wake.wait(timeout).map(|_| ())
+    }
+
+    /// Hands every buffered message to `f`, stamped by `now` (the monotonic time [ns] at which
+    /// each is taken): states, then commands, telemetry and diagnostics.
+    pub fn drain(&self, now: impl Fn() -> u64, mut f: impl FnMut(Record)) -> Result<(), BusError> {
+        while let Some(msg) = self.states.receive()? {
+            f(Record::State { rx_ns: now(), msg });
+        }
+        while let Some(msg) = self.cmds.receive()? {
+            f(Record::Command { rx_ns: now(), msg });
+        }
+        while let Some(msg) = self.tel.receive()? {
+            f(Record::Telemetry { rx_ns: now(), msg });
+        }
+        while let Some(msg) = self.diag.receive()? {
+            f(Record::Diagnostics { rx_ns: now(), msg });
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,67 @@
+"""A Foxglove WebSocket client (subprotocol foxglove.sdk.v1, the Foxglove SDK's name for the
+ws-protocol v1) with the `websockets` package:
+connects to the viewer, checks the advertised channels and their schemas, subscribes to some
+and decodes the messages that arrive.
+
+usage: foxglove_client.py PORT
+"""
+
+import asyncio
+import json
+import struct
+import sys
+
+import websockets
+
+WANTED = ["/robot/pose", "/reference/pose", "/telemetry", "/cmd", "/latency"]
+
+
+async def main(port: int) -> int:
+    uri = f"ws://127.0.0.1:{port}"
+    async with websockets.connect(uri, subprotocols=["foxglove.sdk.v1"], max_size=None) as ws:
+        if ws.subprotocol != "foxglove.sdk.v1":
+            print(f"subprotocol {ws.subprotocol!r}")
+            return 1
+        channels = {}
+        info = None
+        while len(channels) < 8 or info is None:
+            msg = json.loads(await asyncio.wait_for(ws.recv(), 10))
+            if msg["op"] == "serverInfo":
+                info = msg
+            elif msg["op"] == "advertise":
+                for ch in msg["channels"]:
+                    channels[ch["topic"]] = ch
+        for topic, ch in channels.items():
+            if ch["encoding"] != "json" or ch.get("schemaEncoding") != "jsonschema" or not ch["schemaName"]:
+                print(f"{topic}: {ch}")
+                return 1
+            json.loads(ch["schema"])
+        if channels["/robot/pose"]["schemaName"] != "foxglove.PoseInFrame":
+            print("the pose is not a foxglove.PoseInFrame")
+            return 1
+        subs = [{"id": i, "channelId": channels[t]["id"]} for i, t in enumerate(WANTED)]
+        await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+        got = {t: 0 for t in WANTED}
+        while min(got.values()) < 5:
+            data = await asyncio.wait_for(ws.recv(), 10)
+            if isinstance(data, str):
+                continue
+            op, sub, _t = struct.unpack_from("<BIQ", data)
+            if op != 1:
+                continue
+            topic = WANTED[sub]
+            body = json.loads(data[13:])
+            if topic.endswith("pose"):
+                p = body["pose"]["position"]
+                assert body["frame_id"] == "world" and all(k in p for k in "xyz"), body
+            if topic == "/telemetry":
+                assert len(body["theta_hat"]) == 6, body
+            if topic == "/latency":
+                assert body["round_trip_us"] > 0, body
+            got[topic] += 1
+        print(f"foxglove client: ok, {len(channels)} channels, received {got}")
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(asyncio.run(main(int(sys.argv[1]))))

@@ -1,0 +1,117 @@
+//! `viewer`: the live view of one robot. It subscribes to the robot's services, as the recorder
+//! does (a subscriber only, outside every control loop), and serves them over the Foxglove
+//! WebSocket protocol with the channels of the MCAP export (`recorder::mcap_export`): the pose
+//! and the reference as `foxglove.PoseInFrame`, the reference path as `foxglove.PosesInFrame`,
+//! and states, commands, telemetry (theta^), diagnostics and latency as JSON.
+//!
+//! Open Foxglove, "Open connection", "Foxglove WebSocket", `ws://127.0.0.1:8765`.
+
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::Duration;
+
+use clap::Parser;
+use foxglove::{ChannelBuilder, RawChannel, Schema};
+use recorder::mcap_export::{channels, reference_path, Converter};
+use recorder::record::Record;
+use runtime::clock::monotonic_ns;
+use runtime::monitor::Every;
+use tracing::{info, warn};
+
+/// Serves a robot live over the Foxglove WebSocket protocol.
+#[derive(Parser, Debug)]
+#[command(version)]
+struct Args {
+    #[command(flatten)]
+    common: runtime::cli::CommonArgs,
+    /// Address to listen on.
+    #[arg(long, default_value = "127.0.0.1")]
+    host: String,
+    /// Port (Foxglove's default is 8765; 0 picks a free one).
+    #[arg(long, default_value_t = 8765)]
+    port: u16,
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    runtime::logging::init(args.common.json);
+    match run(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => runtime::cli::fail("viewer", e),
+    }
+}
+
+fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
+    let loaded = args.common.load()?;
+    let mut topics: Vec<(&'static str, Arc<RawChannel>)> = vec![];
+    for (topic, name, schema) in channels() {
+        let ch = ChannelBuilder::new(topic)
+            .message_encoding("json")
+            .schema(Schema::new(name, "jsonschema", schema.into_bytes()))
+            .build_raw()
+            .map_err(|e| format!("channel {topic}: {e}"))?;
+        topics.push((topic, ch));
+    }
+    let channel = |t: &str| topics.iter().find(|(n, _)| *n == t).map(|(_, c)| c.clone());
+    let stop = runtime::shutdown::Stop::on_signals()?;
+    let bus = runtime::Bus::open(&args.common.robot, "viewer")?;
+    let tap = recorder::tap::Tap::open(&bus)?;
+    let server = foxglove::WebSocketServer::new()
+        .name(format!("pioneer {}", args.common.robot))
+        .bind(args.host.clone(), args.port)
+        .start_blocking()
+        .map_err(|e| format!("--host {} --port {}: cannot serve: {e}", args.host, args.port))?;
+    info!(
+        robot = bus.robot(),
+        port = server.port(),
+        "serving the robot live: open ws://{}:{} in Foxglove (Open connection, Foxglove WebSocket)",
+        args.host,
+        server.port()
+    );
+    let mut conv = Converter::new(loaded.run.controller.a);
+    let mut out = Vec::with_capacity(16);
+    let mut h_d: Vec<[f64; 2]> = Vec::with_capacity(4096);
+    let mut path_every = Every::new(monotonic_ns(), 1_000_000_000);
+    let mut sent = 0u64;
+    while !stop.requested() {
+        tap.wait(Duration::from_millis(10))?;
+        let now = monotonic_ns();
+        let mut records: Vec<Record> = vec![];
+        tap.drain(
+            || now,
+            |r| {
+                if let Record::Telemetry { msg, .. } = &r {
+                    // the path so far, halved in density whenever it grows past its bound
+                    if h_d.len() == h_d.capacity() {
+                        h_d = h_d.iter().step_by(2).copied().collect();
+                        h_d.reserve(4096 - h_d.len());
+                    }
+                    h_d.push(msg.h_d);
+                }
+                records.push(r);
+            },
+        )?;
+        for r in &records {
+            out.clear();
+            conv.convert(r, &mut out);
+            for (topic, _, _, v) in &out {
+                if let (Some(ch), Ok(bytes)) = (channel(topic), serde_json::to_vec(v)) {
+                    ch.log(&bytes);
+                    sent += 1;
+                }
+            }
+        }
+        if path_every.due(now) && !h_d.is_empty() {
+            if let (Some(ch), Ok(bytes)) = (channel("/reference/path"), serde_json::to_vec(&reference_path(&h_d, now)))
+            {
+                ch.log(&bytes);
+            }
+        }
+    }
+    if server.client_count() > 0 {
+        warn!(clients = server.client_count(), "stopping with clients connected");
+    }
+    server.stop().wait_blocking();
+    info!(messages = sent, "viewer stopped");
+    Ok(())
+}
