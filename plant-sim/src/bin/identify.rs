@@ -1,4 +1,4 @@
-//! `identify LOG.csv [--out FILE]`: estimates theta_1..theta_6 of eq. (1) and the
+//! `identify LOG.csv|RECORDING [--out FILE]`: estimates theta_1..theta_6 of eq. (1) and the
 //! command-to-motion delay from a log of `experiment`, `controller run --log` or
 //! `plant-sim run --log`, prints them with their standard deviations and the fit residual, and
 //! writes a TOML snippet for a scenario's `initial_estimate`.
@@ -16,7 +16,8 @@ use plant_sim::identify::{identify, Identified, Options, Signals};
 #[command(version)]
 struct Args {
     /// The CSV log: needs columns t, u_ref, w_ref and u, w (or u_meas, w_meas, preferred: what the
-    /// controller measured), every control period.
+    /// controller measured), every control period. Or a recording (its folder, or one .rec
+    /// file): the answered states with their commands.
     log: PathBuf,
     /// Where to write the TOML snippet. Default: LOG with extension .theta.toml.
     #[arg(long)]
@@ -88,8 +89,47 @@ fn snippet(log: &Path, id: &Identified) -> String {
     t
 }
 
+/// The signals of a recording: every state the controller answered, with its command.
+fn recording_signals(path: &Path) -> Result<Signals, String> {
+    use recorder::record::Record;
+    let rec = recorder::reader::read(path)?;
+    rec.header_of(path)?;
+    let mut states = std::collections::HashMap::new();
+    let mut answered = std::collections::HashSet::new();
+    let mut s = Signals::default();
+    for r in &rec.records {
+        match r {
+            Record::State { msg, .. } => {
+                states.insert(msg.seq, *msg);
+            }
+            Record::Command { msg: c, .. } => {
+                let Some(st) = states.get(&c.state_seq) else { continue };
+                // the first command per state is its answer (a later one is a stop)
+                if !answered.insert((st.epoch, st.seq)) || ![st.u, st.w, c.u_ref, c.w_ref].iter().all(|v| v.is_finite())
+                {
+                    continue;
+                }
+                s.t.push(st.timestamp_ns.saturating_sub(st.session_start_ns) as f64 * 1e-9);
+                s.u.push(st.u);
+                s.w.push(st.w);
+                s.u_ref.push(c.u_ref);
+                s.w_ref.push(c.w_ref);
+            }
+            _ => {}
+        }
+    }
+    if s.t.windows(2).any(|w| w[1] <= w[0]) {
+        return Err(format!(
+            "{}: the states' times are not increasing (several sessions?): identify one run",
+            path.display()
+        ));
+    }
+    Ok(s)
+}
+
 fn run(args: Args) -> Result<(), String> {
-    let signals = read_signals(&args.log)?;
+    let is_recording = args.log.is_dir() || args.log.extension().is_some_and(|e| e == "rec");
+    let signals = if is_recording { recording_signals(&args.log)? } else { read_signals(&args.log)? };
     let opt = Options { window_s: args.window_s, max_delay_s: args.max_delay_s, delay_s: args.delay_s };
     let id = identify(&signals, &opt).map_err(|e| format!("{}: {e}", args.log.display()))?;
     println!("identified from {} ({} rows, period {:.3} s)", args.log.display(), signals.t.len(), id.period_s);

@@ -48,8 +48,9 @@ pub fn run(
     let timeout_ns = (s.command_timeout_s * 1e9).round() as u64;
     let start = monotonic_ns();
     let end = s.duration_s.map(|d| start + (d / s.time_scale * 1e9) as u64);
-    // states carry simulated time: the controller's clock (time is its argument)
-    let sim_ns = |wall: u64| start + ((wall.saturating_sub(start)) as f64 * s.time_scale) as u64;
+    // time-scaled, states carry the plant's simulated time (a period per tick, exactly): the
+    // controller's clock, since time is its argument
+    let scaled = s.time_scale != 1.0;
     let mut ticker = Ticker::new(start, period_ns);
     // a restarted plant is a new odometry frame (and a new session)
     let epoch = (start / 1_000_000) as u32 | 1;
@@ -175,7 +176,8 @@ pub fn run(
         }
 
         let published_at = monotonic_ns();
-        let mut state = plant.measure(sim_ns(published_at));
+        let stamp = if scaled { start + (plant.time() * 1e9).round() as u64 } else { published_at };
+        let mut state = plant.measure(stamp);
         state.session_start_ns = start;
         state.epoch = epoch;
         state_pub.send(state)?;
