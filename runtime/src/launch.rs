@@ -8,16 +8,16 @@ use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
 /// The sibling binaries `(package, binary)` next to this executable. Under `cargo run` they are
-/// built first (cargo builds only the package of the binary it runs), in the same profile.
+/// built first (cargo builds only the package of the binary it runs), in the same profile, with
+/// the rest of the workspace's binaries.
 pub fn sibling_binaries(wanted: &[(&str, &str)]) -> Result<Vec<PathBuf>, String> {
     let exe = std::env::current_exe().map_err(|e| format!("cannot locate myself: {e}"))?;
     let dir = exe.parent().ok_or("executable has no folder")?.to_path_buf();
     if let Ok(cargo) = std::env::var("CARGO") {
+        // the whole workspace's binaries, as the tests build them: a subset of the packages
+        // would unify the dependencies' features differently and rebuild them every time
         let mut cmd = Command::new(cargo);
-        cmd.args(["build", "--quiet"]);
-        for (pkg, bin) in wanted {
-            cmd.args(["-p", pkg, "--bin", bin]);
-        }
+        cmd.args(["build", "--quiet", "--workspace", "--bins"]);
         match dir.file_name().and_then(|n| n.to_str()) {
             Some("debug") | None => {}
             Some(profile) => {

@@ -75,18 +75,21 @@ fn killing_robot_system_stops_the_robot_through_its_children() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
+    let pid = launcher.id();
+    let children = || -> Vec<u32> {
+        std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children"))
+            .unwrap_or_default()
+            .split_whitespace()
+            .filter_map(|p| p.parse().ok())
+            .collect()
+    };
     // tracking for a while
     let t = Instant::now();
-    while t.elapsed() < 20 * S && !e.stderr().contains("session open") {
+    while t.elapsed() < 60 * S && !(e.stderr().contains("session open") && children().len() == 3) {
         std::thread::sleep(S / 10);
     }
     std::thread::sleep(4 * S);
-    let pid = launcher.id();
-    let kids: Vec<u32> = std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children"))
-        .unwrap_or_default()
-        .split_whitespace()
-        .filter_map(|p| p.parse().ok())
-        .collect();
+    let kids = children();
     assert_eq!(kids.len(), 3, "recorder, bridge and controller");
     let killed = runtime::clock::monotonic_ns();
     launcher.kill().unwrap();
