@@ -122,3 +122,25 @@ fn a_restarted_plant_never_acts_on_an_old_command() {
     assert!(rows.f64s("u_ref").iter().all(|v| *v == 0.0), "the old command was applied:\n{}", p.stderr());
     assert!(!p.stderr().contains("command stream established"), "{}", p.stderr());
 }
+
+#[test]
+fn the_janitor_removes_a_killed_peers_resources_outside_the_loop() {
+    let _g = serial();
+    let dir = TempDir::new("janitor");
+    let robot = robot_id("janitor");
+    let janitor = runtime::bus::Janitor::start(&robot, "test", Duration::from_millis(200)).unwrap();
+    let mut c = Proc::spawn("controller", &bin("controller"), &["run", "--robot", &robot], dir.path());
+    c.wait_for("waiting for the first state", Duration::from_secs(20));
+    assert_eq!(janitor.take_dead(), 0, "nobody died yet");
+    c.kill9();
+    let t = Instant::now();
+    let mut dead = 0;
+    while dead == 0 && t.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(50));
+        dead += janitor.take_dead();
+    }
+    assert_eq!(dead, 1, "the killed controller's node was found dead and removed");
+    // its publisher slot is free again: a new controller starts
+    let c2 = Proc::spawn("controller2", &bin("controller"), &["run", "--robot", &robot], dir.path());
+    c2.wait_for("waiting for the first state", Duration::from_secs(20));
+}

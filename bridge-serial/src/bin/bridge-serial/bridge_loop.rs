@@ -66,6 +66,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
 
     let stop = runtime::shutdown::Stop::on_signals()?;
     let bus = runtime::Bus::open(&args.common.robot, "bridge-serial")?;
+    let janitor = runtime::bus::Janitor::start(&args.common.robot, "bridge-serial", std::time::Duration::from_secs(5))?;
     let state_pub = bus.state_publisher()?;
     let state_ready = bus.state_ready_notifier()?;
     let diag_pub = bus.diagnostics_publisher()?;
@@ -329,7 +330,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
             );
             latency.reset();
             sips = 0;
-            let dead = bus.cleanup_dead_nodes();
+            let dead = janitor.take_dead();
             if dead > 0 {
                 warn!(dead, "a process of this robot died: removed its stale iceoryx2 resources");
             }

@@ -33,6 +33,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
 
     let stop = runtime::shutdown::Stop::on_signals()?;
     let bus = runtime::Bus::open(&args.common.robot, "controller")?;
+    let janitor = runtime::bus::Janitor::start(&args.common.robot, "controller", Duration::from_secs(5))?;
     // The command publisher first: a second controller for this robot stops here.
     let cmd_pub = bus.command_publisher()?;
     let cmd_ready = bus.command_ready_notifier()?;
@@ -192,7 +193,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
             compute.reset();
             age.reset();
             (handled, lost, err_sum, err_n) = (0, 0, 0.0, 0);
-            let dead = bus.cleanup_dead_nodes();
+            let dead = janitor.take_dead();
             if dead > 0 {
                 warn!(dead, "a process of this robot died: removed its stale iceoryx2 resources");
             }

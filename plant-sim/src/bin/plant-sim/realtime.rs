@@ -42,6 +42,8 @@ pub fn run(
     stop: &runtime::shutdown::Stop,
 ) -> Result<(), Box<dyn std::error::Error>> {
     let Parts { mut plant, state_pub, state_ready, cmd_sub, cmd_ready, mut log } = parts;
+    // dead peers' resources are removed in a thread of their own, never in this loop
+    let janitor = runtime::bus::Janitor::start(bus.robot(), "plant-sim", Duration::from_secs(5))?;
 
     // the wall-clock grid: a period of simulated time per tick, `time_scale` times faster
     let period_ns = (s.period_s / s.time_scale * 1e9).round() as u64;
@@ -287,7 +289,7 @@ pub fn run(
             latency.reset();
             jitter.reset();
             counts = Counts::default();
-            let dead = bus.cleanup_dead_nodes();
+            let dead = janitor.take_dead();
             if dead > 0 {
                 warn!(dead, "a process of this robot died: removed its stale iceoryx2 resources");
             }
