@@ -119,3 +119,46 @@ fn short_still_and_malformed_logs_get_a_clear_error() {
     let e = run("cols.csv", "t,x,y\n0,1,2\n");
     assert!(e.contains("no column u_meas or u"), "{e}");
 }
+
+#[test]
+fn a_recording_identifies_as_its_csv_log_does() {
+    use recorder::record::{Header, Record, FORMAT_VERSION};
+    use shared_types::{RobotState, VelocityCommand};
+    let dir = TempDir::new("identify-rec");
+    let s = Scenario::from_toml_str(BASE, "identify test").unwrap();
+    let r = run_scenario(&s, dir.path()).unwrap().remove(0);
+    output::write_csv(dir.path(), &r).unwrap();
+    // the same run as the recorder would have kept it: each state, then the command answering it
+    let header = Header {
+        format_version: FORMAT_VERSION,
+        robot: "identify".into(),
+        scenario_name: s.name.clone(),
+        scenario_toml: BASE.into(),
+        scenario_dir: ".".into(),
+        run: r.name.clone(),
+        software: "test".into(),
+        started_ns: 0,
+        file_index: 0,
+    };
+    let rec_dir = dir.path().join("recording");
+    let mut w = recorder::writer::Writer::create(&rec_dir, header, Default::default(), 0).unwrap();
+    for (k, x) in r.samples.iter().enumerate() {
+        let (seq, ts) = (k as u64 + 1, (x.t * 1e9).round() as u64);
+        let st = RobotState { timestamp_ns: ts, seq, u: x.u_meas, w: x.w_meas, epoch: 1, ..Default::default() };
+        w.write(ts, &Record::State { rx_ns: ts, msg: st }).unwrap();
+        let c = VelocityCommand { timestamp_ns: ts, seq, state_seq: seq, u_ref: x.u_ref, w_ref: x.w_ref };
+        w.write(ts, &Record::Command { rx_ns: ts, msg: c }).unwrap();
+    }
+    w.finish().unwrap();
+    let from_csv = identify(&dir.path().join(format!("{}.csv", r.name)));
+    let from_rec = identify(&rec_dir);
+    for i in 0..6 {
+        assert!(
+            (from_csv.theta[i] - from_rec.theta[i]).abs() <= 1e-9 * from_csv.theta[i].abs(),
+            "theta_{}: csv {} recording {}",
+            i + 1,
+            from_csv.theta[i],
+            from_rec.theta[i]
+        );
+    }
+}

@@ -81,26 +81,6 @@ fn the_default_run_shows_the_headline_before_and_after_adaptation() {
     let ctl = Csv::read(&dir.path().join("controller.csv"));
     let t = ctl.f64s("t");
     assert!(t[0] < 0.15, "the first state is answered: the trajectory starts at {}", t[0]);
-    // the run's recording identifies the robot: eq. (1) from the answered states and commands
-    let snippet = dir.path().join("theta.toml");
-    let o =
-        Command::new(bin("identify")).arg(dir.path().join("recording")).arg("--out").arg(&snippet).output().unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let text = std::fs::read_to_string(&snippet).unwrap();
-    let values: Vec<f64> = text
-        .split("values = [")
-        .nth(1)
-        .and_then(|x| x.split(']').next())
-        .unwrap()
-        .split(',')
-        .map(|v| v.trim().parse().unwrap())
-        .collect();
-    let truth = shared_types::params::preset("p3dx-laser").unwrap().theta.0;
-    // theta_3 (the w^2 term of the u row) is poorly excited on the eight
-    for i in [0, 1, 3, 4, 5] {
-        let rel = (values[i] - truth[i]).abs() / truth[i].abs();
-        assert!(rel < 0.01, "theta_{} = {} against {} ({:.2}%)", i + 1, values[i], truth[i], rel * 100.0);
-    }
 }
 
 #[test]
