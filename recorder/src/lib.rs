@@ -11,8 +11,10 @@
 //!   bound (the oldest files go first).
 //! - [`reader`]: a recording (one file or a folder of rotated files) back as records.
 //! - [`tap`]: the subscribers to a robot's services, drained as records.
+//! - [`fields`]: every message's fields in one table, for the CSV and MCAP exports.
 //! - [`mcap_export`]: a recording as MCAP with Foxglove's well-known schemas.
 
+pub mod fields;
 pub mod frame;
 pub mod mcap_export;
 pub mod reader;

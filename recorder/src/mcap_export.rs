@@ -18,6 +18,7 @@ use std::io::{Seek, Write};
 
 use serde_json::{json, Value};
 
+use crate::fields;
 use crate::record::Record;
 
 /// The pose of a planar robot as a Foxglove pose (z = 0, yaw about z).
@@ -56,65 +57,37 @@ fn poses_in_frame_schema() -> String {
     )
 }
 
-/// A flat object of numbers (and arrays of numbers) as JSON Schema.
-fn flat_schema(title: &str, fields: &[&str], arrays: &[&str]) -> String {
-    let mut props: Vec<String> = fields.iter().map(|f| format!(r#""{f}":{{"type":"number"}}"#)).collect();
-    props.extend(arrays.iter().map(|f| format!(r#""{f}":{{"type":"array","items":{{"type":"number"}}}}"#)));
-    format!(r#"{{"title":"{title}","type":"object","properties":{{{}}}}}"#, props.join(","))
-}
-
 /// The channels: topic, schema name, schema.
 pub fn channels() -> Vec<(&'static str, &'static str, String)> {
     vec![
         ("/robot/pose", "foxglove.PoseInFrame", pose_in_frame_schema()),
         ("/reference/pose", "foxglove.PoseInFrame", pose_in_frame_schema()),
         ("/reference/path", "foxglove.PosesInFrame", poses_in_frame_schema()),
-        (
-            "/state",
-            "pioneer.RobotState",
-            flat_schema("pioneer.RobotState", &["timestamp_ns", "seq", "x", "y", "psi", "u", "w", "epoch"], &[]),
-        ),
+        ("/state", "pioneer.RobotState", fields::schema("pioneer.RobotState", &fields::state(&Default::default()))),
         (
             "/cmd",
             "pioneer.VelocityCommand",
-            flat_schema("pioneer.VelocityCommand", &["timestamp_ns", "seq", "state_seq", "u_ref", "w_ref"], &[]),
+            fields::schema("pioneer.VelocityCommand", &fields::command(&Default::default())),
         ),
         (
             "/telemetry",
             "pioneer.Telemetry",
-            flat_schema(
-                "pioneer.Telemetry",
-                &["timestamp_ns", "state_seq", "compute_ns", "t", "dist_error", "flags", "saturated_steps"],
-                &["h_d", "h", "v_c", "v_tilde", "theta_hat"],
-            ),
+            fields::schema("pioneer.Telemetry", &fields::telemetry(&Default::default())),
         ),
         (
             "/diagnostics",
             "pioneer.Diagnostics",
-            flat_schema(
-                "pioneer.Diagnostics",
-                &[
-                    "timestamp_ns",
-                    "battery_v",
-                    "stall_bumpers",
-                    "flags",
-                    "link_state",
-                    "packets",
-                    "bad_checksum",
-                    "bad_length",
-                    "garbage_bytes",
-                    "link_losses",
-                    "stale_commands",
-                ],
-                &[],
-            ),
+            fields::schema("pioneer.Diagnostics", &fields::diagnostics(&Default::default())),
         ),
-        (
-            "/latency",
-            "pioneer.Latency",
-            flat_schema("pioneer.Latency", &["state_seq", "round_trip_us", "compute_us"], &[]),
-        ),
+        ("/latency", "pioneer.Latency", fields::schema("pioneer.Latency", &latency_fields(0, 0.0, 0.0))),
     ]
+}
+
+/// The fields of the latency message of state `state_seq`: its round trip and the controller's
+/// compute time [us].
+fn latency_fields(state_seq: u64, round_trip_us: f64, compute_us: f64) -> [fields::Field<'static>; 3] {
+    use fields::Value::{F, U};
+    [("state_seq", U(state_seq)), ("round_trip_us", F(round_trip_us)), ("compute_us", F(compute_us))]
 }
 
 /// One message: topic, log time [ns], publish time [ns], JSON.
@@ -163,7 +136,7 @@ impl Converter {
                 "/latency",
                 log_time,
                 cmd,
-                json!({"state_seq": seq, "round_trip_us": (cmd - ts) as f64 / 1e3, "compute_us": c as f64 / 1e3}),
+                fields::json(&latency_fields(seq, (cmd - ts) as f64 / 1e3, c as f64 / 1e3)),
             ));
         }
     }
@@ -180,20 +153,10 @@ impl Converter {
                     m.timestamp_ns,
                     json!({"timestamp": stamp(m.timestamp_ns), "frame_id": "world", "pose": pose(hx, hy, m.psi)}),
                 ));
-                out.push((
-                    "/state",
-                    *rx_ns,
-                    m.timestamp_ns,
-                    json!({"timestamp_ns": m.timestamp_ns, "seq": m.seq, "x": m.x, "y": m.y, "psi": m.psi, "u": m.u, "w": m.w, "epoch": m.epoch}),
-                ));
+                out.push(("/state", *rx_ns, m.timestamp_ns, fields::json(&fields::state(m))));
             }
             Record::Command { rx_ns, msg: m } => {
-                out.push((
-                    "/cmd",
-                    *rx_ns,
-                    m.timestamp_ns,
-                    json!({"timestamp_ns": m.timestamp_ns, "seq": m.seq, "state_seq": m.state_seq, "u_ref": m.u_ref, "w_ref": m.w_ref}),
-                ));
+                out.push(("/cmd", *rx_ns, m.timestamp_ns, fields::json(&fields::command(m))));
                 if self.state_at.contains_key(&m.state_seq) && !self.cmd_at.contains_key(&m.state_seq) {
                     bounded(&mut self.cmd_at, m.state_seq, m.timestamp_ns);
                     self.latency(m.state_seq, *rx_ns, out);
@@ -206,30 +169,13 @@ impl Converter {
                     m.timestamp_ns,
                     json!({"timestamp": stamp(m.timestamp_ns), "frame_id": "world", "pose": pose(m.h_d[0], m.h_d[1], 0.0)}),
                 ));
-                out.push((
-                    "/telemetry",
-                    *rx_ns,
-                    m.timestamp_ns,
-                    json!({
-                        "timestamp_ns": m.timestamp_ns, "state_seq": m.state_seq, "compute_ns": m.compute_ns, "t": m.t,
-                        "dist_error": m.dist_error, "flags": m.flags, "saturated_steps": m.saturated_steps,
-                        "h_d": m.h_d, "h": m.h, "v_c": m.v_c, "v_tilde": m.v_tilde, "theta_hat": m.theta_hat,
-                    }),
-                ));
+                out.push(("/telemetry", *rx_ns, m.timestamp_ns, fields::json(&fields::telemetry(m))));
                 bounded(&mut self.compute, m.state_seq, m.compute_ns);
                 self.latency(m.state_seq, *rx_ns, out);
             }
-            Record::Diagnostics { rx_ns, msg: m } => out.push((
-                "/diagnostics",
-                *rx_ns,
-                m.timestamp_ns,
-                json!({
-                    "timestamp_ns": m.timestamp_ns, "battery_v": m.battery_v, "stall_bumpers": m.stall_bumpers,
-                    "flags": m.flags, "link_state": m.link_state, "packets": m.packets, "bad_checksum": m.bad_checksum,
-                    "bad_length": m.bad_length, "garbage_bytes": m.garbage_bytes, "link_losses": m.link_losses,
-                    "stale_commands": m.stale_commands,
-                }),
-            )),
+            Record::Diagnostics { rx_ns, msg: m } => {
+                out.push(("/diagnostics", *rx_ns, m.timestamp_ns, fields::json(&fields::diagnostics(m))))
+            }
             Record::Header(_) => {}
         }
     }

@@ -27,6 +27,7 @@
 use std::time::Duration;
 
 use iceoryx2::node::{NodeDetails, NodeView};
+use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
@@ -195,6 +196,17 @@ impl WakeupListener {
     /// Blocks until notified or `timeout` passed; returns whether a notification came.
     /// Pending notifications are drained, so the next wait blocks again.
     pub fn wait(&self, timeout: Duration) -> Result<bool, BusError> {
+        // iceoryx2 0.10 sets the timeout as the socket's SO_RCVTIMEO in whole microseconds, and
+        // a zero timeval there means "block forever": a wait of under 1 us would sleep until the
+        // next notification, which never comes once the peer is gone (a plant stopping after
+        // its controller blocked there). Under 1 us, look without waiting.
+        if timeout < Duration::from_micros(1) {
+            return match self.0.try_wait(|_| {}) {
+                Ok(n) => Ok(n > 0),
+                Err(ListenerWaitError::InterruptSignal) => Ok(false),
+                Err(e) => Err(iox("wait for event")(e)),
+            };
+        }
         match self.0.timed_wait(|_| {}, timeout) {
             Ok(n) => Ok(n > 0),
             // a signal (Ctrl-C) interrupted the wait: the caller checks its stop flag
@@ -399,7 +411,9 @@ impl Bus {
         stream: &'static str,
         who: &'static str,
     ) -> Result<Publisher<Svc, T, ()>, BusError> {
-        match factory.publisher_builder().create() {
+        // a subscriber that stops reading (a dead or frozen peer) never holds up the loop: its
+        // samples are dropped (the services overflow safely, and this makes it explicit)
+        match factory.publisher_builder().backpressure_strategy(BackpressureStrategy::DiscardData).create() {
             Ok(p) => Ok(p),
             Err(PublisherCreateError::ExceedsMaxSupportedPublishers) => {
                 Err(BusError::AlreadyPublished { robot: self.robot.clone(), stream, who })

@@ -37,7 +37,8 @@ pub struct Tick {
     pub deadline_ns: u64,
     /// How late the wake-up was against the deadline [ns].
     pub lateness_ns: u64,
-    /// Deadlines that passed entirely while we were late (0 normally).
+    /// Deadlines that passed entirely while we were late (0 normally). A [`Ticker::elastic`]
+    /// ticker counts them too, but does not skip them: its grid moved back instead.
     pub missed: u64,
 }
 
@@ -47,13 +48,22 @@ pub struct Ticker {
     start_ns: u64,
     period_ns: u64,
     next: u64,
+    elastic: bool,
 }
 
 impl Ticker {
     /// A ticker whose tick 0 is `start_ns`.
     pub fn new(start_ns: u64, period_ns: u64) -> Self {
         assert!(period_ns > 0, "period must be positive");
-        Self { start_ns, period_ns, next: 0 }
+        Self { start_ns, period_ns, next: 0, elastic: false }
+    }
+
+    /// A ticker that never skips a tick: after a stall the grid moves back by the periods that
+    /// passed, so that every tick is one period of its own (a time-scaled simulation, whose
+    /// time is the tick count, pauses instead of jumping).
+    pub fn elastic(mut self) -> Self {
+        self.elastic = true;
+        self
     }
 
     /// The period [ns].
@@ -67,7 +77,8 @@ impl Ticker {
     }
 
     /// Sleeps until the next deadline and returns it. When we are more than a period late, the
-    /// deadlines that passed are counted as missed and skipped: the grid never shifts.
+    /// deadlines that passed are counted as missed and skipped: the grid never shifts (unless
+    /// [`Ticker::elastic`]).
     pub fn wait(&mut self) -> Tick {
         sleep_until_ns(self.next_deadline_ns());
         self.tick_at(monotonic_ns())
@@ -77,8 +88,12 @@ impl Ticker {
     pub fn tick_at(&mut self, now_ns: u64) -> Tick {
         let due = self.next;
         let elapsed = now_ns.saturating_sub(self.start_ns);
-        let current = (elapsed / self.period_ns).max(due);
+        let mut current = (elapsed / self.period_ns).max(due);
         let missed = current - due;
+        if self.elastic && missed > 0 {
+            self.start_ns += missed * self.period_ns;
+            current = due;
+        }
         let deadline_ns = self.start_ns + current * self.period_ns;
         self.next = current + 1;
         Tick { index: current, deadline_ns, lateness_ns: now_ns.saturating_sub(deadline_ns), missed }
@@ -104,6 +119,16 @@ mod tests {
         // woke at 350 instead of 100: ticks 1 and 2 were missed, we are in tick 3
         assert_eq!(t.tick_at(350), Tick { index: 3, deadline_ns: 300, lateness_ns: 50, missed: 2 });
         assert_eq!(t.next_deadline_ns(), 400);
+    }
+
+    #[test]
+    fn an_elastic_ticker_moves_its_grid_instead_of_skipping() {
+        let mut t = Ticker::new(0, 100).elastic();
+        t.tick_at(0);
+        // woke at 350 instead of 100: two periods passed, counted, and tick 1 is due now
+        assert_eq!(t.tick_at(350), Tick { index: 1, deadline_ns: 300, lateness_ns: 50, missed: 2 });
+        assert_eq!(t.next_deadline_ns(), 400);
+        assert_eq!(t.tick_at(401), Tick { index: 2, deadline_ns: 400, lateness_ns: 1, missed: 0 });
     }
 
     #[test]

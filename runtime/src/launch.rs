@@ -85,3 +85,42 @@ pub fn reap(child: &mut Child, limit: Duration) -> Option<i32> {
 pub fn describe(code: Option<i32>) -> String {
     code.map_or("killed".into(), |c| c.to_string())
 }
+
+/// The launcher's flight recorder: started first, so that it subscribes before the first state,
+/// and stopped last, so that it drains what the others sent on their way out.
+pub struct Recorder {
+    child: Child,
+    /// The recording's folder.
+    pub out: PathBuf,
+}
+
+impl Recorder {
+    /// Starts `bin` recording `robot` into `out`, with the scenario `config` in its header.
+    pub fn start(
+        bin: &std::path::Path,
+        robot: &str,
+        out: PathBuf,
+        config: Option<&std::path::Path>,
+        json: bool,
+    ) -> Result<Recorder, String> {
+        let mut cmd = Command::new(bin);
+        cmd.args(["--robot", robot]).arg("--out").arg(&out);
+        if let Some(c) = config {
+            cmd.arg("--config").arg(c);
+        }
+        if json {
+            cmd.arg("--json");
+        }
+        let child = spawn_bound(cmd)?;
+        // it subscribes before the others publish
+        std::thread::sleep(Duration::from_millis(200));
+        Ok(Recorder { child, out })
+    }
+
+    /// Stops it (SIGINT, 5 s) once the others have stopped; its exit code.
+    pub fn stop(mut self) -> Option<i32> {
+        std::thread::sleep(Duration::from_millis(100));
+        interrupt(&self.child);
+        reap(&mut self.child, Duration::from_secs(5))
+    }
+}

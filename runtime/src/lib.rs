@@ -7,6 +7,8 @@
 //!   does not drift and counts missed ticks.
 //! - [`monitor`]: latency histograms (p50/p90/p99/p99.9/max) and rate-limited warnings.
 //! - [`logging`]: `tracing-subscriber` setup (RUST_LOG filtering; human or JSON lines).
+//! - [`loop_watch`]: the watchdog of a process's own loop: a stalled stage is named, and a
+//!   loop stuck after a stop request ends the process.
 //! - [`shutdown`]: the Ctrl-C / SIGTERM stop flag.
 //! - [`realtime`]: `--rt-priority`, `--cpu`, `--mlock` for each process.
 //! - [`launch`]: the launchers' children (bound to the launcher's life) and their stop.
@@ -18,6 +20,7 @@ pub mod cli;
 pub mod clock;
 pub mod launch;
 pub mod logging;
+pub mod loop_watch;
 pub mod monitor;
 pub mod realtime;
 pub mod shutdown;

@@ -138,6 +138,18 @@ impl Proc {
         self.signal(libc::SIGINT);
     }
 
+    /// Every thread's stack, from gdb (when installed), for a process that does not stop: what
+    /// a hang was doing goes into the test's failure.
+    pub fn backtrace(&self) -> String {
+        match Command::new("gdb")
+            .args(["-p", &self.child.id().to_string(), "-batch", "-ex", "thread apply all bt"])
+            .output()
+        {
+            Ok(o) => String::from_utf8_lossy(&o.stdout).into_owned(),
+            Err(e) => format!("(no backtrace: gdb: {e})"),
+        }
+    }
+
     /// kill -9, and reap.
     pub fn kill9(&mut self) {
         self.signal(libc::SIGKILL);

@@ -2,7 +2,8 @@
 //! real iceoryx2 services and the real other process:
 //! - the controller publishes a zero command when states stop (safety layer 1);
 //! - a late controller gets the current state at once (state history 1);
-//! - a restarted plant never acts on an old command (command history 0).
+//! - a restarted plant never acts on an old command (command history 0);
+//! - a wait for an event returns within its timeout, however short.
 
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
@@ -143,4 +144,30 @@ fn the_janitor_removes_a_killed_peers_resources_outside_the_loop() {
     // its publisher slot is free again: a new controller starts
     let c2 = Proc::spawn("controller2", &bin("controller"), &["run", "--robot", &robot], dir.path());
     c2.wait_for("waiting for the first state", Duration::from_secs(20));
+}
+
+#[test]
+fn a_wait_of_under_a_microsecond_returns_when_no_peer_is_left() {
+    // iceoryx2 0.10 truncates a listener's timeout to whole microseconds and a zero socket
+    // timeout blocks until the next notification: a plant whose controller had stopped once
+    // waited there for good. Every wait returns within its timeout (rounded up to 1 us).
+    let robot = robot_id("subus");
+    let (done_tx, done) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let bus = Bus::open(&robot, "waiter").unwrap();
+        let listener = bus.command_ready_listener().unwrap();
+        for ns in [0, 1, 500, 999, 1_000, 1_500] {
+            let t = Instant::now();
+            let woke = listener.wait(Duration::from_nanos(ns)).unwrap();
+            let _ = done_tx.send((ns, woke, t.elapsed()));
+        }
+    });
+    for ns in [0, 1, 500, 999, 1_000, 1_500] {
+        let (n, woke, took) = done
+            .recv_timeout(Duration::from_secs(5))
+            .unwrap_or_else(|_| panic!("a wait of {ns} ns with no notifier did not return within 5 s"));
+        assert_eq!(n, ns);
+        assert!(!woke, "nobody notified");
+        assert!(took < Duration::from_secs(1), "a wait of {ns} ns took {took:?}");
+    }
 }

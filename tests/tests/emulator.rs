@@ -152,7 +152,7 @@ fn acceleration_and_deceleration_are_kept_apart_and_e_stop_uses_the_top_decelera
 }
 
 #[test]
-fn ioreqest_0_1_2_stop_answer_once_and_stream() {
+fn iorequest_0_1_2_stop_answer_once_and_stream() {
     let e = emulator("emu-io", &[], None);
     let mut c = connect(&e, LinkConfig::default());
     c.command(id::IOREQUEST, 1);

@@ -37,7 +37,9 @@ fn controller(name: &str, robot: &str, dir: &Path, extra: &[&str]) -> Proc {
 }
 
 fn exit_code(p: &mut Proc, limit: Duration) -> i32 {
-    let st = p.wait_exit(limit).unwrap_or_else(|| panic!("{} did not exit within {limit:?}:\n{}", p.name, p.stderr()));
+    let st = p
+        .wait_exit(limit)
+        .unwrap_or_else(|| panic!("{} did not exit within {limit:?}:\n{}\n{}", p.name, p.stderr(), p.backtrace()));
     st.code().unwrap_or_else(|| panic!("{} died from a signal: {st}\n{}", p.name, p.stderr()))
 }
 
@@ -289,4 +291,29 @@ fn two_robots_run_side_by_side_without_crosstalk() {
     let (x, y) = (b.f64s("x"), b.f64s("y"));
     let (xe, ye) = (*x.last().unwrap(), *y.last().unwrap());
     assert!(((xe - 0.2).powi(2) + (ye - 1.0).powi(2)).sqrt() < 0.15, "robot b ended at ({xe}, {ye})");
+}
+
+#[test]
+fn a_stalled_time_scaled_plant_pauses_simulated_time_and_skips_no_period() {
+    let _g = serial();
+    let dir = TempDir::new("scaled-stall");
+    let robot = robot_id("scaledstall");
+    // 10 s of simulated time at 10x: 1 s of wall time, plus the stall
+    let mut p = plant("plant", &robot, dir.path(), &["--time-scale", "10", "--duration-s", "10"]);
+    p.wait_for("running in real time", Duration::from_secs(20));
+    std::thread::sleep(Duration::from_millis(300));
+    // the machine stalls for 0.5 s: 50 periods of simulated time
+    p.signal(libc::SIGSTOP);
+    std::thread::sleep(Duration::from_millis(500));
+    p.signal(libc::SIGCONT);
+    assert_eq!(exit_code(&mut p, Duration::from_secs(20)), 0, "{}", p.stderr());
+    let err = p.stderr();
+    assert!(err.contains("simulated time paused"), "{err}");
+    assert!(err.contains("duration reached"), "{err}");
+    let log = Csv::read(&dir.path().join("plant.csv"));
+    let t = log.f64s("t");
+    let gaps: Vec<(f64, f64)> =
+        t.windows(2).filter(|w| (w[1] - w[0] - 0.1).abs() > 1e-6).map(|w| (w[0], w[1])).collect();
+    assert!(gaps.is_empty(), "every row one period after the last: {gaps:?}");
+    assert!(*t.last().unwrap() >= 10.0, "the run ended on simulated time: last row at {} s", t.last().unwrap());
 }

@@ -26,7 +26,8 @@ fn s(p: &Path) -> &str {
 
 fn stop(p: &mut Proc) {
     p.interrupt();
-    let st = p.wait_exit(15 * S).unwrap_or_else(|| panic!("{} did not stop:\n{}", p.name, p.stderr()));
+    let st =
+        p.wait_exit(15 * S).unwrap_or_else(|| panic!("{} did not stop:\n{}\n{}", p.name, p.stderr(), p.backtrace()));
     assert_eq!(st.code(), Some(0), "{} exit {st}:\n{}", p.name, p.stderr());
 }
 
@@ -53,7 +54,8 @@ fn twenty_kill_9s_in_the_middle_of_writing_leave_every_file_readable() {
     for _ in 0..20 {
         let mut r = Proc::spawn("recorder", &bin("recorder"), &["--robot", &robot, "--out", s(&out)], dir.path());
         r.wait_for("recording", 20 * S);
-        std::thread::sleep(Duration::from_millis(rng.random_range(50..250)));
+        // at least 30 states (150 ms at 200 Hz) in each file
+        std::thread::sleep(Duration::from_millis(rng.random_range(150..400)));
         r.kill9();
     }
     stop(&mut ctl);

@@ -134,40 +134,30 @@ fn run(args: Args) -> Result<ExitCode, String> {
     let stop = runtime::shutdown::Stop::on_signals().map_err(|e| format!("cannot install signal handler: {e}"))?;
     let ctl_log = args.out.join("controller.csv");
     eprintln!("robot-system: robot `{}`; controller log in {}", args.robot, ctl_log.display());
-    let recording = args.out.join("recording");
-    let mut rec = if args.no_record {
+    let rec = if args.no_record {
         None
     } else {
-        let mut cmd = Command::new(&bins[2]);
-        cmd.args(["--robot", &args.robot]).arg("--out").arg(&recording);
-        if let Some(c) = &args.config {
-            cmd.arg("--config").arg(c);
-        }
-        if args.json {
-            cmd.arg("--json");
-        }
-        let r = launch::spawn_bound(cmd)?;
-        eprintln!("robot-system: recording into {}", recording.display());
+        let r = launch::Recorder::start(
+            &bins[2],
+            &args.robot,
+            args.out.join("recording"),
+            args.config.as_deref(),
+            args.json,
+        )?;
+        eprintln!("robot-system: recording into {}", r.out.display());
         Some(r)
-    };
-    let stop_recorder = |rec: &mut Option<Child>| {
-        rec.as_mut().map(|r| {
-            std::thread::sleep(Duration::from_millis(100));
-            interrupt(r);
-            reap(r, Duration::from_secs(5))
-        })
     };
     // the bridge first: it owns the wheels, and the controller waits for its states
     let mut b = match bridge(&bins[0], &args) {
         Ok(b) => b,
         Err(e) => {
-            stop_recorder(&mut rec);
+            let _ = rec.map(launch::Recorder::stop);
             return Err(e);
         }
     };
     std::thread::sleep(Duration::from_millis(300));
     if let Ok(Some(st)) = b.try_wait() {
-        stop_recorder(&mut rec);
+        let _ = rec.map(launch::Recorder::stop);
         return Err(format!("bridge-serial exited at start ({st})"));
     }
     let mut c = match controller(&bins[1], &args, &ctl_log) {
@@ -175,7 +165,7 @@ fn run(args: Args) -> Result<ExitCode, String> {
         Err(e) => {
             interrupt(&b);
             reap(&mut b, Duration::from_secs(10));
-            stop_recorder(&mut rec);
+            let _ = rec.map(launch::Recorder::stop);
             return Err(e);
         }
     };
@@ -196,8 +186,9 @@ fn run(args: Args) -> Result<ExitCode, String> {
     let c_code = reap(&mut c, Duration::from_secs(5));
     interrupt(&b);
     let b_code = reap(&mut b, Duration::from_secs(10));
-    if let Some(code) = stop_recorder(&mut rec) {
-        eprintln!("robot-system: recorder exit {}; recording: {}", launch::describe(code), recording.display());
+    if let Some(r) = rec {
+        let out = r.out.clone();
+        eprintln!("robot-system: recorder exit {}; recording: {}", launch::describe(r.stop()), out.display());
     }
     eprintln!(
         "robot-system: controller exit {}, bridge-serial exit {}; log: {}",

@@ -59,7 +59,8 @@ fn main() -> ExitCode {
     }
 }
 
-fn spawn(bin: &Path, args: &Args, log: &Path) -> Result<Child, String> {
+/// Starts `bin` (`controller` or `plant-sim`, which gets `duration_s` of simulated time).
+fn spawn(bin: &Path, args: &Args, log: &Path, duration_s: Option<f64>) -> Result<Child, String> {
     let mut cmd = Command::new(bin);
     cmd.args(["run", "--robot", &args.robot]).arg("--log").arg(log);
     if let Some(c) = &args.config {
@@ -71,14 +72,17 @@ fn spawn(bin: &Path, args: &Args, log: &Path) -> Result<Child, String> {
     if bin.file_name().is_some_and(|n| n == "plant-sim") {
         cmd.args(["--time-scale", &args.time_scale.to_string()]);
     }
+    if let Some(d) = duration_s {
+        cmd.args(["--duration-s", &d.to_string()]);
+    }
     launch::spawn_bound(cmd)
 }
 
 /// The run's headline from the controller's log: the mean distance error in the scenario's
 /// windows (before and after adaptation for the built-in default), and the plots.
-fn summarize(ctl_log: &Path, loaded: &runtime::cli::Loaded, out: &Path) {
+fn summarize(ctl_log: &Path, loaded: &runtime::cli::Loaded, out: &Path, duration_s: f64) {
     let sc = &loaded.scenario;
-    let result = match plant_sim::experiment::from_log::controller_log(ctl_log, sc, &loaded.run) {
+    let result = match plant_sim::experiment::from_log::controller_log(ctl_log, sc, &loaded.run, duration_s) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("sim-system: no summary: {e}");
@@ -142,71 +146,66 @@ fn run(args: Args) -> Result<ExitCode, String> {
         plant_log.display(),
         ctl_log.display()
     );
-    let recording = args.out.join("recording");
-    let mut rec = if args.no_record {
+    let rec = if args.no_record {
         None
     } else {
-        let mut cmd = Command::new(rec_bin);
-        cmd.args(["--robot", &args.robot]).arg("--out").arg(&recording);
-        if let Some(c) = &args.config {
-            cmd.arg("--config").arg(c);
-        }
-        let r = launch::spawn_bound(cmd)?;
-        eprintln!("sim-system: recording into {}", recording.display());
-        // it subscribes before the first state is published
-        std::thread::sleep(Duration::from_millis(200));
+        let r =
+            launch::Recorder::start(rec_bin, &args.robot, args.out.join("recording"), args.config.as_deref(), false)?;
+        eprintln!("sim-system: recording into {}", r.out.display());
         Some(r)
     };
     // the controller first: it waits for the first state, so the plant's first state is
     // answered and the trajectory starts with the plant's session
-    let mut ctl = match spawn(ctl_bin, &args, &ctl_log) {
+    let mut ctl = match spawn(ctl_bin, &args, &ctl_log, None) {
         Ok(c) => c,
         Err(e) => {
-            if let Some(r) = &mut rec {
-                interrupt(r);
-                reap(r, Duration::from_secs(5));
-            }
+            let _ = rec.map(launch::Recorder::stop);
             return Err(e);
         }
     };
     std::thread::sleep(Duration::from_millis(300));
-    let mut plant = match spawn(plant_bin, &args, &plant_log) {
+    let mut plant = match spawn(plant_bin, &args, &plant_log, Some(duration_s + loaded.scenario.process_period_s())) {
         Ok(p) => p,
         Err(e) => {
             interrupt(&ctl);
             reap(&mut ctl, Duration::from_secs(5));
-            if let Some(r) = &mut rec {
-                interrupt(r);
-                reap(r, Duration::from_secs(5));
-            }
+            let _ = rec.map(launch::Recorder::stop);
             return Err(e);
         }
     };
+    // the plant ends the run on its simulated time (a stall of the machine pauses it, so the
+    // wall time is at least `wall_s`); past twice that it is stopped
     let started = Instant::now();
     let mut early = None;
-    while !stop.requested() && started.elapsed().as_secs_f64() < wall_s {
+    let mut plant_done = None;
+    while !stop.requested() {
         if let Ok(Some(st)) = ctl.try_wait() {
             early = Some(format!("controller exited early ({st})"));
             break;
         }
         if let Ok(Some(st)) = plant.try_wait() {
-            early = Some(format!("plant-sim exited early ({st})"));
+            if !(st.success() && started.elapsed().as_secs_f64() >= wall_s * 0.99) {
+                early = Some(format!("plant-sim exited early ({st})"));
+            }
+            plant_done = Some(st.code());
+            break;
+        }
+        if started.elapsed().as_secs_f64() > 2.0 * wall_s + 30.0 {
+            early = Some(format!("plant-sim had not ended the run after {:.0} s", started.elapsed().as_secs_f64()));
             break;
         }
         std::thread::sleep(Duration::from_millis(50));
     }
     interrupt(&ctl);
     let ctl_code = reap(&mut ctl, Duration::from_secs(5));
-    interrupt(&plant);
-    let plant_code = reap(&mut plant, Duration::from_secs(10));
-    // the recorder last: it drains what the others sent on their way out
-    let rec_code = rec.as_mut().map(|r| {
-        std::thread::sleep(Duration::from_millis(100));
-        interrupt(r);
-        reap(r, Duration::from_secs(5))
+    let plant_code = plant_done.unwrap_or_else(|| {
+        interrupt(&plant);
+        reap(&mut plant, Duration::from_secs(10))
     });
-    if let Some(code) = rec_code {
-        eprintln!("sim-system: recorder exit {}; recording: {}", launch::describe(code), recording.display());
+    // the recorder last: it drains what the others sent on their way out
+    if let Some(r) = rec {
+        let out = r.out.clone();
+        eprintln!("sim-system: recorder exit {}; recording: {}", launch::describe(r.stop()), out.display());
     }
     eprintln!(
         "sim-system: controller exit {}, plant-sim exit {}; logs: {}, {}",
@@ -218,6 +217,6 @@ fn run(args: Args) -> Result<ExitCode, String> {
     if let Some(e) = early {
         return Err(e);
     }
-    summarize(&ctl_log, &loaded, &args.out);
+    summarize(&ctl_log, &loaded, &args.out, duration_s);
     Ok(if ctl_code == Some(0) && plant_code == Some(0) { ExitCode::SUCCESS } else { ExitCode::FAILURE })
 }

@@ -7,8 +7,10 @@ use shared_types::config::{ResolvedRun, Scenario};
 
 use super::{Metrics, RunResult, Sample};
 
-/// Reads `path` (the controller's CSV) for `run` of `scenario`. Errors name the file and line.
-pub fn controller_log(path: &Path, scenario: &Scenario, run: &ResolvedRun) -> Result<RunResult, String> {
+/// Reads `path` (the controller's CSV) for `run` of `scenario`, up to `until_s` of trajectory
+/// time (the steps after it answered a robot braking at the end of the run). Errors name the
+/// file and line.
+pub fn controller_log(path: &Path, scenario: &Scenario, run: &ResolvedRun, until_s: f64) -> Result<RunResult, String> {
     let mut r = csv::Reader::from_path(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let headers = r.headers().map_err(|e| format!("{}: {e}", path.display()))?.clone();
     let col = |name: &str| {
@@ -43,6 +45,9 @@ pub fn controller_log(path: &Path, scenario: &Scenario, run: &ResolvedRun) -> Re
             v[k] = field.parse().map_err(|_| {
                 format!("{}: line {}: `{}` = `{field}` is not a number", path.display(), line + 2, names[k])
             })?;
+        }
+        if v[0] > until_s + 0.5 * scenario.control_period_s {
+            break;
         }
         let theta_hat = [v[10], v[11], v[12], v[13], v[14], v[15]];
         metrics.add(v[0], v[5], [v[6], v[7]], &theta_hat);

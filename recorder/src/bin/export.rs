@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::Parser;
+use recorder::fields::{self, Field};
 use recorder::record::Record;
 use runtime::monitor::Latency;
 
@@ -69,10 +70,6 @@ fn scenario_a(h: &recorder::record::Header) -> f64 {
     sc.and_then(|s| s.run_named(Some(&h.run)).ok()).map_or(0.0, |r| r.controller.a)
 }
 
-fn f(v: f64) -> String {
-    format!("{v:?}")
-}
-
 fn run(args: Args) -> Result<(), String> {
     let rec = recorder::reader::read(&args.recording)?;
     rec.header_of(&args.recording)?;
@@ -120,107 +117,29 @@ fn run(args: Args) -> Result<(), String> {
     }
     let Some(dir) = &args.csv else { return Ok(()) };
     std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-    let mut state = Out::create(
-        dir,
-        "state",
-        &["rx_ns", "timestamp_ns", "seq", "x", "y", "psi", "u", "w", "epoch", "session_start_ns"],
-    )?;
-    let mut cmd = Out::create(dir, "cmd", &["rx_ns", "timestamp_ns", "seq", "state_seq", "u_ref", "w_ref"])?;
-    let mut tel = Out::create(
-        dir,
-        "telemetry",
-        &[
-            "rx_ns",
-            "timestamp_ns",
-            "state_seq",
-            "compute_ns",
-            "t",
-            "h_d_x",
-            "h_d_y",
-            "h_x",
-            "h_y",
-            "v_c_u",
-            "v_c_w",
-            "v_tilde_u",
-            "v_tilde_w",
-            "theta_1",
-            "theta_2",
-            "theta_3",
-            "theta_4",
-            "theta_5",
-            "theta_6",
-            "dist_error",
-            "flags",
-            "saturated_steps",
-        ],
-    )?;
-    let mut diag = Out::create(
-        dir,
-        "diagnostics",
-        &[
-            "rx_ns",
-            "timestamp_ns",
-            "battery_v",
-            "stall_bumpers",
-            "flags",
-            "link_state",
-            "packets",
-            "bad_checksum",
-            "bad_length",
-            "garbage_bytes",
-            "link_losses",
-            "stale_commands",
-        ],
-    )?;
+    // the columns: the receive time, then the message's fields (recorder::fields)
+    let create = |name: &str, fields: &[Field<'_>]| {
+        let mut header = vec!["rx_ns"];
+        header.extend(fields::columns(fields));
+        Out::create(dir, name, &header)
+    };
+    let mut state = create("state", &fields::state(&Default::default()))?;
+    let mut cmd = create("cmd", &fields::command(&Default::default()))?;
+    let mut tel = create("telemetry", &fields::telemetry(&Default::default()))?;
+    let mut diag = create("diagnostics", &fields::diagnostics(&Default::default()))?;
+    let mut cells = vec![];
+    let mut row = |out: &mut Out, rx_ns: u64, f: &[Field<'_>]| {
+        cells.clear();
+        cells.push(rx_ns.to_string());
+        fields::cells(f, &mut cells);
+        out.row(&cells)
+    };
     for r in &rec.records {
         match r {
-            Record::State { rx_ns, msg: m } => state.row(&[
-                rx_ns.to_string(),
-                m.timestamp_ns.to_string(),
-                m.seq.to_string(),
-                f(m.x),
-                f(m.y),
-                f(m.psi),
-                f(m.u),
-                f(m.w),
-                m.epoch.to_string(),
-                m.session_start_ns.to_string(),
-            ])?,
-            Record::Command { rx_ns, msg: m } => cmd.row(&[
-                rx_ns.to_string(),
-                m.timestamp_ns.to_string(),
-                m.seq.to_string(),
-                m.state_seq.to_string(),
-                f(m.u_ref),
-                f(m.w_ref),
-            ])?,
-            Record::Telemetry { rx_ns, msg: m } => {
-                let mut v = vec![
-                    rx_ns.to_string(),
-                    m.timestamp_ns.to_string(),
-                    m.state_seq.to_string(),
-                    m.compute_ns.to_string(),
-                    f(m.t),
-                ];
-                v.extend([m.h_d, m.h, m.v_c, m.v_tilde].iter().flat_map(|p| p.iter().map(|x| f(*x))));
-                v.extend(m.theta_hat.iter().map(|x| f(*x)));
-                v.extend([f(m.dist_error), m.flags.to_string(), m.saturated_steps.to_string()]);
-                tel.row(&v)?
-            }
-            Record::Diagnostics { rx_ns, msg: m } => diag.row(&[
-                rx_ns.to_string(),
-                m.timestamp_ns.to_string(),
-                f(m.battery_v),
-                m.stall_bumpers.to_string(),
-                m.flags.to_string(),
-                m.link_state.to_string(),
-                m.packets.to_string(),
-                m.bad_checksum.to_string(),
-                m.bad_length.to_string(),
-                m.garbage_bytes.to_string(),
-                m.link_losses.to_string(),
-                m.stale_commands.to_string(),
-            ])?,
+            Record::State { rx_ns, msg } => row(&mut state, *rx_ns, &fields::state(msg))?,
+            Record::Command { rx_ns, msg } => row(&mut cmd, *rx_ns, &fields::command(msg))?,
+            Record::Telemetry { rx_ns, msg } => row(&mut tel, *rx_ns, &fields::telemetry(msg))?,
+            Record::Diagnostics { rx_ns, msg } => row(&mut diag, *rx_ns, &fields::diagnostics(msg))?,
             Record::Header(_) => {}
         }
     }

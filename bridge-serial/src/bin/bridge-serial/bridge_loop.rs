@@ -7,6 +7,7 @@ use bridge_serial::link::{Link, LinkConfig, LinkEvent, LinkState, MotionLimits};
 use bridge_serial::units::{Odometry, Units};
 use bridge_serial::watchdog::{CommandGuard, Limits, Verdict};
 use runtime::clock::monotonic_ns;
+use runtime::loop_watch::{self, LoopWatch};
 use runtime::monitor::{Every, Latency, RateLimit};
 use shared_types::messages::{DIAG_BUMPED, DIAG_ESTOP, DIAG_MOTORS_ENABLED, DIAG_STALLED, DIAG_WATCHDOG_STOP};
 use shared_types::{Diagnostics, RobotState};
@@ -24,6 +25,16 @@ fn link_state_code(s: LinkState) -> u32 {
         LinkState::Connected => 4,
         LinkState::Backoff { .. } => 5,
     }
+}
+
+runtime::loop_stages! {
+    EVENTS = "handle the link's events and publish the state",
+    RECEIVE = "receive the commands",
+    WRITE = "write to the robot",
+    WAIT = "wait for the command",
+    READ = "read the robot link",
+    REPORT = "report",
+    CLOSE = "close the robot link",
 }
 
 pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
@@ -94,8 +105,17 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     let mut answered_sip: Option<u64> = None;
     let mut answered_seq = 0u64;
     link.start(monotonic_ns());
+    // the loop's own watchdog: a stalled stage is named; stuck after a stop request, the
+    // process exits, which closes the link (the firmware's watchdog then stops the wheels)
+    let watch = LoopWatch::start(
+        "bridge-serial",
+        STAGES,
+        loop_watch::Limits { warn_after: Duration::from_secs(1), exit_after: Duration::from_secs(3) },
+        stop.clone(),
+    );
 
     while !stop.requested() {
+        watch.enter(EVENTS);
         let now = monotonic_ns();
         if link.poll_timeout().is_some_and(|t| now >= t) {
             link.handle_timeout(now);
@@ -206,6 +226,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
         }
 
         // commands from the controller
+        watch.enter(RECEIVE);
         while let Some(cmd) = cmd_sub.receive()? {
             let at = monotonic_ns();
             match guard.command(at, cmd.u_ref, cmd.w_ref, cmd.state_seq, seq) {
@@ -245,6 +266,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
         }
 
         // write what the link wants to send
+        watch.enter(WRITE);
         if let Some(t) = transport.as_mut() {
             while let Some(p) = link.poll_transmit() {
                 if let Err(e) = t.write_all(p.bytes()) {
@@ -275,9 +297,11 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
         // a state is out and unanswered: sleep on the command event, and handle the answer
         // as soon as it comes rather than after a read of the robot link
         let awaiting = seq > answered_seq && now < last_sip_ns + 20_000_000;
+        watch.enter(WAIT);
         if awaiting && cmd_ready.wait(Duration::from_nanos(until_timer.clamp(100_000, 20_000_000)))? {
             continue;
         }
+        watch.enter(READ);
         if let Some(t) = transport.as_mut() {
             match t.read_timeout(&mut buf, Duration::from_nanos(until_timer.clamp(100_000, 5_000_000))) {
                 Ok(n) if n > 0 => link.handle_input(monotonic_ns(), &buf[..n]),
@@ -293,6 +317,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
             std::thread::sleep(Duration::from_nanos(until_timer.clamp(100_000, 10_000_000)));
         }
 
+        watch.enter(REPORT);
         let now = monotonic_ns();
         if summary.due(now) {
             let d = link.decode_stats();
@@ -338,6 +363,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     }
 
     // clean close: zero velocity, motors off, CLOSE
+    watch.enter(CLOSE);
     link.close(monotonic_ns());
     if let Some(t) = transport.as_mut() {
         while let Some(p) = link.poll_transmit() {
@@ -345,6 +371,9 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
         }
         std::thread::sleep(Duration::from_millis(100));
     }
+    // the ports and the janitor go while the watch still looks
+    drop((state_pub, state_ready, diag_pub, cmd_sub, cmd_ready, janitor));
+    drop(watch);
     info!("bridge-serial stopped: robot link closed");
     Ok(())
 }

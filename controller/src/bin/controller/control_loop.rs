@@ -9,6 +9,7 @@ use std::time::Duration;
 
 use controller::Controller;
 use runtime::clock::monotonic_ns;
+use runtime::loop_watch::{Limits, LoopWatch};
 use runtime::monitor::{Every, Latency, RateLimit};
 use shared_types::config::WaitMode;
 use shared_types::messages::{TELEMETRY_FRAME_RESET, TELEMETRY_NONFINITE};
@@ -17,6 +18,15 @@ use tracing::{debug, info, warn};
 
 use crate::telemetry_log::TelemetryLog;
 use crate::RunArgs;
+
+runtime::loop_stages! {
+    WAIT = "wait for the state",
+    RECEIVE = "receive the state",
+    STEP = "step the law and publish the command",
+    TELEMETRY = "publish the telemetry",
+    REPORT = "log and report",
+    CLOSE = "send the final zero and close the ports",
+}
 
 pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     let loaded = args.common.load()?;
@@ -64,13 +74,22 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     let mut clamped_at_summary = 0u64;
     let mut nonfinite_warn = RateLimit::new(1_000_000_000);
 
+    // the loop's own watchdog: a stalled stage is named; stuck after a stop request, it exits
+    let watch = LoopWatch::start(
+        "controller",
+        STAGES,
+        Limits { warn_after: Duration::from_secs(1), exit_after: Duration::from_secs(3) },
+        stop.clone(),
+    );
     while !stop.requested() {
+        watch.enter(WAIT);
         match wait {
             WaitMode::Event => {
                 state_ready.wait(wait_slice)?;
             }
             WaitMode::BusyPoll => std::hint::spin_loop(),
         }
+        watch.enter(RECEIVE);
         let (newest, _) = state_sub.latest()?;
         let now = monotonic_ns();
         if let Some(state) = newest.filter(|s| last.is_none_or(|l| s.seq != l.seq || s.timestamp_ns != l.timestamp_ns))
@@ -93,6 +112,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
                 );
                 timed_out = false;
             }
+            watch.enter(STEP);
             let t0 = monotonic_ns();
             let mut cmd = ctl.step(state.timestamp_ns, &state);
             let t1 = monotonic_ns();
@@ -125,7 +145,9 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
                     );
                 }
             }
+            watch.enter(TELEMETRY);
             tel_pub.send(tel)?;
+            watch.enter(REPORT);
             compute.record_ns(t1 - t0);
             // meaningful in real time only (lock-step stamps states with simulated time)
             if state.timestamp_ns <= now && now - state.timestamp_ns < 10_000_000_000 {
@@ -155,10 +177,12 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
                 (now - last_at) as f64 / 1e6,
                 state_timeout_s * 1e3
             );
+            watch.enter(STEP);
             cmd_pub.send(ctl.stop_command(now))?;
             cmd_ready.notify()?;
             timed_out = true;
         }
+        watch.enter(REPORT);
         if flush.due(now) {
             if let Some(l) = &mut log {
                 l.flush()?;
@@ -200,11 +224,15 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
         }
     }
 
+    watch.enter(CLOSE);
     cmd_pub.send(ctl.stop_command(monotonic_ns()))?;
     cmd_ready.notify()?;
     if let Some(l) = log {
         l.close()?;
     }
+    // the ports and the janitor go while the watch still looks
+    drop((cmd_pub, cmd_ready, tel_pub, state_sub, state_ready, janitor));
+    drop(watch);
     total_err += err_sum;
     total_n += err_n;
     info!(

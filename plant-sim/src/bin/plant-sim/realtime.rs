@@ -8,6 +8,7 @@
 use std::time::Duration;
 
 use runtime::clock::{monotonic_ns, Ticker};
+use runtime::loop_watch::{Limits, LoopWatch};
 use runtime::monitor::{Every, Latency, RateLimit};
 use runtime::Bus;
 use shared_types::config::WaitMode;
@@ -35,6 +36,18 @@ struct Acting {
     arrival_ns: u64,
 }
 
+runtime::loop_stages! {
+    WAIT_TICK = "wait for the tick",
+    APPLY = "apply the period",
+    PUBLISH = "publish the state",
+    NOTIFY = "notify the state",
+    CONNECT = "update the state's connections",
+    WAIT_COMMAND = "wait for the command",
+    RECEIVE = "receive the commands",
+    REPORT = "flush the log and report",
+    CLOSE = "close the log and the ports",
+}
+
 pub fn run(
     bus: &Bus,
     parts: Parts,
@@ -44,16 +57,28 @@ pub fn run(
     let Parts { mut plant, state_pub, state_ready, cmd_sub, cmd_ready, mut log } = parts;
     // dead peers' resources are removed in a thread of their own, never in this loop
     let janitor = runtime::bus::Janitor::start(bus.robot(), "plant-sim", Duration::from_secs(5))?;
+    // the loop's own watchdog: a stalled stage is named; stuck after a stop request, it exits
+    let period_wall = Duration::from_secs_f64(s.period_s / s.time_scale);
+    let watch = LoopWatch::start(
+        "plant-sim",
+        STAGES,
+        Limits {
+            warn_after: (10 * period_wall).max(Duration::from_secs(1)),
+            exit_after: (20 * period_wall).max(Duration::from_secs(3)),
+        },
+        stop.clone(),
+    );
 
     // the wall-clock grid: a period of simulated time per tick, `time_scale` times faster
     let period_ns = (s.period_s / s.time_scale * 1e9).round() as u64;
     let timeout_ns = (s.command_timeout_s * 1e9).round() as u64;
     let start = monotonic_ns();
-    let end = s.duration_s.map(|d| start + (d / s.time_scale * 1e9) as u64);
     // time-scaled, states carry the plant's simulated time (a period per tick, exactly): the
-    // controller's clock, since time is its argument
+    // controller's clock, since time is its argument. A stall then pauses simulated time (the
+    // ticker's grid moves back) instead of skipping periods, and the duration is simulated time.
     let scaled = s.time_scale != 1.0;
-    let mut ticker = Ticker::new(start, period_ns);
+    let end = s.duration_s.map(|d| start + (d * 1e9) as u64);
+    let mut ticker = if scaled { Ticker::new(start, period_ns).elastic() } else { Ticker::new(start, period_ns) };
     // a restarted plant is a new odometry frame (and a new session)
     let epoch = (start / 1_000_000) as u32 | 1;
     info!(
@@ -111,12 +136,17 @@ pub fn run(
             if stop.requested() {
                 info!("stop requested: bringing the robot to rest along its limits");
                 stopping_since = Some(monotonic_ns());
-            } else if end.is_some_and(|e| monotonic_ns() >= e) {
+            } else if end.is_some_and(|e| {
+                let now = if scaled { start + (plant.time() * 1e9) as u64 } else { monotonic_ns() };
+                now >= e
+            }) {
                 info!("duration reached: bringing the robot to rest along its limits");
                 stopping_since = Some(monotonic_ns());
             }
         }
+        watch.enter(WAIT_TICK);
         let tick = ticker.wait();
+        watch.enter(APPLY);
         let now = monotonic_ns();
         expire(now, &latest, &mut fresh, &mut stale_at, stopping_since.is_some());
         jitter.record_ns(tick.lateness_ns);
@@ -127,9 +157,10 @@ pub fn run(
                     missed = tick.missed,
                     late_ms = tick.lateness_ns as f64 / 1e6,
                     held_back = held,
-                    "deadline miss: woke {:.1} ms late, {} tick(s) skipped",
+                    "deadline miss: woke {:.1} ms late, {} tick(s) {}",
                     (tick.lateness_ns + tick.missed * period_ns) as f64 / 1e6,
-                    tick.missed
+                    tick.missed,
+                    if scaled { "late (simulated time paused, no period skipped)" } else { "skipped" }
                 );
             }
         }
@@ -140,7 +171,10 @@ pub fn run(
             if !answered {
                 counts.unanswered += 1;
             }
-            let total = s.period_s * (1 + tick.missed) as f64;
+            // a skipped tick's period is integrated with the one that follows (an elastic
+            // ticker skips none)
+            let skipped = if scaled { 0 } else { tick.missed };
+            let total = s.period_s * (1 + skipped) as f64;
             let zero = VelocityCommand::zero(now, 0, 0);
             let acting = match latest {
                 Some(a) if stopping_since.is_none() && (fresh || stale_at.is_some()) => a.cmd,
@@ -182,7 +216,9 @@ pub fn run(
         let mut state = plant.measure(stamp);
         state.session_start_ns = start;
         state.epoch = epoch;
+        watch.enter(PUBLISH);
         state_pub.send(state)?;
+        watch.enter(NOTIFY);
         state_ready.notify()?;
         counts.states += 1;
         answered = false;
@@ -206,13 +242,16 @@ pub fn run(
                 _ => tick_at,
             };
             // a controller that joins within the period gets the current state at once
+            watch.enter(CONNECT);
             state_pub.update_connections()?;
+            watch.enter(WAIT_COMMAND);
             match s.wait {
                 WaitMode::Event => {
                     cmd_ready.wait(Duration::from_nanos(deadline.saturating_sub(now).max(1)))?;
                 }
                 WaitMode::BusyPoll => std::hint::spin_loop(),
             }
+            watch.enter(RECEIVE);
             while let Some(c) = cmd_sub.receive()? {
                 let arrival = monotonic_ns();
                 // a stop is always obeyed; any other command must answer the current state,
@@ -257,6 +296,7 @@ pub fn run(
             }
         }
 
+        watch.enter(REPORT);
         if flush.due(monotonic_ns()) {
             if let Some(l) = &mut log {
                 l.flush()?;
@@ -296,9 +336,13 @@ pub fn run(
         }
     }
 
+    watch.enter(CLOSE);
     if let Some(l) = log {
         l.close()?;
     }
+    // the ports and the janitor go while the watch still looks
+    drop((state_pub, state_ready, cmd_sub, cmd_ready, janitor));
+    drop(watch);
     let st = plant.true_state();
     if st[3].abs() < 1e-4 && st[4].abs() < 1e-4 {
         info!(u = st[3], w = st[4], "plant-sim stopped; robot at rest");
