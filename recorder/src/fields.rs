@@ -141,7 +141,7 @@ mod tests {
         let mut c = vec![];
         cells(&f, &mut c);
         assert_eq!(columns(&f).len(), c.len());
-        assert_eq!(columns(&f).len(), 22);
+        assert_eq!(columns(&f).len(), 21, "4 scalars, 4 pairs, theta_1..6, 3 scalars");
         let j = json(&f);
         assert_eq!(j.as_object().unwrap().len(), f.len());
         assert_eq!(j["theta_hat"][1], 2.0);

@@ -45,16 +45,16 @@ fn twenty_kill_9s_in_the_middle_of_writing_leave_every_file_readable() {
     let _g = serial();
     let dir = TempDir::new("rec-kill");
     let robot = robot_id("reckill");
-    // 200 Hz: about 600 frames a second, so a kill lands while frames are being written. (At
-    // 1 kHz the plant twice failed to stop within 15 s of its SIGINT in CI, after the recorder
-    // kills; not reproduced by hand, and open on issue 8.)
-    let (mut plant, mut ctl) = system(&robot, dir.path(), "5");
+    // 1 kHz: about 3000 frames a second, so a kill lands while frames are being written (this
+    // test once found a plant that did not stop after them: a listener wait of under 1 us that
+    // blocked for good, runtime/src/bus.rs)
+    let (mut plant, mut ctl) = system(&robot, dir.path(), "1");
     let out = dir.path().join("recording");
     let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(9);
     for _ in 0..20 {
         let mut r = Proc::spawn("recorder", &bin("recorder"), &["--robot", &robot, "--out", s(&out)], dir.path());
         r.wait_for("recording", 20 * S);
-        // at least 30 states (150 ms at 200 Hz) in each file
+        // at least 150 states in each file
         std::thread::sleep(Duration::from_millis(rng.random_range(150..400)));
         r.kill9();
     }
