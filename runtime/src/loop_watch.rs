@@ -160,15 +160,16 @@ mod tests {
         let w = LoopWatch::start(
             "test",
             &["a", "b"],
-            Limits { warn_after: Duration::from_millis(200), exit_after: Duration::from_millis(300) },
+            // 1 s: far above this machine's stalls (100-170 ms), well below the loop's 2.5 s
+            Limits { warn_after: Duration::from_millis(500), exit_after: Duration::from_secs(1) },
             stop.clone(),
         );
         stop.request();
-        for k in 0..20 {
+        for k in 0..125 {
             w.enter(k % 2);
             std::thread::sleep(Duration::from_millis(20));
         }
-        // still here: a moving loop is never ended, stop requested or not
+        // still here after 2.5 s: a loop that moves is never ended, stop requested or not
     }
 
     /// In a child process (this test binary run again): a loop stuck in stage 1 after a stop
