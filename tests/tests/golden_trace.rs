@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use shared_types::config::Scenario;
 use system_tests::{scenario_path, workspace_root};
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 struct Golden {
     digest: String,
     windows: Vec<f64>,
@@ -80,7 +80,8 @@ fn every_shipped_run_is_bit_identical_to_the_kept_trace() {
     for (run, g) in &now {
         match kept.get(run) {
             None => differ.push(format!("{run}: not in the kept trace")),
-            Some(k) if k != g => differ.push(format!("{run}: kept {k:?}\n    now {g:?}")),
+            // the digest holds the bits; the readable numbers do not survive JSON exactly
+            Some(k) if (&k.digest, k.periods) != (&g.digest, g.periods) => differ.push(format!("{run}: kept {k:?}\n    now {g:?}")),
             Some(_) => {}
         }
     }
