@@ -19,5 +19,6 @@ pub mod frame;
 pub mod mcap_export;
 pub mod reader;
 pub mod record;
+#[cfg(feature = "bus")]
 pub mod tap;
 pub mod writer;

@@ -11,14 +11,12 @@
 //!   loop stuck after a stop request ends the process.
 //! - [`shutdown`]: the Ctrl-C / SIGTERM stop flag.
 //! - [`realtime`]: `--rt-priority`, `--cpu`, `--mlock` for each process.
-//! - [`launch`]: the launchers' children (bound to the launcher's life) and their stop.
 //!
 //! Nothing here knows about control laws or models.
 
 pub mod bus;
 pub mod cli;
 pub mod clock;
-pub mod launch;
 pub mod logging;
 pub mod loop_watch;
 pub mod monitor;

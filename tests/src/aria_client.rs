@@ -9,10 +9,10 @@ use std::os::unix::fs::OpenOptionsExt;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use bridge_serial::command;
-use bridge_serial::link::{Link, LinkConfig, LinkEvent};
-use bridge_serial::sip::{ConfigPac, IoPac, Sip};
-use bridge_serial::units::{Odometry, Units};
+use aria_protocol::command;
+use aria_protocol::link::{Link, LinkConfig, LinkEvent};
+use aria_protocol::sip::{ConfigPac, IoPac, Sip};
+use aria_protocol::units::{Odometry, Units};
 
 /// One SIP as the client saw it.
 #[derive(Debug, Clone, Copy)]

@@ -1,12 +1,12 @@
 //! The robot link as real processes: controller -> bridge-serial -> firmware emulator
-//! (`plant-sim arcos`) over a pseudo-terminal and over TCP. Same rules as processes.rs: event
+//! (`arcos`) over a pseudo-terminal and over TCP. Same rules as processes.rs: event
 //! mode, generous timeouts, one test at a time, every process reaped.
 
 use std::path::Path;
 use std::sync::Mutex;
 use std::time::Duration;
 
-use plant_sim::experiment::run_scenario;
+use lab::experiment::run_scenario;
 use shared_types::config::Scenario;
 use system_tests::{bin, robot_id, stop_times, workspace_root, Csv, Proc, TempDir};
 
@@ -28,10 +28,10 @@ fn free_port() -> u16 {
 fn emulator(name: &str, dir: &Path, port: &[&str], extra: &[&str]) -> Proc {
     let log = dir.join(format!("{name}.csv"));
     // the paper's robot behind the firmware, as the in-process simulation they are compared with
-    let mut args = vec!["arcos", "--motion", "paper", "--log", s(&log)];
+    let mut args = vec!["--motion", "paper", "--log", s(&log)];
     args.extend_from_slice(port);
     args.extend_from_slice(extra);
-    Proc::spawn(name, &bin("plant-sim"), &args, dir)
+    Proc::spawn(name, &bin("arcos"), &args, dir)
 }
 
 fn bridge(name: &str, robot: &str, dir: &Path, port: &[&str], extra: &[&str]) -> Proc {

@@ -1,4 +1,4 @@
-//! The firmware emulator (`plant-sim arcos`) as ARIA programs meet it: each test starts the
+//! The firmware emulator (`arcos`) as ARIA programs meet it: each test starts the
 //! real emulator on a pseudo-terminal and drives it through our protocol library's client link,
 //! as a client program drives a robot: position commands (HEAD, MOVE), the profile's
 //! acceleration and deceleration, E_STOP, IOREQUEST, CONFIG, sonar on a map, stalls and
@@ -7,9 +7,9 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use bridge_serial::command::id;
-use bridge_serial::link::LinkConfig;
-use bridge_serial::units::th_to_rad;
+use aria_protocol::command::id;
+use aria_protocol::link::LinkConfig;
+use aria_protocol::units::th_to_rad;
 use system_tests::aria_client::{AriaClient, Seen};
 use system_tests::{bin, Csv, Proc, TempDir};
 
@@ -32,13 +32,13 @@ fn emulator(name: &str, extra: &[&str], map: Option<&str>) -> Emu {
     let tty = dir.path().join("robot-tty");
     let log = dir.path().join("emulator.csv");
     let map_path = dir.path().join("world.map");
-    let mut args = vec!["arcos", "--pty", tty.to_str().unwrap(), "--log", log.to_str().unwrap()];
+    let mut args = vec!["--pty", tty.to_str().unwrap(), "--log", log.to_str().unwrap()];
     if let Some(text) = map {
         std::fs::write(&map_path, text).unwrap();
         args.extend(["--map", map_path.to_str().unwrap()]);
     }
     args.extend_from_slice(extra);
-    let proc = Proc::spawn("emulator", &bin("plant-sim"), &args, dir.path());
+    let proc = Proc::spawn("emulator", &bin("arcos"), &args, dir.path());
     proc.wait_for("firmware emulator", 20 * S);
     Emu { proc, tty, log, _dir: dir }
 }
@@ -289,8 +289,8 @@ fn bad_maps_are_refused_with_the_line() {
     let map = dir.path().join("bad.map");
     std::fs::write(&map, "LINES\n0 0 1000\n").unwrap();
     let tty = dir.path().join("tty");
-    let out = std::process::Command::new(bin("plant-sim"))
-        .args(["arcos", "--pty", tty.to_str().unwrap(), "--map", map.to_str().unwrap()])
+    let out = std::process::Command::new(bin("arcos"))
+        .args(["--pty", tty.to_str().unwrap(), "--map", map.to_str().unwrap()])
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);

@@ -10,7 +10,7 @@
 
 use std::collections::BTreeMap;
 
-use plant_sim::experiment::{run_scenario, RunResult};
+use lab::experiment::{run_scenario, RunResult};
 use serde::{Deserialize, Serialize};
 use shared_types::config::Scenario;
 use system_tests::{scenario_path, workspace_root};
@@ -81,7 +81,9 @@ fn every_shipped_run_is_bit_identical_to_the_kept_trace() {
         match kept.get(run) {
             None => differ.push(format!("{run}: not in the kept trace")),
             // the digest holds the bits; the readable numbers do not survive JSON exactly
-            Some(k) if (&k.digest, k.periods) != (&g.digest, g.periods) => differ.push(format!("{run}: kept {k:?}\n    now {g:?}")),
+            Some(k) if (&k.digest, k.periods) != (&g.digest, g.periods) => {
+                differ.push(format!("{run}: kept {k:?}\n    now {g:?}"))
+            }
             Some(_) => {}
         }
     }

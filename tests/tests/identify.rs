@@ -4,7 +4,7 @@
 use std::path::Path;
 use std::process::Command;
 
-use plant_sim::experiment::{output, run_scenario};
+use lab::experiment::{output, run_scenario};
 use shared_types::config::Scenario;
 use system_tests::{bin, TempDir};
 

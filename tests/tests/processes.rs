@@ -7,7 +7,7 @@ use std::path::Path;
 use std::sync::Mutex;
 use std::time::Duration;
 
-use plant_sim::experiment::run_scenario;
+use lab::experiment::run_scenario;
 use shared_types::config::Scenario;
 use system_tests::{bin, robot_id, scenario_path, stop_times, workspace_root, Csv, Proc, TempDir};
 

@@ -22,8 +22,8 @@ fn emulator(dir: &TempDir) -> (Proc, String, std::path::PathBuf) {
     let log = dir.path().join("emulator.csv");
     let e = Proc::spawn(
         "emulator",
-        &bin("plant-sim"),
-        &["arcos", "--motion", "paper", "--pty", &tty, "--log", log.to_str().unwrap()],
+        &bin("arcos"),
+        &["--motion", "paper", "--pty", &tty, "--log", log.to_str().unwrap()],
         dir.path(),
     );
     e.wait_for("firmware emulator", 20 * S);

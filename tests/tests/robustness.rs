@@ -1,7 +1,7 @@
 //! The robustness benchmark (scenarios/robustness.toml, issue 7): the robust law holds on robots
 //! that eq. (1) does not describe, and stays the paper's equal where it does.
 
-use plant_sim::experiment::{run_scenario, RunResult};
+use lab::experiment::{run_scenario, RunResult};
 use shared_types::config::Scenario;
 use system_tests::{scenario_path, workspace_root};
 

@@ -1,6 +1,6 @@
 //! Each shipped scenario meets its acceptance figure (controller-reference.md, issue 2).
 
-use plant_sim::experiment::{run_scenario, RunResult};
+use lab::experiment::{run_scenario, RunResult};
 use shared_types::config::Scenario;
 use system_tests::{scenario_path, workspace_root};
 

@@ -62,11 +62,13 @@ fn the_default_run_shows_the_headline_before_and_after_adaptation() {
     let out = Command::new(bin("sim-system")).args(["--robot", &robot, "--out"]).arg(dir.path()).output().unwrap();
     let wall = t.elapsed().as_secs_f64();
     let stderr = String::from_utf8_lossy(&out.stderr);
+    let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{stderr}");
     assert!(stderr.contains("200 s of `author-eight` at 10x"), "{stderr}");
     assert!(wall < 40.0, "the default run takes about 20 s: {wall:.1} s");
+    // the headline is on stdout, the logs on stderr
     let window = |label: &str| -> f64 {
-        let line = stderr.lines().find(|l| l.contains(label)).unwrap_or_else(|| panic!("no `{label}` line:\n{stderr}"));
+        let line = stdout.lines().find(|l| l.contains(label)).unwrap_or_else(|| panic!("no `{label}` line:\n{stdout}"));
         line.split(": ").nth(1).and_then(|x| x.split(' ').next()).and_then(|x| x.parse().ok()).unwrap()
     };
     // the author's figures (controller-reference.md section 4), through the processes at 10x
@@ -76,7 +78,7 @@ fn the_default_run_shows_the_headline_before_and_after_adaptation() {
     assert!(after < 0.045, "170-200 s: {after}");
     for plot in ["distance_error.png", "adaptive_path.png", "adaptive_theta.png"] {
         assert!(dir.path().join(plot).exists(), "{plot}");
-        assert!(stderr.contains(plot));
+        assert!(stdout.contains(plot));
     }
     let ctl = Csv::read(&dir.path().join("controller.csv"));
     let t = ctl.f64s("t");
@@ -147,7 +149,9 @@ fn plant_sim_refuses_durations_and_timeouts_that_cannot_work() {
         (vec!["arcos", "--pty", "/nonexistent-dir/tty"], "--pty /nonexistent-dir/tty"),
         (vec!["arcos", "--tcp", "1.2.3.4.5:80"], "--tcp 1.2.3.4.5:80"),
     ] {
-        let out = Command::new(bin("plant-sim")).args(&args).output().unwrap();
+        // `arcos ...` is the emulator's own binary now
+        let (b, args) = if args[0] == "arcos" { ("arcos", &args[1..]) } else { ("plant-sim", &args[..]) };
+        let out = Command::new(bin(b)).args(args).output().unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
         assert!(stderr.contains(needle), "{args:?}: {stderr}");
@@ -158,6 +162,7 @@ fn plant_sim_refuses_durations_and_timeouts_that_cannot_work() {
         ("experiment", "scenario"),
         ("bridge-serial", "robot link"),
         ("identify", "Identifies"),
+        ("arcos", "firmware emulator"),
     ] {
         let help = String::from_utf8_lossy(&Command::new(bin(b)).arg("--help").output().unwrap().stdout).to_string();
         assert!(help.contains(words), "{b} --help:\n{help}");

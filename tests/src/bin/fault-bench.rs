@@ -54,8 +54,8 @@ fn trial(mode: &str, k: u32, extra: &[String]) -> Result<StopTimes, String> {
             let tty = dir.path().join("tty");
             let e = Proc::spawn(
                 "emulator",
-                &bin("plant-sim"),
-                &["arcos", "--motion", "paper", "--pty", s(&tty), "--log", s(&wheels)],
+                &bin("arcos"),
+                &["--motion", "paper", "--pty", s(&tty), "--log", s(&wheels)],
                 dir.path(),
             );
             e.wait_for("firmware emulator", Duration::from_secs(20));

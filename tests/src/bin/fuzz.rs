@@ -15,11 +15,11 @@
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::PathBuf;
 
-use bridge_serial::command;
-use bridge_serial::link::{Link, LinkConfig};
-use bridge_serial::packet::{Decoder, Packet};
-use bridge_serial::server::{Server, ServerConfig};
-use bridge_serial::sip::Sip;
+use aria_protocol::command;
+use aria_protocol::link::{Link, LinkConfig};
+use aria_protocol::packet::{Decoder, Packet};
+use aria_protocol::server::{Server, ServerConfig};
+use aria_protocol::sip::Sip;
 use bridge_serial::watchdog::{CommandGuard, Limits, Verdict};
 use clap::Parser;
 use rand::{Rng, SeedableRng};
@@ -158,7 +158,7 @@ fn mutate(rng: &mut Pcg64Mcg, seeds: &[Vec<u8>], text: bool) -> Vec<u8> {
 /// Feeds `input` in random chunks at advancing times, then checks recovery: ten clean SYNC0
 /// packets at 100 ms spacing (1 s of clean bytes) must not all be lost.
 fn decoder(input: &[u8], rng: &mut Pcg64Mcg) -> Result<(), String> {
-    for max in [None, Some(bridge_serial::packet::MAX_SEND_COUNT)] {
+    for max in [None, Some(aria_protocol::packet::MAX_SEND_COUNT)] {
         let mut d = max.map_or_else(Decoder::new, Decoder::with_max_count);
         let mut t = 0u64;
         let mut rest = input;

@@ -3,8 +3,8 @@
 
 use std::time::Duration;
 
-use bridge_serial::link::{Link, LinkConfig, LinkEvent, LinkState, MotionLimits};
-use bridge_serial::units::{Odometry, Units};
+use aria_protocol::link::{Link, LinkConfig, LinkEvent, LinkState, MotionLimits};
+use aria_protocol::units::{Odometry, Units};
 use bridge_serial::watchdog::{CommandGuard, Limits, Verdict};
 use runtime::clock::monotonic_ns;
 use runtime::loop_watch::{self, LoopWatch};

@@ -4,11 +4,8 @@
 //! stopping the robot when commands stop. `--lockstep` instead advances one period per answered
 //! state, as fast as the processes go, giving the in-process runner's results bit for bit.
 
-mod arcos;
 mod lockstep;
-mod pty;
 mod realtime;
-mod state_log;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -29,9 +26,6 @@ struct Cli {
 enum Command {
     /// Run the simulated robot (real time by default).
     Run(RunArgs),
-    /// Run the robot-firmware emulator: the ARIA server side around the model, on a
-    /// pseudo-terminal (--pty PATH) or TCP (--tcp ADDR), for bridge-serial and other clients.
-    Arcos(arcos::ArcosArgs),
 }
 
 /// Options of `plant-sim run`.
@@ -99,7 +93,7 @@ pub struct Parts {
     pub state_ready: runtime::bus::Wakeup,
     pub cmd_sub: runtime::bus::CommandSubscriber,
     pub cmd_ready: runtime::bus::WakeupListener,
-    pub log: Option<state_log::StateLog>,
+    pub log: Option<plant_sim::state_log::StateLog>,
 }
 
 impl Parts {
@@ -111,7 +105,7 @@ impl Parts {
             state_ready: bus.state_ready_notifier()?,
             cmd_sub: bus.command_subscriber()?,
             cmd_ready: bus.command_ready_listener()?,
-            log: s.log.as_deref().map(|p| state_log::StateLog::create(p, run.controller.a)).transpose()?,
+            log: s.log.as_deref().map(|p| plant_sim::state_log::StateLog::create(p, run.controller.a)).transpose()?,
         })
     }
 }
@@ -122,10 +116,6 @@ fn main() -> ExitCode {
             runtime::logging::init(args.common.json);
             args.rt.apply("plant-sim");
             run(args)
-        }
-        Command::Arcos(args) => {
-            runtime::logging::init(args.json);
-            arcos::run(args)
         }
     };
     match result {

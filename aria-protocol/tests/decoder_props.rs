@@ -1,9 +1,9 @@
 //! Property tests of the framing: round trips, and garbage, bit flips, truncation and split
 //! reads never panic and the decoder resynchronises on the next good packet.
 
-use bridge_serial::command::{self, decode_arg, Arg};
-use bridge_serial::packet::{Decoder, Packet};
-use bridge_serial::sip::{ConfigPac, Sip, SipTail};
+use aria_protocol::command::{self, decode_arg, Arg};
+use aria_protocol::packet::{Decoder, Packet};
+use aria_protocol::sip::{ConfigPac, Sip, SipTail};
 use proptest::prelude::*;
 
 fn decode_all(chunks: &[&[u8]]) -> (Vec<Packet>, Decoder) {
@@ -102,8 +102,8 @@ proptest! {
         let p = Packet::new(id, &payload).unwrap();
         let _ = Sip::decode(&Packet::new(0x32, &payload).unwrap());
         let _ = ConfigPac::decode(&Packet::new(0x20, &payload).unwrap());
-        let _ = bridge_serial::sip::Identity::decode(&Packet::new(2, &payload).unwrap());
-        let _ = bridge_serial::sip::IoPac::decode(&Packet::new(0xF0, &payload).unwrap());
+        let _ = aria_protocol::sip::Identity::decode(&Packet::new(2, &payload).unwrap());
+        let _ = aria_protocol::sip::IoPac::decode(&Packet::new(0xF0, &payload).unwrap());
         let _ = decode_arg(p.payload());
     }
 
@@ -126,7 +126,7 @@ proptest! {
 
 #[test]
 fn config_round_trips_and_a_truncated_one_leaves_zeros() {
-    let c = bridge_serial::server::ServerConfig::p3dx("emu", "p3dx-sh").config;
+    let c = aria_protocol::server::ServerConfig::p3dx("emu", "p3dx-sh").config;
     let p = c.encode().unwrap();
     assert_eq!(ConfigPac::decode(&p).unwrap(), c);
     // Soar-style: only up to TRANSVELMAX is needed; cut the packet there

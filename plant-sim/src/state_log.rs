@@ -6,7 +6,7 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::Path;
 
-use plant_sim::ModelState;
+use crate::ModelState;
 use shared_types::VelocityCommand;
 
 /// Header of the plant log.

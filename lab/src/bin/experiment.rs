@@ -1,11 +1,16 @@
 //! `experiment [SCENARIO.toml] [--out DIR]`: runs every run of a scenario in process and writes
 //! one CSV per run, `summary.json` and PNG plots into DIR.
+//!
+//! `experiment [SCENARIO.toml] --from-log controller.csv [--run R] [--until-s T] --out DIR`
+//! reads a controller process's log instead, as a run of the scenario, and prints its headline
+//! (the mean distance error in the scenario's windows) and writes its plots: `sim-system` ends
+//! with it.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::Parser;
-use plant_sim::experiment::{output, plot, run_scenario};
+use lab::experiment::{from_log, headline, output, plot, run_scenario};
 use shared_types::config::Scenario;
 
 /// Runs a tracking scenario (plant + controller, in process, deterministic) and writes its logs,
@@ -22,6 +27,17 @@ struct Args {
     /// Skip the PNG plots.
     #[arg(long)]
     no_plots: bool,
+    /// Read this controller log (`controller run --log`) as a run of the scenario, print its
+    /// headline and write its plots, instead of running the scenario.
+    #[arg(long)]
+    from_log: Option<PathBuf>,
+    /// With --from-log: the scenario's run the log is of (default: the first).
+    #[arg(long, requires = "from_log")]
+    run: Option<String>,
+    /// With --from-log: the trajectory time [s] the run ended at (later steps answered a robot
+    /// braking to rest). Default: the scenario's duration.
+    #[arg(long, requires = "from_log", value_parser = runtime::cli::positive_seconds)]
+    until_s: Option<f64>,
 }
 
 fn main() -> ExitCode {
@@ -36,8 +52,11 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         Some(p) => (Scenario::load(p)?, p.parent().unwrap_or(Path::new(".")).to_path_buf()),
         None => (Scenario::default(), PathBuf::from(".")),
     };
-    let out = args.out.unwrap_or_else(|| PathBuf::from("out").join(&scenario.name));
+    let out = args.out.clone().unwrap_or_else(|| PathBuf::from("out").join(&scenario.name));
     std::fs::create_dir_all(&out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    if let Some(log) = &args.from_log {
+        return report(&args, &scenario, log, &out);
+    }
 
     let results = run_scenario(&scenario, &base_dir)?;
     let summary = output::Summary::new(&scenario, &results);
@@ -69,6 +88,20 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     println!("  summary: {}", out.join("summary.json").display());
     if !args.no_plots {
         println!("  plots:   {}", out.join("*.png").display());
+    }
+    Ok(())
+}
+
+/// `--from-log`: the headline and the plots of a controller process's log.
+fn report(args: &Args, scenario: &Scenario, log: &Path, out: &Path) -> Result<(), Box<dyn std::error::Error>> {
+    let run = scenario.run_named(args.run.as_deref())?;
+    let until = args.until_s.unwrap_or(scenario.duration_s);
+    let result = from_log::controller_log(log, scenario, &run, until)?;
+    println!("{}", headline::headline(scenario, &result));
+    if !args.no_plots {
+        for f in plot::write_all(out, scenario, std::slice::from_ref(&result))? {
+            println!("  plot: {}", f.display());
+        }
     }
     Ok(())
 }

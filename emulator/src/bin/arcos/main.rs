@@ -1,9 +1,9 @@
-//! `plant-sim arcos`: the robot-firmware emulator. The server side of the ARIA protocol
-//! (`bridge_serial::server`) around a robot model, on a pseudo-terminal or a TCP port, so that
+//! `arcos`: the robot-firmware emulator. The server side of the ARIA protocol
+//! (`aria_protocol::server`) around a robot model, on a pseudo-terminal or a TCP port, so that
 //! tests and ARIA programs can swap the real robot for the simulator at the serial line.
 //!
 //! Every 5 ms (the firmware's servo cycle) the firmware's motion control
-//! (`bridge_serial::motion`: velocity and position commands, the SETA/SETRA profile) turns the
+//! (`aria_protocol::motion`: velocity and position commands, the SETA/SETRA profile) turns the
 //! commands into wheel velocities, and the robot model follows them:
 //! - `--motion firmware` (default): the wheels reach the profiled velocity exactly (the
 //!   scenario's plant as `model = "servo"`), as the ARCOS speed loops do; a client that sends
@@ -25,10 +25,10 @@ use std::net::{TcpListener, TcpStream};
 use std::path::PathBuf;
 use std::time::Duration;
 
-use bridge_serial::motion::wrap;
-use bridge_serial::server::{Sensors, Server, ServerConfig, ServerEvent};
-use plant_sim::sonar::{SonarConfig, SonarRing};
-use plant_sim::world::Map;
+use aria_protocol::motion::wrap;
+use aria_protocol::server::{Sensors, Server, ServerConfig, ServerEvent};
+use emulator::sonar::{SonarConfig, SonarRing};
+use emulator::world::Map;
 use plant_sim::{ModelState, Plant};
 use runtime::clock::{monotonic_ns, Ticker};
 use runtime::monitor::Every;
@@ -36,11 +36,17 @@ use shared_types::config::PlantModel;
 use shared_types::VelocityCommand;
 use tracing::{info, warn};
 
-use crate::pty::Pty;
-use crate::state_log::StateLog;
+mod pty;
 
-/// Options of `plant-sim arcos`.
-#[derive(clap::Args, Debug, Clone)]
+use clap::Parser;
+use plant_sim::state_log::StateLog;
+use pty::Pty;
+use std::process::ExitCode;
+
+/// The Pioneer firmware emulator: the ARIA server side around the robot model, on a
+/// pseudo-terminal (--pty PATH) or TCP (--tcp ADDR), for bridge-serial and other ARIA clients.
+#[derive(Parser, Debug, Clone)]
+#[command(version)]
 #[command(group(clap::ArgGroup::new("port").required(true).args(["pty", "tcp"])))]
 pub struct ArcosArgs {
     /// Scenario (robot parameters, limits, initial pose); default: the built-in author-eight.
@@ -240,7 +246,16 @@ impl Port {
     }
 }
 
-pub fn run(args: ArcosArgs) -> Result<(), Box<dyn std::error::Error>> {
+fn main() -> ExitCode {
+    let args = ArcosArgs::parse();
+    runtime::logging::init(args.json);
+    match run(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => runtime::cli::fail("arcos", e),
+    }
+}
+
+fn run(args: ArcosArgs) -> Result<(), Box<dyn std::error::Error>> {
     let common = runtime::cli::CommonArgs {
         robot: "pioneer".into(),
         config: args.config.clone(),

@@ -3,9 +3,9 @@
 
 use std::hint::black_box;
 
-use bridge_serial::command::{self, id};
-use bridge_serial::packet::Decoder;
-use bridge_serial::sip::{Sip, SipTail};
+use aria_protocol::command::{self, id};
+use aria_protocol::packet::Decoder;
+use aria_protocol::sip::{Sip, SipTail};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 
 fn sip_bytes() -> Vec<u8> {

@@ -5,6 +5,7 @@
 //! the multi-process lock-step mode drives the same `step` functions and must match bit for bit.
 
 pub mod from_log;
+pub mod headline;
 pub mod metrics;
 pub mod output;
 pub mod plot;
@@ -17,8 +18,8 @@ use serde::Serialize;
 use shared_types::config::{ResolvedRun, Scenario};
 use shared_types::messages::TELEMETRY_SATURATED;
 
-use crate::Plant;
 pub use metrics::{Metrics, WindowStats};
+use plant_sim::Plant;
 
 /// One logged sample (the CSV columns).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

@@ -21,7 +21,7 @@ use std::process::{Child, Command, ExitCode};
 use std::time::{Duration, Instant};
 
 use clap::Parser;
-use runtime::launch::{self, interrupt, reap};
+use launchers::launch::{self, interrupt, reap};
 
 /// Runs plant-sim and controller as separate processes over iceoryx2.
 #[derive(Parser, Debug)]
@@ -78,40 +78,19 @@ fn spawn(bin: &Path, args: &Args, log: &Path, duration_s: Option<f64>) -> Result
     launch::spawn_bound(cmd)
 }
 
-/// The run's headline from the controller's log: the mean distance error in the scenario's
-/// windows (before and after adaptation for the built-in default), and the plots.
-fn summarize(ctl_log: &Path, loaded: &runtime::cli::Loaded, out: &Path, duration_s: f64) {
-    let sc = &loaded.scenario;
-    let result = match plant_sim::experiment::from_log::controller_log(ctl_log, sc, &loaded.run, duration_s) {
-        Ok(r) => r,
-        Err(e) => {
-            eprintln!("sim-system: no summary: {e}");
-            return;
-        }
-    };
-    let start = loaded.run.controller.adaptation.start_s;
-    let adapting = loaded.run.controller.adaptation.enabled;
-    let last_t = result.samples.last().map_or(0.0, |s| s.t);
-    eprintln!("sim-system: mean distance error over {:.0} s of `{}`: {:.4} m", last_t, sc.name, result.metrics.mean());
-    for w in result.metrics.windows() {
-        if w.to_s > last_t + sc.control_period_s + 1e-6 {
-            eprintln!("  {:>5.0}-{:<5.0} s: not reached (the run ended at {:.0} s)", w.from_s, w.to_s, last_t);
-            continue;
-        }
-        let phase = match (adapting, w.to_s <= start + 1e-9) {
-            (true, true) => "before adaptation",
-            (true, false) => "with adaptation",
-            (false, _) => "",
-        };
-        eprintln!("  {:>5.0}-{:<5.0} s: {:.4} m  {phase}", w.from_s, w.to_s, w.mean_dist_error_m);
+/// The run's headline from the controller's log, by the lab's `experiment --from-log`: the
+/// mean distance error in the scenario's windows (before and after adaptation for the built-in
+/// default), and the plots. It prints on our stdout.
+fn summarize(bin: &Path, args: &Args, ctl_log: &Path, duration_s: f64) {
+    let mut cmd = Command::new(bin);
+    if let Some(c) = &args.config {
+        cmd.arg(c);
     }
-    match plant_sim::experiment::plot::write_all(out, sc, std::slice::from_ref(&result)) {
-        Ok(files) => {
-            for f in files {
-                eprintln!("  plot: {}", f.display());
-            }
-        }
-        Err(e) => eprintln!("sim-system: no plots: {e}"),
+    cmd.arg("--from-log").arg(ctl_log).args(["--until-s", &duration_s.to_string()]).arg("--out").arg(&args.out);
+    match cmd.status() {
+        Ok(st) if st.success() => {}
+        Ok(st) => eprintln!("sim-system: no summary: experiment --from-log exited {st}"),
+        Err(e) => eprintln!("sim-system: no summary: cannot run {}: {e}", bin.display()),
     }
 }
 
@@ -131,8 +110,9 @@ fn run(args: Args) -> Result<ExitCode, String> {
         ("controller", "controller"),
         ("plant-sim", "plant-sim"),
         ("recorder", "recorder"),
+        ("lab", "experiment"),
     ])?;
-    let (ctl_bin, plant_bin, rec_bin) = (&bins[0], &bins[1], &bins[2]);
+    let (ctl_bin, plant_bin, rec_bin, lab_bin) = (&bins[0], &bins[1], &bins[2], &bins[3]);
     std::fs::create_dir_all(&args.out).map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
     let stop = runtime::shutdown::Stop::on_signals().map_err(|e| format!("cannot install signal handler: {e}"))?;
     let (plant_log, ctl_log) = (args.out.join("plant.csv"), args.out.join("controller.csv"));
@@ -217,6 +197,6 @@ fn run(args: Args) -> Result<ExitCode, String> {
     if let Some(e) = early {
         return Err(e);
     }
-    summarize(&ctl_log, &loaded, &args.out, duration_s);
+    summarize(lab_bin, &args, &ctl_log, duration_s);
     Ok(if ctl_code == Some(0) && plant_code == Some(0) { ExitCode::SUCCESS } else { ExitCode::FAILURE })
 }

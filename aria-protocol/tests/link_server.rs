@@ -1,9 +1,9 @@
 //! The client link against the firmware server, in memory with a simulated clock: every
 //! handshake quirk and fault as a test that runs in microseconds, with no port and no sleeps.
 
-use bridge_serial::command::{self, id};
-use bridge_serial::link::{Link, LinkConfig, LinkEvent, LinkState};
-use bridge_serial::server::{Mode, Server, ServerConfig, ServerEvent};
+use aria_protocol::command::{self, id};
+use aria_protocol::link::{Link, LinkConfig, LinkEvent, LinkState};
+use aria_protocol::server::{Mode, Server, ServerConfig, ServerEvent};
 
 const MS: u64 = 1_000_000;
 

@@ -2,9 +2,9 @@
 
 use std::collections::HashMap;
 
-use bridge_serial::command::{self, decode_arg, id, split_vel2, Arg};
-use bridge_serial::packet::{checksum, Decoder, Packet};
-use bridge_serial::sip::{Identity, Sip};
+use aria_protocol::command::{self, decode_arg, id, split_vel2, Arg};
+use aria_protocol::packet::{checksum, Decoder, Packet};
+use aria_protocol::sip::{Identity, Sip};
 
 fn golden() -> HashMap<String, Vec<u8>> {
     let text = include_str!("data/golden.txt");

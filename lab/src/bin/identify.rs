@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::Parser;
-use plant_sim::identify::{identify, Identified, Options, Signals};
+use lab::identify::{identify, Identified, Options, Signals};
 
 /// Identifies the robot's eq. (1) parameters theta_1..theta_6 and its command-to-motion delay
 /// from a log (least squares on window-integrated equations; delay by search).

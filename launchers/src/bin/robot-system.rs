@@ -15,7 +15,7 @@ use std::process::{Child, Command, ExitCode};
 use std::time::{Duration, Instant};
 
 use clap::{ArgGroup, Parser};
-use runtime::launch::{self, interrupt, reap};
+use launchers::launch::{self, interrupt, reap};
 use runtime::realtime::RtArgs;
 
 /// Runs bridge-serial and controller for one robot over iceoryx2.
@@ -41,7 +41,7 @@ struct Args {
     /// A simulator over TCP, host:port (MobileSim/AMRISim: localhost:8101).
     #[arg(long)]
     tcp: Option<String>,
-    /// The firmware emulator's pseudo-terminal (`plant-sim arcos --pty PATH`).
+    /// The firmware emulator's pseudo-terminal (`arcos --pty PATH`).
     #[arg(long)]
     pty: Option<String>,
     /// Stop after this long [s] (default: run until Ctrl-C or SIGTERM).

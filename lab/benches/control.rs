@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use controller::Controller;
 use criterion::{criterion_group, criterion_main, Criterion};
-use plant_sim::experiment::run_scenario;
+use lab::experiment::run_scenario;
 use plant_sim::Plant;
 use shared_types::config::Scenario;
 use shared_types::VelocityCommand;
