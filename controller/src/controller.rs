@@ -1,64 +1,23 @@
 //! The cascaded controller of paper Fig. 2: one sampled step per robot state.
 //!
-//! `step` evaluates the reference at the current time, runs the kinematic law (eq. 4), obtains
-//! d/dt(v_c), runs the dynamic compensation with the current estimate theta^, then updates theta^
-//! by the adaptation law (eq. 13 or 17) for the next step. No allocation, no I/O: time is an
-//! argument, so the in-process runner, the lock-step processes and replays give identical numbers.
+//! `step` places the state in the robot side's session (`session.rs`: trajectory time, the
+//! odometry frame), samples the reference, and runs the tracking law (`tracking.rs`: eq. (4) ->
+//! eqs. (7-9) -> eq. (13)/(17)), then assembles the command and the telemetry. No allocation, no
+//! I/O: time is an argument, so the in-process runner, the lock-step processes and replays give
+//! identical numbers.
 
 use std::path::Path;
 
-use shared_types::config::{ControllerConfig, DerivativeKind, Limits, OnReset, Predictor, TrajectoryConfig, UpdateLaw};
+use shared_types::config::{ControllerConfig, TrajectoryConfig};
 use shared_types::messages::{
     TELEMETRY_ADAPTING, TELEMETRY_FRAME_RESET, TELEMETRY_FROZEN, TELEMETRY_NONFINITE, TELEMETRY_SATURATED,
 };
 use shared_types::{ConfigError, RobotState, Telemetry, Theta, VelocityCommand};
 
-use crate::adaptive::Adaptation;
-use crate::derivative::Differentiator;
-use crate::dynamic::DynamicCompensation;
 use crate::kinematic::KinematicLaw;
-use crate::predictor::{predict, Pose};
-use crate::robust::{default_bounds, History, RobustLaw, StepRecord, Update};
-use crate::{Trajectory, TrajectoryError, Vec2, Vec6};
-
-/// A rigid transform of the plane: the robot's odometry frame into the controller's.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Frame {
-    cos: f64,
-    sin: f64,
-    tx: f64,
-    ty: f64,
-    dpsi: f64,
-}
-
-impl Frame {
-    const IDENTITY: Frame = Frame { cos: 1.0, sin: 0.0, tx: 0.0, ty: 0.0, dpsi: 0.0 };
-
-    /// The transform taking `new` (a pose in the new odometry frame) onto `old` (the same
-    /// physical pose in the controller's frame).
-    fn carrying(new: (f64, f64, f64), old: (f64, f64, f64)) -> Frame {
-        let dpsi = old.2 - new.2;
-        let (sin, cos) = dpsi.sin_cos();
-        let tx = old.0 - (cos * new.0 - sin * new.1);
-        let ty = old.1 - (sin * new.0 + cos * new.1);
-        Frame { cos, sin, tx, ty, dpsi }
-    }
-
-    fn apply(&self, s: &RobotState) -> RobotState {
-        if *self == Frame::IDENTITY {
-            return *s;
-        }
-        RobotState {
-            x: self.cos * s.x - self.sin * s.y + self.tx,
-            y: self.sin * s.x + self.cos * s.y + self.ty,
-            psi: s.psi + self.dpsi,
-            ..*s
-        }
-    }
-}
-
-/// A measured acceleration at this fraction of a limit counts as the wheels at the limit.
-const ACCEL_LIMIT_FRACTION: f64 = 0.95;
+use crate::session::Session;
+use crate::tracking::TrackingLaw;
+use crate::{Trajectory, TrajectoryError};
 
 /// Why a controller could not be built.
 #[derive(Debug, thiserror::Error)]
@@ -71,37 +30,12 @@ pub enum ControllerError {
     Trajectory(#[from] TrajectoryError),
 }
 
-/// The whole controller: laws, estimate and the little history the derivatives need.
+/// The whole controller: the session, the reference, the tracking law.
 #[derive(Debug, Clone)]
 pub struct Controller {
-    kinematic: KinematicLaw,
-    dynamic: DynamicCompensation,
-    adaptation: Adaptation,
-    /// The robust law's parts, when `law = "robust"`.
-    robust: Option<RobustLaw>,
-    /// The limits the command is clamped to.
-    limits: Limits,
-    /// The last steps (delay pairing, predictor).
-    history: History,
-    saturated_steps: u64,
-    /// The velocity measured at the previous step.
-    prev_v: Option<Vec2>,
-    on_reset: OnReset,
-    /// The odometry epoch of the last state.
-    epoch: Option<u32>,
-    /// The last pose, in the controller's frame.
-    last_pose: Option<(f64, f64, f64)>,
-    /// Transform from the robot's current odometry frame into the controller's: rotation and
-    /// translation (c, s, tx, ty, dpsi).
-    frame: Frame,
-    derivative_kind: DerivativeKind,
-    differentiator: Differentiator,
+    session: Session,
+    tracking: TrackingLaw,
     trajectory: Trajectory,
-    theta_hat: Vec6,
-    /// Time of the first state, origin of trajectory time [ns].
-    start_ns: Option<u64>,
-    /// Trajectory time of the previous step [s].
-    prev_t: Option<f64>,
     seq: u64,
     telemetry: Telemetry,
 }
@@ -119,32 +53,10 @@ impl Controller {
 
     /// Builds a controller from parts (the configuration is assumed validated).
     pub fn with_trajectory(cfg: &ControllerConfig, trajectory: Trajectory, theta0: Theta) -> Self {
-        let mut adaptation = Adaptation::new(&cfg.adaptation);
-        let robust = (cfg.adaptation.law == UpdateLaw::Robust).then(|| RobustLaw::new(cfg.adaptation.robust));
-        if let Some(r) = &robust {
-            if cfg.adaptation.projection.is_none() && r.config().projection {
-                adaptation.set_bounds(Some(default_bounds(&Vec6::from(theta0.0), r.config())));
-            }
-        }
         Self {
-            kinematic: KinematicLaw::new(cfg.kinematic, cfg.a),
-            dynamic: DynamicCompensation::new(cfg.dynamic),
-            adaptation,
-            robust,
-            limits: cfg.limits.unwrap_or_default(),
-            history: History::default(),
-            saturated_steps: 0,
-            prev_v: None,
-            on_reset: cfg.on_reset,
-            epoch: None,
-            last_pose: None,
-            frame: Frame::IDENTITY,
-            derivative_kind: cfg.derivative.kind,
-            differentiator: Differentiator::new(&cfg.derivative),
+            session: Session::new(cfg.on_reset),
+            tracking: TrackingLaw::new(cfg, theta0),
             trajectory,
-            theta_hat: Vec6::from(theta0.0),
-            start_ns: None,
-            prev_t: None,
             seq: 0,
             telemetry: Telemetry::default(),
         }
@@ -152,12 +64,12 @@ impl Controller {
 
     /// The current estimate theta^.
     pub fn theta_hat(&self) -> Theta {
-        Theta(self.theta_hat.into())
+        self.tracking.theta_hat()
     }
 
     /// The kinematic law (for h and a).
     pub fn kinematic(&self) -> &KinematicLaw {
-        &self.kinematic
+        self.tracking.kinematic()
     }
 
     /// The reference being followed.
@@ -172,7 +84,7 @@ impl Controller {
 
     /// Whether tracking has started (a first state was seen).
     pub fn started(&self) -> bool {
-        self.start_ns.is_some()
+        self.session.started()
     }
 
     /// A zero command (stop) with the next sequence number, answering the last state seen.
@@ -183,149 +95,48 @@ impl Controller {
 
     /// One control step at monotonic time `now_ns` for the measured `state`.
     ///
-    /// Trajectory time t counts from the first call. Returns the command answering `state`.
+    /// Trajectory time counts from the robot side's session start. Returns the command
+    /// answering `state`.
     pub fn step(&mut self, now_ns: u64, state: &RobotState) -> VelocityCommand {
-        // trajectory time counts from the robot side's session start, so that a restarted
-        // controller continues the mission; a new session (the robot side restarted) starts it over
-        let start = state.session_start_ns;
-        let new_session = self.start_ns.is_some_and(|s| s != start);
-        if new_session {
-            self.prev_t = None;
-            self.prev_v = None;
-            self.frame = Frame::IDENTITY;
-            self.last_pose = None;
+        let placed = self.session.place(now_ns, state);
+        if placed.new_session || placed.reset {
+            self.tracking.restart_measurement();
         }
-        self.start_ns = Some(start);
-        let t = now_ns.saturating_sub(start) as f64 * 1e-9;
-        let dt = self.prev_t.map_or(0.0, |p| (t - p).max(0.0));
-        self.prev_t = Some(t);
-
-        // an odometry reset: carry the frame over from the last pose (the robot has not moved)
-        let reset = !new_session && self.epoch.is_some_and(|e| e != state.epoch);
-        self.epoch = Some(state.epoch);
-        if reset {
-            if let Some(old) = self.last_pose {
-                self.frame = Frame::carrying((state.x, state.y, state.psi), old);
-            }
-            self.prev_v = None;
-        }
-        let framed = self.frame.apply(state);
-        let state = &framed;
-        if state.x.is_finite() && state.y.is_finite() && state.psi.is_finite() {
-            self.last_pose = Some((state.x, state.y, state.psi));
-        }
-        if reset && self.on_reset == OnReset::Stop {
-            self.seq += 1;
+        let state = &placed.state;
+        self.seq += 1;
+        if placed.stop {
             self.telemetry.flags = TELEMETRY_FRAME_RESET;
             self.telemetry.state_seq = state.seq;
             self.telemetry.timestamp_ns = now_ns;
             return VelocityCommand::zero(now_ns, self.seq, state.seq);
         }
-
-        let measured = Pose { x: state.x, y: state.y, psi: state.psi, v: Vec2::new(state.u, state.w) };
-        let h_measured = self.kinematic.point_of_interest(state.x, state.y, state.psi);
-        // with a predictor the law acts at t + D, on the pose the robot will have when its
-        // command arrives
-        let (lead, p) = match self.robust.as_ref().map(|r| *r.config()) {
-            Some(c) if c.predictor != Predictor::None && c.delay_s > 0.0 => {
-                (c.delay_s, predict(measured, t, c.delay_s, &self.history, c.predictor, &self.theta_hat, &self.limits))
-            }
-            _ => (0.0, measured),
-        };
-        let (psi, v) = (p.psi, p.v);
-        let h = self.kinematic.point_of_interest(p.x, p.y, psi);
-        let reference = self.trajectory.sample(t + lead);
-        let kin = self.kinematic.command(h, psi, &reference);
-
-        let v_c_dot = match self.derivative_kind {
-            DerivativeKind::Analytic => self.kinematic.command_rate(h, psi, v, &reference),
-            _ => self.differentiator.update(t, kin.v_c),
-        };
-        let s_max = self
-            .robust
-            .filter(|r| r.config().clip_acceleration)
-            .map(|_| Vec2::new(self.limits.du_max, self.limits.dw_max));
-        let comp = self.dynamic.compensate_clipped(kin.v_c, v_c_dot, v, &self.theta_hat, s_max);
-
-        // the robot's own limits, known to the controller: a non-finite command is a stop
-        let lim = &self.limits;
-        let raw = comp.v_ref;
-        let non_finite = !(raw.x.is_finite() && raw.y.is_finite());
-        let command = if !non_finite {
-            Vec2::new(raw.x.clamp(-lim.u_max, lim.u_max), raw.y.clamp(-lim.w_max, lim.w_max))
-        } else {
-            Vec2::zeros()
-        };
-        let clamped = command != raw;
-        self.saturated_steps += clamped as u64;
-        // the wheels were at an acceleration limit over the last period: the motion measured now
-        // is not what the regressor assumes
-        let accel_exceeded = self.prev_v.is_some_and(|pv| {
-            let a = (measured.v - pv) / dt.max(1e-9);
-            a.x.abs() >= ACCEL_LIMIT_FRACTION * lim.du_max || a.y.abs() >= ACCEL_LIMIT_FRACTION * lim.dw_max
-        });
-        self.prev_v = Some(measured.v);
-
-        let adapting = self.adaptation.active(t) && dt > 0.0;
-        let mut frozen = false;
-        match &self.robust {
-            Some(robust) => {
-                self.history.push(StepRecord {
-                    t,
-                    regressor: comp.regressor,
-                    v_c: kin.v_c,
-                    command,
-                    saturated: clamped,
-                });
-                if adapting {
-                    let update = match robust.update(t, measured.v, &self.history) {
-                        _ if accel_exceeded && robust.config().freeze_at_accel_limit => Update::Frozen,
-                        u => u,
-                    };
-                    match update {
-                        Update::Gradient(g) => {
-                            let rate = self.adaptation.rate_from(&g, &self.theta_hat);
-                            self.adaptation.integrate(&mut self.theta_hat, &rate, dt);
-                        }
-                        Update::Frozen => frozen = true,
-                    }
-                }
-            }
-            None if adapting => {
-                let rate = self.adaptation.rate(t, &comp.regressor, comp.v_tilde, &self.theta_hat);
-                self.adaptation.integrate(&mut self.theta_hat, &rate, dt);
-            }
-            None => {}
-        }
-        let reference_now = if lead > 0.0 { self.trajectory.sample(t) } else { reference };
-        let dist_error = (reference_now.pos - h_measured).norm();
-
-        self.seq += 1;
+        let out = self.tracking.step(placed.t, placed.dt, state, &self.trajectory);
+        let flag = |on: bool, f: u32| if on { f } else { 0 };
         self.telemetry = Telemetry {
             timestamp_ns: now_ns,
             state_seq: state.seq,
             compute_ns: 0,
-            t,
-            h_d: reference_now.pos.into(),
-            h: h_measured.into(),
-            v_c: kin.v_c.into(),
-            v_tilde: (kin.v_c - measured.v).into(),
-            theta_hat: self.theta_hat.into(),
-            dist_error,
-            flags: if adapting { TELEMETRY_ADAPTING } else { 0 }
-                | if clamped { TELEMETRY_SATURATED } else { 0 }
-                | if frozen { TELEMETRY_FROZEN } else { 0 }
-                | if non_finite { TELEMETRY_NONFINITE } else { 0 }
-                | if reset { TELEMETRY_FRAME_RESET } else { 0 },
+            t: placed.t,
+            h_d: out.h_d.into(),
+            h: out.h.into(),
+            v_c: out.v_c.into(),
+            v_tilde: out.v_tilde.into(),
+            theta_hat: self.tracking.theta_hat().0,
+            dist_error: (out.h_d - out.h).norm(),
+            flags: flag(out.adapting, TELEMETRY_ADAPTING)
+                | flag(out.clamped, TELEMETRY_SATURATED)
+                | flag(out.frozen, TELEMETRY_FROZEN)
+                | flag(out.non_finite, TELEMETRY_NONFINITE)
+                | flag(placed.reset, TELEMETRY_FRAME_RESET),
             _pad: 0,
-            saturated_steps: self.saturated_steps,
+            saturated_steps: self.tracking.saturated_steps(),
         };
         VelocityCommand {
             timestamp_ns: now_ns,
             seq: self.seq,
             state_seq: state.seq,
-            u_ref: command.x,
-            w_ref: command.y,
+            u_ref: out.command.x,
+            w_ref: out.command.y,
         }
     }
 }
@@ -333,6 +144,7 @@ impl Controller {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use shared_types::config::{Limits, OnReset};
 
     fn controller(limits: Limits) -> Controller {
         let cfg = ControllerConfig { limits: Some(limits), ..Default::default() };

@@ -14,10 +14,12 @@ pub mod dynamic;
 pub mod kinematic;
 pub mod predictor;
 pub mod robust;
+pub mod session;
+pub mod tracking;
 pub mod trajectory;
 
 pub use controller::{Controller, ControllerError};
-pub use trajectory::{RefPoint, Trajectory, TrajectoryError};
+pub use trajectory::{RefPoint, Reference, Trajectory, TrajectoryError};
 
 /// nalgebra shorthands used throughout.
 pub type Vec2 = nalgebra::Vector2<f64>;

@@ -24,6 +24,18 @@ pub struct RefPoint {
     pub acc: Vec2,
 }
 
+/// Anything that gives h_d(t) with its derivatives: a trajectory, or a mission's reference.
+pub trait Reference {
+    /// h_d(t), h_d'(t), h_d''(t) for trajectory time `t` [s].
+    fn sample(&self, t: f64) -> RefPoint;
+}
+
+impl Reference for Trajectory {
+    fn sample(&self, t: f64) -> RefPoint {
+        Trajectory::sample(self, t)
+    }
+}
+
 /// A reference trajectory.
 #[derive(Debug, Clone)]
 pub enum Trajectory {
