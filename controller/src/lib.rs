@@ -12,9 +12,11 @@ pub mod controller;
 pub mod derivative;
 pub mod dynamic;
 pub mod kinematic;
+pub mod node;
 pub mod predictor;
 pub mod robust;
 pub mod session;
+pub mod telemetry_log;
 pub mod tracking;
 pub mod trajectory;
 

@@ -11,6 +11,7 @@
 
 pub mod load;
 pub mod model;
+pub mod node;
 pub mod noise;
 pub mod plant;
 pub mod quantize;

@@ -262,6 +262,14 @@ impl Janitor {
     pub fn take_dead(&self) -> u64 {
         self.dead.swap(0, std::sync::atomic::Ordering::Relaxed)
     }
+
+    /// Says (a warning) that processes of this robot died since the last call, if any did.
+    pub fn report(&self) {
+        let dead = self.take_dead();
+        if dead > 0 {
+            tracing::warn!(dead, "a process of this robot died: removed its stale iceoryx2 resources");
+        }
+    }
 }
 
 impl Drop for Janitor {

@@ -10,6 +10,7 @@
 //! - [`loop_watch`]: the watchdog of a process's own loop: a stalled stage is named, and a
 //!   loop stuck after a stop request ends the process.
 //! - [`shutdown`]: the Ctrl-C / SIGTERM stop flag.
+//! - [`summary`]: the live summary line every process logs, in one format.
 //! - [`realtime`]: `--rt-priority`, `--cpu`, `--mlock` for each process.
 //!
 //! Nothing here knows about control laws or models.
@@ -22,5 +23,6 @@ pub mod loop_watch;
 pub mod monitor;
 pub mod realtime;
 pub mod shutdown;
+pub mod summary;
 
 pub use bus::{Bus, BusError};

@@ -11,61 +11,28 @@ use super::{Metrics, RunResult, Sample};
 /// time (the steps after it answered a robot braking at the end of the run). Errors name the
 /// file and line.
 pub fn controller_log(path: &Path, scenario: &Scenario, run: &ResolvedRun, until_s: f64) -> Result<RunResult, String> {
-    let mut r = csv::Reader::from_path(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let headers = r.headers().map_err(|e| format!("{}: {e}", path.display()))?.clone();
-    let col = |name: &str| {
-        headers.iter().position(|h| h == name).ok_or_else(|| format!("{}: no column `{name}`", path.display()))
-    };
-    let names = [
-        "t",
-        "x_d",
-        "y_d",
-        "x",
-        "y",
-        "dist_error",
-        "u_ref",
-        "w_ref",
-        "u",
-        "w",
-        "theta_hat_1",
-        "theta_hat_2",
-        "theta_hat_3",
-        "theta_hat_4",
-        "theta_hat_5",
-        "theta_hat_6",
-    ];
-    let idx: Vec<usize> = names.iter().map(|n| col(n)).collect::<Result<_, _>>()?;
     let mut metrics = Metrics::new(scenario.control_period_s, scenario.duration_s, &scenario.windows);
     let mut samples = vec![];
-    for (line, rec) in r.records().enumerate() {
-        let rec = rec.map_err(|e| format!("{}: {e}", path.display()))?;
-        let mut v = [0.0; 16];
-        for (k, &i) in idx.iter().enumerate() {
-            let field = rec.get(i).unwrap_or("");
-            v[k] = field.parse().map_err(|_| {
-                format!("{}: line {}: `{}` = `{field}` is not a number", path.display(), line + 2, names[k])
-            })?;
-        }
-        if v[0] > until_s + 0.5 * scenario.control_period_s {
+    for row in controller::telemetry_log::read(path)? {
+        if row.t > until_s + 0.5 * scenario.control_period_s {
             break;
         }
-        let theta_hat = [v[10], v[11], v[12], v[13], v[14], v[15]];
-        metrics.add(v[0], v[5], [v[6], v[7]], &theta_hat);
+        metrics.add(row.t, row.dist_error, row.v_ref, &row.theta_hat);
         samples.push(Sample {
-            t: v[0],
-            x_d: v[1],
-            y_d: v[2],
-            x: v[3],
-            y: v[4],
+            t: row.t,
+            x_d: row.h_d[0],
+            y_d: row.h_d[1],
+            x: row.h[0],
+            y: row.h[1],
             psi: f64::NAN,
-            u: v[8],
-            w: v[9],
-            u_ref: v[6],
-            w_ref: v[7],
-            dist_error: v[5],
-            theta_hat,
-            u_meas: v[8],
-            w_meas: v[9],
+            u: row.v[0],
+            w: row.v[1],
+            u_ref: row.v_ref[0],
+            w_ref: row.v_ref[1],
+            dist_error: row.dist_error,
+            theta_hat: row.theta_hat,
+            u_meas: row.v[0],
+            w_meas: row.v[1],
         });
     }
     if samples.is_empty() {

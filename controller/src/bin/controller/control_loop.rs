@@ -1,22 +1,21 @@
-//! The controller's loop: one state in, one command out.
+//! The controller's loop, a shell around `controller::node::ControlNode`: wait for a state,
+//! take it, step the core, publish the command and the telemetry, log what the core noted.
 //!
-//! Safety layer 1 (DESIGN.md): when no state arrived within the state timeout the controller
-//! reports it and publishes a zero command; on Ctrl-C it publishes a final zero command before
-//! leaving. The control law gets the state's own timestamp as its time argument, so lock-step
-//! runs are deterministic; the command is stamped with the monotonic time it was sent.
+//! The command is stamped with the monotonic time it was sent; the core's time is the state's.
+//! On Ctrl-C a final zero command goes out before the ports close.
 
 use std::time::Duration;
 
+use controller::node::{Answer, ControlNode};
+use controller::telemetry_log::TelemetryLog;
 use controller::Controller;
 use runtime::clock::monotonic_ns;
 use runtime::loop_watch::{Limits, LoopWatch};
 use runtime::monitor::{Every, Latency, RateLimit};
+use runtime::summary::Summary;
 use shared_types::config::WaitMode;
-use shared_types::messages::{TELEMETRY_FRAME_RESET, TELEMETRY_NONFINITE};
-use shared_types::RobotState;
 use tracing::{debug, info, warn};
 
-use crate::telemetry_log::TelemetryLog;
 use crate::RunArgs;
 
 runtime::loop_stages! {
@@ -32,213 +31,135 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     let loaded = args.common.load()?;
     let scenario = &loaded.scenario;
     let period_s = scenario.process_period_s();
-    let state_timeout_s = runtime::cli::safety_timeout(
+    let timeout_s = runtime::cli::safety_timeout(
         "--state-timeout-ms",
         args.state_timeout_ms,
         scenario.runtime.state_timeout_s,
         period_s,
     )?;
     let wait = if args.busy_poll { WaitMode::BusyPoll } else { scenario.runtime.wait };
-    let mut ctl = Controller::new(&loaded.run.controller, &scenario.trajectory, &loaded.base_dir)?;
+    let ctl = Controller::new(&loaded.run.controller, &scenario.trajectory, &loaded.base_dir)?;
+    let mut node = ControlNode::new(ctl, (period_s * 1e9) as u64, (timeout_s * 1e9) as u64);
 
     let stop = runtime::shutdown::Stop::on_signals()?;
     let bus = runtime::Bus::open(&args.common.robot, "controller")?;
     let janitor = runtime::bus::Janitor::start(&args.common.robot, "controller", Duration::from_secs(5))?;
-    // The command publisher first: a second controller for this robot stops here.
-    let cmd_pub = bus.command_publisher()?;
-    let cmd_ready = bus.command_ready_notifier()?;
+    // the command publisher first: a second controller for this robot stops here
+    let (cmd_pub, cmd_ready) = (bus.command_publisher()?, bus.command_ready_notifier()?);
     let tel_pub = bus.telemetry_publisher()?;
-    let state_sub = bus.state_subscriber(1)?;
-    let state_ready = bus.state_ready_listener()?;
+    let (state_sub, state_ready) = (bus.state_subscriber(1)?, bus.state_ready_listener()?);
     let mut log = args.log.as_deref().map(TelemetryLog::create).transpose()?;
-    info!(
-        robot = bus.robot(),
-        scenario = %scenario.name,
-        run = %loaded.run.name,
-        mode = ?wait,
-        state_timeout_ms = runtime::cli::ms(state_timeout_s),
-        "controller ready; waiting for the first state"
-    );
+    let timeout_ms = runtime::cli::ms(timeout_s);
+    info!(robot = bus.robot(), scenario = %scenario.name, run = %loaded.run.name, mode = ?wait, state_timeout_ms = timeout_ms, "controller ready; waiting for the first state");
 
-    let timeout_ns = (state_timeout_s * 1e9) as u64;
-    let wait_slice = Duration::from_nanos(timeout_ns.min(100_000_000));
-    let mut last: Option<RobotState> = None;
-    let mut last_at = monotonic_ns();
-    let mut timed_out = false;
-    let mut compute = Latency::new();
-    let mut age = Latency::new();
-    let (mut handled, mut lost, mut err_sum, mut err_n) = (0u64, 0u64, 0.0f64, 0u64);
-    let (mut total_err, mut total_n) = (0.0f64, 0u64);
+    let wait_slice = Duration::from_secs_f64(timeout_s.min(0.1));
+    let (mut compute, mut age) = (Latency::new(), Latency::new());
     let mut summary = Every::new(monotonic_ns(), (scenario.runtime.summary_every_s * 1e9) as u64);
     let mut flush = Every::new(monotonic_ns(), 1_000_000_000);
-    let mut clamped_at_summary = 0u64;
-    let mut nonfinite_warn = RateLimit::new(1_000_000_000);
-
-    // the loop's own watchdog: a stalled stage is named; stuck after a stop request, it exits
-    let watch = LoopWatch::start(
-        "controller",
-        STAGES,
-        Limits { warn_after: Duration::from_secs(1), exit_after: Duration::from_secs(3) },
-        stop.clone(),
-    );
+    let (mut line, mut clamped_before, mut nonfinite_warn) = (Summary::new(), 0, RateLimit::new(1_000_000_000));
+    let limits = Limits { warn_after: Duration::from_secs(1), exit_after: Duration::from_secs(3) };
+    let watch = LoopWatch::start("controller", STAGES, limits, stop.clone());
     while !stop.requested() {
         watch.enter(WAIT);
         match wait {
-            WaitMode::Event => {
-                state_ready.wait(wait_slice)?;
-            }
+            WaitMode::Event => _ = state_ready.wait(wait_slice)?,
             WaitMode::BusyPoll => std::hint::spin_loop(),
         }
         watch.enter(RECEIVE);
         let (newest, _) = state_sub.latest()?;
         let now = monotonic_ns();
-        if let Some(state) = newest.filter(|s| last.is_none_or(|l| s.seq != l.seq || s.timestamp_ns != l.timestamp_ns))
-        {
-            match last {
-                None => info!(seq = state.seq, "first state: tracking started"),
-                Some(l) if state.seq < l.seq => {
-                    info!(seq = state.seq, previous = l.seq, "state sequence restarted (robot process restarted?)")
-                }
-                Some(l) => lost += state.seq.saturating_sub(l.seq + 1),
-            }
-            if timed_out {
-                // the periods of the outage were lost states too
-                let missing = ((now.saturating_sub(last_at)) as f64 / (period_s * 1e9)).round() as u64;
-                lost += missing.saturating_sub(1);
-                info!(
-                    missing = missing.saturating_sub(1),
-                    "states are arriving again after {:.1} s",
-                    (now - last_at) as f64 / 1e9
-                );
-                timed_out = false;
-            }
-            watch.enter(STEP);
-            let t0 = monotonic_ns();
-            let mut cmd = ctl.step(state.timestamp_ns, &state);
+        if let Some(Answer { mut command, mut telemetry, notes }) = newest.and_then(|s| node.handle_state(now, s)) {
             let t1 = monotonic_ns();
-            cmd.timestamp_ns = t1;
-            cmd_pub.send(cmd)?;
+            watch.enter(STEP);
+            command.timestamp_ns = t1;
+            cmd_pub.send(command)?;
             cmd_ready.notify()?;
-            let mut tel = *ctl.telemetry();
-            tel.compute_ns = t1 - t0;
-            if tel.flags & TELEMETRY_FRAME_RESET != 0 {
+            telemetry.compute_ns = t1 - now;
+            watch.enter(TELEMETRY);
+            tel_pub.send(telemetry)?;
+            watch.enter(REPORT);
+            let seq = telemetry.state_seq;
+            if notes.first {
+                info!(seq, "first state: tracking started");
+            }
+            if let Some(previous) = notes.restarted_from {
+                info!(seq, previous, "state sequence restarted (robot process restarted?)");
+            }
+            if let Some((silent, missing)) = notes.resumed {
+                info!(missing, "states are arriving again after {:.1} s", silent as f64 / 1e9);
+            }
+            if let Some(stopped) = notes.frame_reset {
+                let stop_note = if stopped { "; sent a zero command (on_reset = stop)" } else { "" };
                 warn!(
-                    epoch = state.epoch,
-                    seq = state.seq,
-                    "the robot's odometry was reset (new epoch {}): frame carried over from the last pose{}",
-                    state.epoch,
-                    if cmd.u_ref == 0.0 && cmd.w_ref == 0.0 { "; sent a zero command (on_reset = stop)" } else { "" }
+                    seq,
+                    "the robot's odometry was reset (a new epoch): frame carried over from the last pose{stop_note}"
                 );
             }
-            if tel.flags & TELEMETRY_NONFINITE != 0 {
-                if let Some(held) = nonfinite_warn.allow(t1) {
-                    warn!(
-                        seq = state.seq,
-                        x = state.x,
-                        y = state.y,
-                        psi = state.psi,
-                        u = state.u,
-                        w = state.w,
-                        held_back = held,
-                        "the control law gave a non-finite command for state {}: sent a zero command instead",
-                        state.seq
-                    );
-                }
+            if let Some(held_back) = notes.non_finite.then(|| nonfinite_warn.allow(t1)).flatten() {
+                warn!(
+                    seq,
+                    held_back, "the control law gave a non-finite command for state {seq}: sent a zero command instead"
+                );
             }
-            watch.enter(TELEMETRY);
-            tel_pub.send(tel)?;
-            watch.enter(REPORT);
-            compute.record_ns(t1 - t0);
-            // meaningful in real time only (lock-step stamps states with simulated time)
-            if state.timestamp_ns <= now && now - state.timestamp_ns < 10_000_000_000 {
-                age.record_ns(now - state.timestamp_ns);
+            compute.record_ns(t1 - now);
+            // the age of a state at wake-up, in real time only (lock-step stamps simulated time)
+            let stamp = newest.map_or(now, |s| s.timestamp_ns);
+            if stamp <= now && now - stamp < 10_000_000_000 {
+                age.record_ns(now - stamp);
             }
             debug!(
-                seq = state.seq,
-                t = tel.t,
-                dist_error = tel.dist_error,
-                u_ref = cmd.u_ref,
-                w_ref = cmd.w_ref,
+                seq,
+                t = telemetry.t,
+                dist_error = telemetry.dist_error,
+                u_ref = command.u_ref,
+                w_ref = command.w_ref,
                 "step"
             );
             if let Some(l) = &mut log {
-                l.row(&tel, &cmd)?;
+                l.row(&telemetry, &command)?;
             }
-            handled += 1;
-            err_sum += tel.dist_error;
-            err_n += 1;
-            last = Some(state);
-            last_at = now;
-        } else if ctl.started() && !timed_out && now.saturating_sub(last_at) > timeout_ns {
+        } else if let Some((zero, silent_ns)) = node.handle_timeout(now) {
+            let silent_ms = silent_ns as f64 / 1e6;
             warn!(
-                silent_ms = (now - last_at) as f64 / 1e6,
-                timeout_ms = runtime::cli::ms(state_timeout_s),
-                "no state for {:.0} ms (timeout {:.0} ms): publishing a zero command",
-                (now - last_at) as f64 / 1e6,
-                state_timeout_s * 1e3
+                silent_ms,
+                timeout_ms, "no state for {silent_ms:.0} ms (timeout {timeout_ms} ms): publishing a zero command"
             );
             watch.enter(STEP);
-            cmd_pub.send(ctl.stop_command(now))?;
+            cmd_pub.send(zero)?;
             cmd_ready.notify()?;
-            timed_out = true;
         }
         watch.enter(REPORT);
         if flush.due(now) {
-            if let Some(l) = &mut log {
-                l.flush()?;
-            }
+            log.as_mut().map(TelemetryLog::flush).transpose()?;
         }
         if summary.due(now) {
-            if err_n > 0 || handled > 0 {
-                let clamped_total = ctl.telemetry().saturated_steps;
-                info!(
-                    compute_p50_us = compute.q_us(0.5),
-                    compute_p99_us = compute.q_us(0.99),
-                    compute_max_us = compute.max_us(),
-                    age_p50_us = age.q_us(0.5),
-                    age_p99_us = age.q_us(0.99),
-                    age_max_us = age.max_us(),
-                    n = handled,
-                    lost,
-                    mean_dist_error_m = err_sum / err_n.max(1) as f64,
-                    clamped = clamped_total - clamped_at_summary,
-                    "compute {} | state age at wake {} | states {} lost {} clamped {} | mean distance error {:.4} m",
-                    compute.summary_us(),
-                    age.summary_us(),
-                    handled,
-                    lost,
-                    clamped_total - clamped_at_summary,
-                    err_sum / err_n.max(1) as f64
-                );
-                clamped_at_summary = clamped_total;
+            let c = node.take_counts();
+            let clamped = node.controller().telemetry().saturated_steps;
+            if c.handled > 0 {
+                line.latency("compute", "compute", &compute).latency("state age at wake", "age", &age);
+                line.counts(&[("states", c.handled), ("lost", c.lost), ("clamped", clamped - clamped_before)]);
+                line.metres("mean distance error", "mean_dist_error_m", c.mean_dist_error()).emit();
             }
-            total_err += err_sum;
-            total_n += err_n;
+            clamped_before = clamped;
             compute.reset();
             age.reset();
-            (handled, lost, err_sum, err_n) = (0, 0, 0.0, 0);
-            let dead = janitor.take_dead();
-            if dead > 0 {
-                warn!(dead, "a process of this robot died: removed its stale iceoryx2 resources");
-            }
+            janitor.report();
         }
     }
 
     watch.enter(CLOSE);
-    cmd_pub.send(ctl.stop_command(monotonic_ns()))?;
+    cmd_pub.send(node.stop_command(monotonic_ns()))?;
     cmd_ready.notify()?;
-    if let Some(l) = log {
-        l.close()?;
-    }
+    log.map(TelemetryLog::close).transpose()?;
     // the ports and the janitor go while the watch still looks
     drop((cmd_pub, cmd_ready, tel_pub, state_sub, state_ready, janitor));
     drop(watch);
-    total_err += err_sum;
-    total_n += err_n;
+    let total = node.total();
+    let clamped = node.controller().telemetry().saturated_steps;
     info!(
-        steps = total_n,
-        clamped = ctl.telemetry().saturated_steps,
-        mean_dist_error_m = total_err / total_n.max(1) as f64,
+        steps = total.handled,
+        clamped,
+        mean_dist_error_m = total.mean_dist_error(),
         "controller stopped: sent a final zero command"
     );
     Ok(())

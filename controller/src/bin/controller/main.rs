@@ -5,7 +5,6 @@
 //! `controller nodes` lists the processes connected to a robot.
 
 mod control_loop;
-mod telemetry_log;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -41,7 +40,7 @@ pub struct RunArgs {
     #[command(flatten)]
     rt: runtime::realtime::RtArgs,
     /// Report loss and publish a zero command when no state came within this time [ms]
-    /// (default: runtime.state_timeout_s, else 3 state periods).
+    /// (default: runtime.state_timeout_s, else 2.5 state periods; at least 2).
     #[arg(long, value_parser = positive_ms)]
     state_timeout_ms: Option<f64>,
     /// Spin on the state subscriber (lowest latency; takes a whole core).

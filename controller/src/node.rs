@@ -1,0 +1,225 @@
+//! The controller process's core: one state in, one command out, and the state timeout
+//! (safety layer 1 of DESIGN.md), with the counts its live summary reports.
+//!
+//! Sans-IO in the shape of quinn-proto: [`ControlNode::handle_state`] takes a state as it
+//! arrived (with the monotonic time it was taken), [`ControlNode::poll_timeout`] says when the
+//! state timeout falls due and [`ControlNode::handle_timeout`] gives the zero command it calls
+//! for. What is worth a log line comes back as [`Notes`]; the shell (`src/bin/controller`)
+//! waits, publishes and logs. No allocation, no I/O.
+
+use shared_types::messages::{TELEMETRY_FRAME_RESET, TELEMETRY_NONFINITE};
+use shared_types::{RobotState, Telemetry, VelocityCommand};
+
+use crate::Controller;
+
+/// What answering a state is worth saying.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Notes {
+    /// The first state: tracking started.
+    pub first: bool,
+    /// The sequence restarted below this previous one (the robot process restarted).
+    pub restarted_from: Option<u64>,
+    /// States arrive again after an outage of this long [ns], with this many lost in it.
+    pub resumed: Option<(u64, u64)>,
+    /// The robot's odometry was reset (a new epoch); `true` if a stop was sent for it.
+    pub frame_reset: Option<bool>,
+    /// The law gave a non-finite command: a zero was sent instead.
+    pub non_finite: bool,
+}
+
+/// The answer to one state.
+#[derive(Debug, Clone, Copy)]
+pub struct Answer {
+    /// The command to publish (stamped with the state's time; the shell stamps it anew).
+    pub command: VelocityCommand,
+    /// The step's telemetry.
+    pub telemetry: Telemetry,
+    /// What to log.
+    pub notes: Notes,
+}
+
+/// Counts of one summary interval.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Counts {
+    /// States answered.
+    pub handled: u64,
+    /// States that never arrived (sequence gaps, outages).
+    pub lost: u64,
+    /// Sum of the distance errors of the answered states [m].
+    pub dist_error_sum: f64,
+}
+
+impl Counts {
+    /// The mean distance error over the interval [m].
+    pub fn mean_dist_error(&self) -> f64 {
+        self.dist_error_sum / self.handled.max(1) as f64
+    }
+}
+
+/// The controller's core.
+#[derive(Debug, Clone)]
+pub struct ControlNode {
+    ctl: Controller,
+    state_timeout_ns: u64,
+    period_ns: u64,
+    last: Option<RobotState>,
+    /// When the last new state was taken [ns].
+    last_at: u64,
+    timed_out: bool,
+    counts: Counts,
+    total: Counts,
+}
+
+impl ControlNode {
+    /// Wraps `ctl`; states come every `period_ns`, and none for `state_timeout_ns` stops the
+    /// robot.
+    pub fn new(ctl: Controller, period_ns: u64, state_timeout_ns: u64) -> Self {
+        Self {
+            ctl,
+            state_timeout_ns,
+            period_ns,
+            last: None,
+            last_at: 0,
+            timed_out: false,
+            counts: Counts::default(),
+            total: Counts::default(),
+        }
+    }
+
+    /// The controller.
+    pub fn controller(&self) -> &Controller {
+        &self.ctl
+    }
+
+    /// Answers `state`, taken from the bus at `now` [ns], unless it is the one already
+    /// answered. The law's time is the state's own stamp (so lock-step runs are
+    /// deterministic).
+    pub fn handle_state(&mut self, now: u64, state: RobotState) -> Option<Answer> {
+        if self.last.is_some_and(|l| state.seq == l.seq && state.timestamp_ns == l.timestamp_ns) {
+            return None;
+        }
+        let mut notes = Notes::default();
+        let mut gap = 0;
+        match self.last {
+            None => notes.first = true,
+            Some(l) if state.seq < l.seq => notes.restarted_from = Some(l.seq),
+            Some(l) => gap = state.seq.saturating_sub(l.seq + 1),
+        }
+        if self.timed_out {
+            // the periods of the outage were lost states, whether the robot side published
+            // them (a gap in the sequence) or not (it was silent): counted once
+            let silent = now.saturating_sub(self.last_at);
+            let missing = ((silent as f64 / self.period_ns as f64).round() as u64).saturating_sub(1);
+            gap = gap.max(missing);
+            notes.resumed = Some((silent, missing));
+            self.timed_out = false;
+        }
+        self.counts.lost += gap;
+        let command = self.ctl.step(state.timestamp_ns, &state);
+        let telemetry = *self.ctl.telemetry();
+        if telemetry.flags & TELEMETRY_FRAME_RESET != 0 {
+            notes.frame_reset = Some(command.u_ref == 0.0 && command.w_ref == 0.0);
+        }
+        notes.non_finite = telemetry.flags & TELEMETRY_NONFINITE != 0;
+        self.counts.handled += 1;
+        self.counts.dist_error_sum += telemetry.dist_error;
+        self.last = Some(state);
+        self.last_at = now;
+        Some(Answer { command, telemetry, notes })
+    }
+
+    /// When the state timeout falls due [ns], if it is armed (tracking started, no timeout yet).
+    pub fn poll_timeout(&self) -> Option<u64> {
+        (self.ctl.started() && !self.timed_out).then(|| self.last_at + self.state_timeout_ns)
+    }
+
+    /// At `now`: if the state timeout has passed, the zero command to publish and how long the
+    /// states have been silent [ns]. Fires once per outage.
+    pub fn handle_timeout(&mut self, now: u64) -> Option<(VelocityCommand, u64)> {
+        let due = self.poll_timeout()?;
+        // strictly after: a state exactly on the timeout is still on time
+        if now <= due {
+            return None;
+        }
+        self.timed_out = true;
+        Some((self.ctl.stop_command(now), now - self.last_at))
+    }
+
+    /// The final zero command, on the way out.
+    pub fn stop_command(&mut self, now: u64) -> VelocityCommand {
+        self.ctl.stop_command(now)
+    }
+
+    /// The counts since the last call, which starts the next interval.
+    pub fn take_counts(&mut self) -> Counts {
+        let c = std::mem::take(&mut self.counts);
+        self.total.handled += c.handled;
+        self.total.lost += c.lost;
+        self.total.dist_error_sum += c.dist_error_sum;
+        c
+    }
+
+    /// The counts over the whole run (those taken, and the interval in progress).
+    pub fn total(&self) -> Counts {
+        Counts {
+            handled: self.total.handled + self.counts.handled,
+            lost: self.total.lost + self.counts.lost,
+            dist_error_sum: self.total.dist_error_sum + self.counts.dist_error_sum,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared_types::config::{ControllerConfig, Limits, TrajectoryConfig};
+
+    const MS: u64 = 1_000_000;
+
+    fn node() -> ControlNode {
+        let cfg = ControllerConfig { limits: Some(Limits::default()), ..Default::default() };
+        let ctl = Controller::new(&cfg, &TrajectoryConfig::default(), std::path::Path::new(".")).unwrap();
+        ControlNode::new(ctl, 100 * MS, 250 * MS)
+    }
+
+    fn state(seq: u64, at: u64) -> RobotState {
+        RobotState { seq, timestamp_ns: at, ..Default::default() }
+    }
+
+    #[test]
+    fn each_state_is_answered_once_and_gaps_count_as_lost() {
+        let mut n = node();
+        let a = n.handle_state(0, state(1, 0)).unwrap();
+        assert!(a.notes.first && a.command.state_seq == 1);
+        assert!(n.handle_state(MS, state(1, 0)).is_none(), "the same state is not answered twice");
+        n.handle_state(300 * MS, state(4, 300 * MS)).unwrap();
+        let c = n.take_counts();
+        assert_eq!((c.handled, c.lost), (2, 2));
+        assert_eq!(n.take_counts().handled, 0, "taking the counts starts a new interval");
+        assert_eq!(n.total().handled, 2);
+    }
+
+    #[test]
+    fn the_state_timeout_fires_once_after_the_last_state_and_the_outage_counts_as_lost() {
+        let mut n = node();
+        assert_eq!(n.poll_timeout(), None, "not armed before the first state");
+        n.handle_state(1000 * MS, state(1, 1000 * MS));
+        assert_eq!(n.poll_timeout(), Some(1250 * MS));
+        assert!(n.handle_timeout(1250 * MS).is_none());
+        let (zero, silent) = n.handle_timeout(1251 * MS).expect("fires");
+        assert_eq!((zero.u_ref, zero.w_ref, zero.state_seq), (0.0, 0.0, 1));
+        assert_eq!(silent, 251 * MS);
+        assert!(n.handle_timeout(2000 * MS).is_none(), "once per outage");
+        let a = n.handle_state(2000 * MS, state(11, 2000 * MS)).unwrap();
+        assert_eq!(a.notes.resumed, Some((1000 * MS, 9)));
+        assert_eq!(n.take_counts().lost, 9, "the outage's states are counted once");
+    }
+
+    #[test]
+    fn a_restarted_robot_side_is_noted() {
+        let mut n = node();
+        n.handle_state(0, state(50, 0));
+        let a = n.handle_state(MS, state(1, MS)).unwrap();
+        assert_eq!(a.notes.restarted_from, Some(50));
+    }
+}

@@ -1,0 +1,402 @@
+//! The simulator process's real-time core: the plant on the tick grid, the commands as they
+//! arrive, and safety layer 2 of DESIGN.md (the command timeout and the limits, whatever is
+//! sent).
+//!
+//! One state per tick; the command that answered the previous state is applied over the period
+//! that just ended. A command acts while it is fresh: when it is older than the command timeout
+//! (measured on its own age, not on the tick grid) the zero acts from that moment, and the
+//! robot decelerates at its limit. A stop is always obeyed; any other command must answer the
+//! state just published or the one before, and never one older than already applied.
+//!
+//! Sans-IO: the shell (`src/bin/plant-sim/realtime.rs`) owns the clock, the ticker and the
+//! ports, and calls [`RealTimePlant::handle_tick`], [`RealTimePlant::publish`],
+//! [`RealTimePlant::handle_command`] and [`RealTimePlant::handle_timeout`] with the time.
+//! Nothing here allocates or does I/O; the log rows come back as values.
+
+use shared_types::{RobotState, VelocityCommand};
+
+use crate::{ModelState, Plant};
+
+/// How the core runs.
+#[derive(Debug, Clone, Copy)]
+pub struct Timing {
+    /// Simulated time per tick [s].
+    pub period_s: f64,
+    /// Simulated seconds per wall second (1: real time).
+    pub time_scale: f64,
+    /// A command older than this stops the robot [ns of wall time].
+    pub command_timeout_ns: u64,
+    /// The monotonic time the run started [ns]: the session start.
+    pub start_ns: u64,
+}
+
+/// A row of the plant's log: the true state at the start of a stretch and the command that
+/// acted over it, from `mono_ns`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LogRow {
+    /// Trajectory time [s].
+    pub t: f64,
+    /// The state's sequence number.
+    pub seq: u64,
+    /// The true state.
+    pub state: ModelState,
+    /// The command acting.
+    pub command: VelocityCommand,
+    /// The monotonic time it acted from [ns].
+    pub mono_ns: u64,
+}
+
+/// The command stream went stale.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stale {
+    /// The age of the last command [ns].
+    pub age_ns: u64,
+    /// Expected: the robot is stopping, or the last command was a stop.
+    pub expected: bool,
+}
+
+/// What became of a received command.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Received {
+    /// It answers the state just published: it acts.
+    Answered {
+        /// Publication to arrival [ns].
+        latency_ns: u64,
+    },
+    /// It answers an earlier state (or is a stop): it acts, late.
+    Late,
+    /// Dropped: it answers state `answers` while `current` is the newest published.
+    Dropped {
+        /// The state it answers.
+        answers: u64,
+        /// The newest state.
+        current: u64,
+        /// That state was never published.
+        unknown: bool,
+    },
+}
+
+/// Counts of one summary interval.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Counts {
+    /// States published.
+    pub states: u64,
+    /// States answered within their period.
+    pub answered: u64,
+    /// States not answered before the next tick.
+    pub unanswered: u64,
+    /// Commands that answered an earlier state.
+    pub late: u64,
+    /// Commands dropped.
+    pub dropped: u64,
+    /// Ticks missed (late wake-ups).
+    pub missed_ticks: u64,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Acting {
+    cmd: VelocityCommand,
+    /// Monotonic arrival [ns].
+    arrival_ns: u64,
+}
+
+/// The published state the next period starts from.
+#[derive(Debug, Clone, Copy)]
+struct Published {
+    seq: u64,
+    true_state: ModelState,
+    t: f64,
+    at_ns: u64,
+}
+
+/// The plant in real time.
+#[derive(Debug, Clone)]
+pub struct RealTimePlant {
+    plant: Plant,
+    timing: Timing,
+    epoch: u32,
+    /// The newest accepted command; it acts while fresh (younger than the timeout).
+    latest: Option<Acting>,
+    fresh: bool,
+    /// When, within the period being waited out, the command went stale.
+    stale_at: Option<u64>,
+    last_applied_seq: u64,
+    answered: bool,
+    prev: Option<Published>,
+    stopping_since: Option<u64>,
+    counts: Counts,
+}
+
+impl RealTimePlant {
+    /// The core around `plant`.
+    pub fn new(plant: Plant, timing: Timing) -> Self {
+        Self {
+            plant,
+            timing,
+            // a restarted plant is a new odometry frame (and a new session)
+            epoch: (timing.start_ns / 1_000_000) as u32 | 1,
+            latest: None,
+            fresh: false,
+            stale_at: None,
+            last_applied_seq: 0,
+            answered: true,
+            prev: None,
+            stopping_since: None,
+            counts: Counts::default(),
+        }
+    }
+
+    /// The plant.
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
+
+    fn scaled(&self) -> bool {
+        self.timing.time_scale != 1.0
+    }
+
+    /// The simulated clock [ns]: the session start plus the plant's simulated time.
+    pub fn simulated_ns(&self) -> u64 {
+        self.timing.start_ns + (self.plant.time() * 1e9) as u64
+    }
+
+    /// Starts bringing the robot to rest along its limits (a stop request, the duration).
+    pub fn request_stop(&mut self, now: u64) {
+        self.stopping_since.get_or_insert(now);
+    }
+
+    /// Whether the robot is being brought to rest.
+    pub fn stopping(&self) -> bool {
+        self.stopping_since.is_some()
+    }
+
+    /// Whether the true velocities are zero (to 1e-4).
+    pub fn at_rest(&self) -> bool {
+        let s = self.plant.true_state();
+        s[3].abs() < 1e-4 && s[4].abs() < 1e-4
+    }
+
+    /// Whether the run is over at `now`: stopping and at rest, or braking for over 5 s.
+    pub fn done(&self, now: u64) -> bool {
+        self.stopping_since.is_some_and(|since| self.at_rest() || now > since + 5_000_000_000)
+    }
+
+    /// Whether the state last published was answered.
+    pub fn answered(&self) -> bool {
+        self.answered
+    }
+
+    /// When the command in force goes stale [ns], while it is fresh.
+    pub fn poll_timeout(&self) -> Option<u64> {
+        self.latest.filter(|_| self.fresh).map(|a| a.arrival_ns + self.timing.command_timeout_ns)
+    }
+
+    /// Marks the command stale at `now` if its age passed the timeout; says so once.
+    pub fn handle_timeout(&mut self, now: u64) -> Option<Stale> {
+        let a = self.latest?;
+        if !(self.fresh && now >= a.arrival_ns + self.timing.command_timeout_ns) {
+            return None;
+        }
+        self.fresh = false;
+        self.stale_at = Some(now);
+        let was_stop = a.cmd.u_ref == 0.0 && a.cmd.w_ref == 0.0;
+        Some(Stale { age_ns: now.saturating_sub(a.arrival_ns), expected: self.stopping() || was_stop })
+    }
+
+    /// A tick at `now`, `missed` ticks late: applies the period that ended (the command while
+    /// it was fresh, zero from when it went stale or while stopping). Returns the log rows of
+    /// the stretch (one, or two when the command went stale within it).
+    pub fn handle_tick(&mut self, now: u64, missed: u64) -> [Option<LogRow>; 2] {
+        self.counts.missed_ticks += missed;
+        let Some(p) = self.prev else { return [None, None] };
+        if !self.answered {
+            self.counts.unanswered += 1;
+        }
+        // a skipped tick's period is integrated with the one that follows (an elastic, time-
+        // scaled ticker skips none)
+        let skipped = if self.scaled() { 0 } else { missed };
+        let total = self.timing.period_s * (1 + skipped) as f64;
+        let zero = VelocityCommand::zero(now, 0, 0);
+        let acting = match self.latest {
+            Some(a) if !self.stopping() && (self.fresh || self.stale_at.is_some()) => a.cmd,
+            _ => zero,
+        };
+        let row = |t, state, command, mono_ns| Some(LogRow { t, seq: p.seq, state, command, mono_ns });
+        match self.stale_at.take() {
+            Some(at) if acting != zero => {
+                let head = (at.saturating_sub(p.at_ns) as f64 * 1e-9 * self.timing.time_scale).clamp(0.0, total);
+                let first = row(p.t, p.true_state, acting, p.at_ns);
+                self.plant.step(head, &acting);
+                let second = row(p.t + head, *self.plant.true_state(), zero, at);
+                if total > head {
+                    self.plant.step(total - head, &zero);
+                }
+                [first, second]
+            }
+            _ => {
+                self.plant.step(total, &acting);
+                [row(p.t, p.true_state, acting, p.at_ns), None]
+            }
+        }
+    }
+
+    /// The state to publish at `published_at` [ns] (time-scaled: stamped with simulated time).
+    pub fn publish(&mut self, published_at: u64) -> RobotState {
+        let start = self.timing.start_ns;
+        let stamp = if self.scaled() { start + (self.plant.time() * 1e9).round() as u64 } else { published_at };
+        let mut state = self.plant.measure(stamp);
+        state.session_start_ns = start;
+        state.epoch = self.epoch;
+        self.counts.states += 1;
+        self.answered = false;
+        self.prev = Some(Published {
+            seq: state.seq,
+            true_state: *self.plant.true_state(),
+            t: state.timestamp_ns.saturating_sub(start) as f64 * 1e-9,
+            at_ns: published_at,
+        });
+        state
+    }
+
+    /// Until when to wait for the answer: the next tick, or earlier when the command in force
+    /// goes stale before it.
+    pub fn deadline(&self, tick_at: u64) -> u64 {
+        self.poll_timeout().map_or(tick_at, |t| t.min(tick_at))
+    }
+
+    /// A command received at `arrival` [ns]. Returns what became of it, and whether it
+    /// (re-)established the command stream.
+    pub fn handle_command(&mut self, arrival: u64, c: VelocityCommand) -> (Received, bool) {
+        let current = self.prev.map_or(0, |p| p.seq);
+        let is_stop = c.u_ref == 0.0 && c.w_ref == 0.0;
+        let unknown = c.state_seq == 0 || c.state_seq > current;
+        let old = c.state_seq < self.last_applied_seq || c.state_seq.saturating_add(1) < current;
+        if !is_stop && (unknown || old) {
+            self.counts.dropped += 1;
+            return (Received::Dropped { answers: c.state_seq, current, unknown }, false);
+        }
+        let received = if c.state_seq == current {
+            self.answered = true;
+            self.counts.answered += 1;
+            Received::Answered { latency_ns: arrival.saturating_sub(self.prev.map_or(arrival, |p| p.at_ns)) }
+        } else {
+            if !is_stop {
+                self.counts.late += 1;
+            }
+            Received::Late
+        };
+        let established = !self.fresh;
+        self.last_applied_seq = self.last_applied_seq.max(c.state_seq);
+        self.latest = Some(Acting { cmd: c, arrival_ns: arrival });
+        self.fresh = true;
+        self.stale_at = None;
+        (received, established)
+    }
+
+    /// The counts since the last call.
+    pub fn take_counts(&mut self) -> Counts {
+        std::mem::take(&mut self.counts)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared_types::config::PlantConfig;
+
+    const MS: u64 = 1_000_000;
+
+    fn core() -> RealTimePlant {
+        let plant = Plant::new(&PlantConfig::default(), 0.15).unwrap();
+        RealTimePlant::new(plant, Timing { period_s: 0.1, time_scale: 1.0, command_timeout_ns: 250 * MS, start_ns: 0 })
+    }
+
+    fn cmd(state_seq: u64, u: f64) -> VelocityCommand {
+        VelocityCommand { timestamp_ns: 0, seq: state_seq, state_seq, u_ref: u, w_ref: 0.0 }
+    }
+
+    #[test]
+    fn an_answer_acts_over_the_next_period_and_is_counted() {
+        let mut c = core();
+        assert_eq!(c.handle_tick(0, 0), [None, None], "nothing to apply before the first state");
+        let s = c.publish(0);
+        assert!(!c.answered());
+        let (r, established) = c.handle_command(2 * MS, cmd(s.seq, 0.3));
+        assert_eq!(r, Received::Answered { latency_ns: 2 * MS });
+        assert!(established && c.answered());
+        let rows = c.handle_tick(100 * MS, 0);
+        assert_eq!(rows[0].unwrap().command.u_ref, 0.3);
+        assert!(rows[1].is_none());
+        assert!(c.plant().true_state()[3] > 0.0, "the robot speeds up");
+        let n = c.take_counts();
+        assert_eq!((n.states, n.answered, n.unanswered), (1, 1, 0));
+    }
+
+    #[test]
+    fn a_command_that_goes_stale_within_a_period_gives_way_to_zero_from_that_moment() {
+        let mut c = core();
+        c.handle_tick(0, 0);
+        let s = c.publish(0);
+        c.handle_command(0, cmd(s.seq, 0.3));
+        assert_eq!(c.poll_timeout(), Some(250 * MS));
+        assert_eq!(c.deadline(100 * MS), 100 * MS);
+        assert_eq!(c.deadline(300 * MS), 250 * MS, "wake when the command goes stale");
+        c.handle_tick(100 * MS, 0);
+        c.publish(100 * MS);
+        c.handle_tick(200 * MS, 0);
+        c.publish(200 * MS);
+        assert!(c.handle_timeout(249 * MS).is_none());
+        let st = c.handle_timeout(260 * MS).expect("stale");
+        assert_eq!(st, Stale { age_ns: 260 * MS, expected: false });
+        assert!(c.handle_timeout(270 * MS).is_none(), "once");
+        let rows = c.handle_tick(300 * MS, 0);
+        let (a, b) = (rows[0].unwrap(), rows[1].unwrap());
+        assert_eq!((a.command.u_ref, a.mono_ns), (0.3, 200 * MS));
+        assert_eq!((b.command.u_ref, b.mono_ns), (0.0, 260 * MS));
+        assert!((b.t - (a.t + 0.06)).abs() < 1e-9, "the zero acts from 60 ms into the period");
+        assert_eq!(c.take_counts().unanswered, 2);
+    }
+
+    #[test]
+    fn commands_for_unknown_or_old_states_are_dropped_but_a_stop_is_always_obeyed() {
+        let mut c = core();
+        for k in 0..3 {
+            c.handle_tick(k * 100 * MS, 0);
+            c.publish(k * 100 * MS);
+        }
+        // states 1..3 published; 3 is current
+        let drop = |r: (Received, bool)| matches!(r.0, Received::Dropped { .. });
+        assert!(drop(c.handle_command(0, cmd(4, 0.3))), "never published");
+        assert!(drop(c.handle_command(0, cmd(0, 0.3))), "answers no state");
+        assert!(drop(c.handle_command(0, cmd(1, 0.3))), "older than the previous state");
+        assert_eq!(c.handle_command(0, cmd(2, 0.3)).0, Received::Late);
+        assert_eq!(c.handle_command(0, cmd(1, 0.0)).0, Received::Late, "a stop for an old state is obeyed");
+        let n = c.take_counts();
+        assert_eq!((n.dropped, n.late), (3, 1));
+    }
+
+    #[test]
+    fn stopping_brings_the_robot_to_rest_and_ends_the_run() {
+        let mut c = core();
+        c.handle_tick(0, 0);
+        let s = c.publish(0);
+        c.handle_command(0, cmd(s.seq, 0.5));
+        let mut t = 0;
+        for _ in 0..20 {
+            t += 100 * MS;
+            c.handle_tick(t, 0);
+            let s = c.publish(t);
+            c.handle_command(t, cmd(s.seq, 0.5));
+        }
+        assert!(!c.at_rest());
+        c.request_stop(t);
+        while !c.done(t) {
+            t += 100 * MS;
+            let rows = c.handle_tick(t, 0);
+            assert_eq!(rows[0].unwrap().command.u_ref, 0.0, "stopping: zero acts, whatever was sent");
+            let s = c.publish(t);
+            c.handle_command(t, cmd(s.seq, 0.5));
+        }
+        assert!(c.at_rest(), "at rest within 5 s");
+    }
+}
