@@ -5,10 +5,12 @@
 //! `<robot>/diagnostics`. No fresh command within the timeout -> the robot is stopped.
 
 mod bridge_loop;
+mod report;
 mod transport;
 
 use std::process::ExitCode;
 
+use aria_protocol::link::{LinkConfig, MotionLimits};
 use clap::{ArgGroup, Parser, Subcommand};
 use runtime::cli::{positive_ms, CommonArgs};
 
@@ -69,5 +71,27 @@ fn main() -> ExitCode {
     match bridge_loop::run(args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => runtime::cli::fail("bridge-serial", e),
+    }
+}
+
+/// The link's settings from the flags: timing, VEL2, HOSTBAUD on a serial line, and the
+/// scenario's limits for SETA/SETRA/SETV/SETRV (mm/s, deg/s).
+fn link_config(args: &RunArgs, spec: &transport::Spec, lim: &shared_types::config::Limits) -> LinkConfig {
+    LinkConfig {
+        link_lost_ns: (args.link_lost_ms * 1e9) as u64,
+        use_vel2: args.vel2,
+        serial_baud: match spec {
+            transport::Spec::Serial(_, baud) if !args.no_hostbaud => Some(*baud),
+            _ => None,
+        },
+        limits: MotionLimits {
+            trans_vel_max: (lim.u_max * 1000.0).round() as u16,
+            trans_accel: (lim.du_max * 1000.0).round() as u16,
+            trans_decel: (lim.du_max * 1000.0).round() as u16,
+            rot_vel_max: lim.w_max.to_degrees().round() as u16,
+            rot_accel: lim.dw_max.to_degrees().round() as u16,
+            rot_decel: lim.dw_max.to_degrees().round() as u16,
+        },
+        ..LinkConfig::default()
     }
 }

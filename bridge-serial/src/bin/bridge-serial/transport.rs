@@ -41,6 +41,20 @@ pub fn baud(s: &str) -> Result<u32, String> {
 }
 
 impl Spec {
+    /// The link the flags name; checked now unless it is a pty (whose path may appear later,
+    /// the emulator starting).
+    pub fn from_args(args: &crate::RunArgs) -> Result<Spec, String> {
+        let spec = match (&args.tcp, &args.serial, &args.pty) {
+            (Some(a), _, _) => Spec::Tcp(a.clone()),
+            (_, Some(p), _) | (_, _, Some(p)) => Spec::Serial(p.clone(), args.baud),
+            _ => unreachable!("clap requires one of --tcp, --serial, --pty"),
+        };
+        if args.pty.is_none() {
+            spec.check()?;
+        }
+        Ok(spec)
+    }
+
     /// Refuses a link that can never work, before anything starts: an address that does not
     /// parse or a host that does not resolve, a device path that does not exist or is not a
     /// terminal. A closed port or a silent robot is not refused: the link retries those.

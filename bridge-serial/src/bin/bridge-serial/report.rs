@@ -1,0 +1,51 @@
+//! What the bridge says about its link: one place for the log lines of the link's outputs.
+
+use bridge_serial::node::Output;
+use runtime::monitor::RateLimit;
+use tracing::{debug, info, warn};
+
+/// The link went down (lost, or sync failed); repeated sync failures are rate-limited.
+pub fn link_down(out: &Output, open_warn: &mut RateLimit, now: u64) {
+    match *out {
+        Output::Lost { silent_ns, closed } => {
+            let ago_ms = silent_ns as f64 / 1e6;
+            if closed {
+                debug!(last_packet_ms_ago = ago_ms, "robot link closed (last packet {ago_ms:.0} ms ago)");
+            } else {
+                warn!(silent_ms = ago_ms, "robot link lost: no packet for {ago_ms:.0} ms; reconnecting");
+            }
+        }
+        Output::SyncFailed { step } => {
+            if let Some(held_back) = open_warn.allow(now) {
+                warn!(step, held_back, "no answer to SYNC{step}; retrying with backoff");
+            }
+        }
+        _ => {}
+    }
+}
+
+/// The link came up, or the robot was found still open.
+pub fn link_up(out: &Output) {
+    match out {
+        Output::Connected { identity, units, units_known, config } => {
+            if !units_known {
+                warn!(
+                    subclass = identity.subclass.as_str(),
+                    fallback = units.subclass,
+                    "unknown robot subclass: using fallback units"
+                );
+            }
+            info!(
+                name = identity.name.as_str(),
+                class = identity.class.as_str(),
+                subclass = identity.subclass.as_str(),
+                dist_conv = units.dist_conv,
+                watchdog_ms = config.map(|c| c.watchdog_ms),
+                sip_cycle_ms = config.map(|c| c.sip_cycle_ms),
+                "robot connected"
+            );
+        }
+        Output::WasOpen => info!("the robot was still open from an earlier session: closing and resyncing"),
+        _ => {}
+    }
+}

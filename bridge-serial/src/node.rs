@@ -1,0 +1,387 @@
+//! The bridge's core: the ARIA client link (`aria_protocol::link`) with the robot's odometry,
+//! the command guard between the controller and the wheels, and the robot states and
+//! diagnostics the bus gets.
+//!
+//! Sans-IO: the shell (`src/bin/bridge-serial`) reads and writes the transport, publishes and
+//! logs; it hands the bytes and the time in ([`BridgeNode::handle_input`],
+//! [`BridgeNode::handle_command`], [`BridgeNode::handle_timeout`]) and takes what comes out
+//! ([`BridgeNode::poll_output`], [`BridgeNode::poll_transmit`]). Each SIP becomes a
+//! [`RobotState`]: the axle-centre pose in metres and radians from the unwrapped odometry
+//! counters (units from the robot's subclass), u and w from the wheel speeds or ROTVEL. Each
+//! connection is a new odometry epoch; the session starts with the bridge.
+
+use aria_protocol::link::{Link, LinkConfig, LinkEvent, LinkState};
+use aria_protocol::packet::Packet;
+use aria_protocol::sip::{ConfigPac, Identity};
+use aria_protocol::units::{Odometry, Units};
+use shared_types::messages::{DIAG_BUMPED, DIAG_ESTOP, DIAG_MOTORS_ENABLED, DIAG_STALLED, DIAG_WATCHDOG_STOP};
+use shared_types::{Diagnostics, RobotState, VelocityCommand};
+
+use crate::watchdog::{CommandGuard, Limits, Verdict};
+
+/// What the shell must do or say, in order.
+// Outputs pass one at a time; boxing the large variant would allocate per connect.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Output {
+    /// (Re)open the transport now; report failure with [`BridgeNode::handle_transport_lost`].
+    Reopen,
+    /// Publish this state (a SIP arrived).
+    State(RobotState),
+    /// The robot is connected.
+    Connected {
+        /// Its SYNC2 identity.
+        identity: Identity,
+        /// The units chosen.
+        units: Units,
+        /// False: unknown subclass, fallback units.
+        units_known: bool,
+        /// Its CONFIG, if it answered.
+        config: Option<ConfigPac>,
+    },
+    /// The link is lost (drop the transport).
+    Lost {
+        /// Time since the last packet [ns].
+        silent_ns: u64,
+        /// The transport closed, rather than the robot falling silent.
+        closed: bool,
+    },
+    /// Sync failed (drop the transport; retried with backoff).
+    SyncFailed {
+        /// The step without an answer.
+        step: u8,
+    },
+    /// The robot was still open from an earlier session: closing and resyncing.
+    WasOpen,
+    /// Switch the serial line to this rate.
+    SetBaud {
+        /// The rate.
+        baud: u32,
+    },
+    /// The command timeout fired: the robot is being stopped.
+    CommandTimeout {
+        /// Time since the last command [ns].
+        silent_ns: u64,
+    },
+}
+
+/// The bridge's core.
+pub struct BridgeNode {
+    link: Link,
+    guard: CommandGuard,
+    odometry: Odometry,
+    units: Units,
+    seq: u64,
+    session_start: u64,
+    epoch: u32,
+    last_sip_ns: u64,
+    /// SIP arrival of the state the last accepted command answered, until it is on the wire.
+    answered_sip: Option<u64>,
+    answered_seq: u64,
+    diag: Diagnostics,
+    sips: u64,
+    timed_out: Option<u64>,
+}
+
+impl BridgeNode {
+    /// A link with `cfg`, commands guarded by `limits` and `command_timeout_ns`; the session
+    /// starts at `now`.
+    pub fn new(cfg: LinkConfig, limits: Limits, command_timeout_ns: u64, now: u64) -> Self {
+        let link = Link::new(cfg);
+        let units = link.units();
+        Self {
+            link,
+            guard: CommandGuard::new(limits, command_timeout_ns),
+            odometry: Odometry::new(units),
+            units,
+            seq: 0,
+            session_start: now,
+            epoch: (now / 1_000_000) as u32,
+            last_sip_ns: 0,
+            answered_sip: None,
+            answered_seq: 0,
+            diag: Diagnostics::default(),
+            sips: 0,
+            timed_out: None,
+        }
+    }
+
+    /// Starts connecting at `now`.
+    pub fn start(&mut self, now: u64) {
+        self.link.start(now);
+    }
+
+    /// The link's state.
+    pub fn link_state(&self) -> LinkState {
+        self.link.state()
+    }
+
+    /// The command guard.
+    pub fn guard(&self) -> &CommandGuard {
+        &self.guard
+    }
+
+    /// Bytes from the robot at `now`.
+    pub fn handle_input(&mut self, now: u64, bytes: &[u8]) {
+        self.link.handle_input(now, bytes);
+    }
+
+    /// The transport closed, failed or could not open.
+    pub fn handle_transport_lost(&mut self, now: u64) {
+        self.link.handle_transport_lost(now);
+        self.odometry.reset();
+    }
+
+    /// At `now`: the link's timers (sync retries, keep-alive, link loss, backoff).
+    pub fn handle_timeout(&mut self, now: u64) {
+        if self.link.poll_timeout().is_some_and(|t| now >= t) {
+            self.link.handle_timeout(now);
+        }
+    }
+
+    /// At `now`, after the commands waiting were handled: the command timeout. When it fires
+    /// the robot is told zero and the keep-alive stops; [`Output::CommandTimeout`] says so.
+    pub fn check_commands(&mut self, now: u64) {
+        if let Some(silent) = self.guard.check(now) {
+            self.link.set_velocity(now, 0, 0);
+            // no keep-alive while commands are stale: the firmware watchdog is the next layer
+            self.link.set_keepalive(false);
+            self.timed_out = Some(silent);
+        }
+    }
+
+    /// The next deadline of the link's timers or of the command timeout [ns].
+    pub fn poll_timeout(&self) -> Option<u64> {
+        self.link.poll_timeout().into_iter().chain(self.guard.deadline()).min()
+    }
+
+    /// A command from the controller, received at `at`: the guard's verdict; a setpoint to
+    /// send is queued on the link.
+    pub fn handle_command(&mut self, at: u64, cmd: &VelocityCommand) -> Verdict {
+        let verdict = self.guard.command(at, cmd.u_ref, cmd.w_ref, cmd.state_seq, self.seq);
+        if let Verdict::Send(u, w) = verdict {
+            if self.link.state() == LinkState::Connected {
+                self.link.set_keepalive(true);
+            }
+            self.link.set_velocity(at, (u * 1000.0).round() as i32, w.to_degrees().round() as i32);
+            if cmd.state_seq == self.seq && self.last_sip_ns > 0 {
+                self.answered_sip = Some(self.last_sip_ns);
+                self.answered_seq = self.seq;
+            }
+        }
+        verdict
+    }
+
+    /// Whether a state is out and not yet answered (within 20 ms of its SIP): the shell then
+    /// waits for the controller's command rather than for robot bytes.
+    pub fn awaiting_answer(&self, now: u64) -> bool {
+        self.seq > self.answered_seq && now < self.last_sip_ns + 20_000_000
+    }
+
+    /// The next packet for the robot.
+    pub fn poll_transmit(&mut self) -> Option<Packet> {
+        self.link.poll_transmit()
+    }
+
+    /// The packets were written at `now`: the SIP-to-command latency of the answered state,
+    /// once.
+    pub fn written(&mut self, now: u64) -> Option<u64> {
+        self.answered_sip.take().map(|sip_at| now.saturating_sub(sip_at))
+    }
+
+    /// The next output, with `now` the time a SIP's state is stamped with.
+    pub fn poll_output(&mut self, now: u64) -> Option<Output> {
+        if let Some(silent_ns) = self.timed_out.take() {
+            return Some(Output::CommandTimeout { silent_ns });
+        }
+        loop {
+            let out = match self.link.poll_event()? {
+                LinkEvent::Reopen => Output::Reopen,
+                LinkEvent::Connected { identity, units, units_known, config } => {
+                    self.units = units;
+                    // fresh odometry from the robot's counters: a new frame for the controller
+                    self.odometry = Odometry::new(units);
+                    self.epoch = self.epoch.wrapping_add(1);
+                    self.answered_sip = None;
+                    Output::Connected { identity, units, units_known, config }
+                }
+                LinkEvent::Sip(sip) => {
+                    let (x, y, psi) = self.odometry.update(sip.x, sip.y, sip.th);
+                    let u = (sip.l_vel as f64 + sip.r_vel as f64) / 2.0 * self.units.vel_conv / 1000.0;
+                    let w = match sip.tail {
+                        Some(tail) => (tail.rot_vel_x10 as f64 / 10.0).to_radians(),
+                        None => {
+                            (sip.r_vel as f64 - sip.l_vel as f64) / 2.0 * self.units.vel_conv * self.units.diff_conv
+                        }
+                    };
+                    self.seq += 1;
+                    self.last_sip_ns = now;
+                    self.sips += 1;
+                    let d = &mut self.diag;
+                    d.battery_v = sip.tail.map_or(sip.battery as f64, |t| t.battery_x10 as f64) / 10.0;
+                    d.stall_bumpers = sip.stall_bumpers as u32;
+                    let flag = |on: bool, f: u32| if on { f } else { 0 };
+                    d.flags = flag(sip.motors_enabled(), DIAG_MOTORS_ENABLED)
+                        | flag(sip.estop(), DIAG_ESTOP)
+                        | flag(sip.stalled(), DIAG_STALLED)
+                        | flag(sip.bumped(), DIAG_BUMPED)
+                        | flag(self.guard.stopped(), DIAG_WATCHDOG_STOP);
+                    Output::State(RobotState {
+                        timestamp_ns: now,
+                        seq: self.seq,
+                        x,
+                        y,
+                        psi,
+                        u,
+                        w,
+                        epoch: self.epoch,
+                        _pad: 0,
+                        session_start_ns: self.session_start,
+                    })
+                }
+                LinkEvent::Lost { silent_ns, closed } => {
+                    // an answer pending across the outage is not a latency sample
+                    self.answered_sip = None;
+                    self.odometry.reset();
+                    Output::Lost { silent_ns, closed }
+                }
+                LinkEvent::SyncFailed { step } => Output::SyncFailed { step },
+                // the bridge asks for no IOpac
+                LinkEvent::Io(_) => continue,
+                LinkEvent::WasOpen => Output::WasOpen,
+                LinkEvent::SetBaud { baud } => Output::SetBaud { baud },
+            };
+            return Some(out);
+        }
+    }
+
+    /// The diagnostics at `now` (link state, decoder and link counters, the last SIP's bits),
+    /// and the SIPs since the last call.
+    pub fn diagnostics(&mut self, now: u64) -> (Diagnostics, u64) {
+        let (d, l) = (self.link.decode_stats(), self.link.stats());
+        self.diag = Diagnostics {
+            timestamp_ns: now,
+            link_state: link_state_code(self.link.state()),
+            packets: d.packets,
+            bad_checksum: d.bad_checksum,
+            bad_length: d.bad_length,
+            garbage_bytes: d.garbage_bytes,
+            link_losses: l.losses,
+            stale_commands: self.guard.stale_count(),
+            ..self.diag
+        };
+        (self.diag, std::mem::take(&mut self.sips))
+    }
+
+    /// The clean close: zero velocity, motors off, CLOSE (then drain [`Self::poll_transmit`]).
+    pub fn close(&mut self, now: u64) {
+        self.link.close(now);
+    }
+}
+
+/// The link state as the diagnostics' code.
+pub fn link_state_code(s: LinkState) -> u32 {
+    match s {
+        LinkState::Idle => 0,
+        LinkState::Syncing { .. } => 1,
+        LinkState::Draining { .. } => 2,
+        LinkState::AwaitConfig { .. } | LinkState::SwitchingBaud { .. } => 3,
+        LinkState::Connected => 4,
+        LinkState::Backoff { .. } => 5,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use aria_protocol::server::{Server, ServerConfig};
+
+    const MS: u64 = 1_000_000;
+
+    /// The bridge's core against the firmware side, in memory, with a simulated clock.
+    struct World {
+        node: BridgeNode,
+        robot: Server,
+        now: u64,
+        states: Vec<RobotState>,
+        outputs: Vec<Output>,
+    }
+
+    impl World {
+        fn new() -> World {
+            let limits = Limits { u_max: 0.75, w_max: 1.745, du_max: 0.3, dw_max: 1.745 };
+            let mut node = BridgeNode::new(LinkConfig::default(), limits, 250 * MS, 0);
+            node.start(0);
+            let robot = Server::new(ServerConfig::p3dx("emu", "p3dx-sh"));
+            World { node, robot, now: 0, states: vec![], outputs: vec![] }
+        }
+
+        /// `ms` of time in 10 ms steps: timers, outputs, packets both ways, a SIP every 100 ms.
+        fn run(&mut self, ms: u64, mut each: impl FnMut(&mut BridgeNode, u64, Option<&RobotState>)) {
+            let end = self.now + ms * MS;
+            while self.now < end {
+                self.now += 10 * MS;
+                self.node.handle_timeout(self.now);
+                self.robot.handle_timeout(self.now);
+                let v = self.robot.wheel_setpoint();
+                self.robot.servo(self.now, (0.0, 0.0, 0.0), v);
+                if self.now % (100 * MS) == 0 {
+                    self.robot.sip((0.5, -0.25, 0.3), v);
+                }
+                while let Some(p) = self.robot.poll_transmit() {
+                    self.node.handle_input(self.now, p.bytes());
+                }
+                let mut last = None;
+                while let Some(o) = self.node.poll_output(self.now) {
+                    match o {
+                        Output::State(s) => {
+                            self.states.push(s);
+                            last = Some(s);
+                        }
+                        other => self.outputs.push(other),
+                    }
+                }
+                each(&mut self.node, self.now, last.as_ref());
+                self.node.check_commands(self.now);
+                while let Some(p) = self.node.poll_transmit() {
+                    self.robot.handle_input(self.now, p.bytes());
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn sips_become_states_and_commands_reach_the_wheels_until_they_stop() {
+        let mut w = World::new();
+        w.run(1500, |_, _, _| {});
+        assert!(w.outputs.iter().any(|o| matches!(o, Output::Connected { .. })), "{:?}", w.outputs);
+        let s = *w.states.last().expect("states from SIPs");
+        assert!((s.x - 0.5).abs() < 1e-3 && (s.y + 0.25).abs() < 1e-3 && (s.psi - 0.3).abs() < 2e-3, "{s:?}");
+        assert_eq!(s.session_start_ns, 0);
+        // the controller answers every state with 0.2 m/s for 1 s
+        w.run(1000, |node, now, state| {
+            if let Some(s) = state {
+                let cmd = VelocityCommand { timestamp_ns: now, seq: s.seq, state_seq: s.seq, u_ref: 0.2, w_ref: 0.0 };
+                assert!(matches!(node.handle_command(now, &cmd), Verdict::Send(..)));
+            }
+        });
+        assert!((w.robot.commanded().0 - 0.2).abs() < 1e-9, "the firmware got VEL 200");
+        assert!(w.outputs.iter().all(|o| !matches!(o, Output::CommandTimeout { .. })));
+        // the controller goes silent: within the timeout the robot is told zero
+        w.run(400, |_, _, _| {});
+        let timeouts: Vec<_> = w.outputs.iter().filter(|o| matches!(o, Output::CommandTimeout { .. })).collect();
+        assert_eq!(timeouts.len(), 1, "{:?}", w.outputs);
+        assert_eq!(w.robot.commanded().0, 0.0, "zero on the wire");
+        assert!(w.node.guard().stopped());
+    }
+
+    #[test]
+    fn a_command_for_a_state_never_published_is_dropped() {
+        let mut w = World::new();
+        w.run(1500, |_, _, _| {});
+        let newest = w.states.last().unwrap().seq;
+        let cmd = VelocityCommand { state_seq: newest + 5, u_ref: 0.3, ..Default::default() };
+        assert_eq!(w.node.handle_command(w.now, &cmd), Verdict::Stale { answers: newest + 5, current: newest });
+        assert_eq!(w.node.guard().stale_count(), 1);
+    }
+}
