@@ -5,6 +5,7 @@
 //! `controller nodes` lists the processes connected to a robot.
 
 mod control_loop;
+mod report;
 
 use std::path::PathBuf;
 use std::process::ExitCode;

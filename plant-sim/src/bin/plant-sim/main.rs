@@ -6,6 +6,7 @@
 
 mod lockstep;
 mod realtime;
+mod report;
 
 use std::path::PathBuf;
 use std::process::ExitCode;

@@ -6,15 +6,15 @@
 
 use std::time::Duration;
 
-use plant_sim::node::{RealTimePlant, Received, Timing};
+use plant_sim::node::{RealTimePlant, Timing};
 use runtime::clock::{monotonic_ns, Ticker};
 use runtime::loop_watch::{Limits, LoopWatch};
-use runtime::monitor::{Every, Latency, RateLimit};
-use runtime::summary::Summary;
+use runtime::monitor::Every;
 use runtime::Bus;
 use shared_types::config::WaitMode;
-use tracing::{debug, info, warn};
+use tracing::{info, warn};
 
+use crate::report::Report;
 use crate::{Parts, Settings};
 
 runtime::loop_stages! {
@@ -59,23 +59,8 @@ pub fn run(
     let faster = if scaled { format!(", {}x faster", s.time_scale) } else { String::new() };
     info!(robot = bus.robot(), period_ms = runtime::cli::ms(s.period_s), command_timeout_ms = timeout_ms, mode = ?s.wait, time_scale = s.time_scale, "plant-sim running in real time{faster}");
 
-    let (mut latency, mut jitter, mut line) = (Latency::new(), Latency::new(), Summary::new());
-    let (mut miss_warn, mut drop_warn) = (RateLimit::new(1_000_000_000), RateLimit::new(1_000_000_000));
-    let mut summary = Every::new(start, (s.summary_every_s * 1e9) as u64);
+    let mut report = Report::new(start, s.summary_every_s, timeout_ms, scaled);
     let mut flush = Every::new(start, 1_000_000_000);
-    let expire = |core: &mut RealTimePlant, now| match core.handle_timeout(now) {
-        Some(st) if st.expected => {
-            info!(last_command_age_ms = st.age_ns as f64 / 1e6, "command stream ended after a stop command")
-        }
-        Some(st) => {
-            let age_ms = st.age_ns as f64 / 1e6;
-            warn!(
-                last_command_age_ms = age_ms,
-                timeout_ms, "no fresh command for {age_ms:.0} ms (timeout {timeout_ms} ms): stopping the robot"
-            );
-        }
-        None => {}
-    };
     loop {
         if !core.stopping() && stop.requested() {
             info!("stop requested: bringing the robot to rest along its limits");
@@ -90,22 +75,8 @@ pub fn run(
         let tick = ticker.wait();
         watch.enter(APPLY);
         let now = monotonic_ns();
-        expire(&mut core, now);
-        jitter.record_ns(tick.lateness_ns);
-        if let Some(held_back) = (tick.missed > 0).then(|| miss_warn.allow(now)).flatten() {
-            let (late_ms, what) = (
-                tick.lateness_ns as f64 / 1e6,
-                if scaled { "late (simulated time paused, no period skipped)" } else { "skipped" },
-            );
-            warn!(
-                missed = tick.missed,
-                late_ms,
-                held_back,
-                "deadline miss: woke {:.1} ms late, {} tick(s) {what}",
-                (tick.lateness_ns + tick.missed * period_ns) as f64 / 1e6,
-                tick.missed
-            );
-        }
+        report.stale(core.handle_timeout(now));
+        report.tick(now, &tick, period_ns);
         for r in core.handle_tick(now, tick.missed).into_iter().flatten() {
             log.as_mut().map(|l| l.row(r.t, r.seq, &r.state, &r.command, r.mono_ns)).transpose()?;
         }
@@ -121,7 +92,7 @@ pub fn run(
         // wait for the answer until the next deadline, or until the command goes stale
         loop {
             let (tick_at, now) = (ticker.next_deadline_ns(), monotonic_ns());
-            expire(&mut core, now);
+            report.stale(core.handle_timeout(now));
             if now >= tick_at {
                 break;
             }
@@ -138,34 +109,7 @@ pub fn run(
             watch.enter(RECEIVE);
             while let Some(c) = cmd_sub.receive()? {
                 let arrival = monotonic_ns();
-                match core.handle_command(arrival, c) {
-                    (Received::Dropped { answers, current, unknown }, _) => {
-                        if let Some(held_back) = drop_warn.allow(arrival) {
-                            let why = if unknown { " and that state was never published" } else { "" };
-                            warn!(
-                                answers,
-                                current,
-                                held_back,
-                                "dropped a command answering state {answers}: state {current} is current{why}"
-                            );
-                        }
-                    }
-                    (received, established) => {
-                        if let Received::Answered { latency_ns } = received {
-                            latency.record_ns(latency_ns);
-                            debug!(
-                                seq = c.state_seq,
-                                latency_us = latency_ns as f64 / 1e3,
-                                u_ref = c.u_ref,
-                                w_ref = c.w_ref,
-                                "command"
-                            );
-                        }
-                        if established {
-                            info!("command stream established");
-                        }
-                    }
-                }
+                report.received(arrival, &c, core.handle_command(arrival, c));
             }
             if core.answered() && s.wait == WaitMode::Event {
                 break;
@@ -176,20 +120,7 @@ pub fn run(
         if flush.due(monotonic_ns()) {
             log.as_mut().map(|l| l.flush()).transpose()?;
         }
-        if summary.due(monotonic_ns()) {
-            let c = core.take_counts();
-            line.latency("state->command latency", "latency", &latency).latency("period jitter", "jitter", &jitter);
-            line.counts(&[
-                ("states", c.states),
-                ("answered", c.answered),
-                ("unanswered", c.unanswered),
-                ("late", c.late),
-                ("dropped", c.dropped),
-                ("missed ticks", c.missed_ticks),
-            ]);
-            line.emit();
-            latency.reset();
-            jitter.reset();
+        if report.summary(monotonic_ns(), || core.take_counts()) {
             janitor.report();
         }
     }
