@@ -325,7 +325,7 @@ mod tests {
                 self.robot.handle_timeout(self.now);
                 let v = self.robot.wheel_setpoint();
                 self.robot.servo(self.now, (0.0, 0.0, 0.0), v);
-                if self.now % (100 * MS) == 0 {
+                if self.now.is_multiple_of(100 * MS) {
                     self.robot.sip((0.5, -0.25, 0.3), v);
                 }
                 while let Some(p) = self.robot.poll_transmit() {

@@ -129,7 +129,9 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
                         break;
                     }
                 }
-                node.written(monotonic_ns()).map(|l| latency.record_ns(l));
+                if let Some(l) = node.written(monotonic_ns()) {
+                    latency.record_ns(l);
+                }
             }
             None => while node.poll_transmit().is_some() {},
         }

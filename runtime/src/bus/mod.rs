@@ -28,13 +28,16 @@ use std::time::Duration;
 
 use iceoryx2::node::{NodeDetails, NodeView};
 use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
-use iceoryx2::port::listener::{Listener, ListenerWaitError};
-use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
-use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use shared_types::{Diagnostics, RobotState, Telemetry, VelocityCommand};
+
+mod janitor;
+mod ports;
+
+pub use janitor::Janitor;
+pub use ports::*;
 
 type Svc = ipc::Service;
 
@@ -119,174 +122,6 @@ pub struct Peer {
     pub name: String,
     /// Alive (false: died without cleaning up).
     pub alive: bool,
-}
-
-macro_rules! publisher_port {
-    ($name:ident, $t:ty, $doc:literal) => {
-        #[doc = $doc]
-        pub struct $name(Publisher<Svc, $t, ()>);
-
-        impl $name {
-            /// Publishes one message (zero-copy: written straight into shared memory).
-            pub fn send(&self, value: $t) -> Result<(), BusError> {
-                let sample = self.0.loan_uninit().map_err(iox(concat!("loan ", stringify!($t))))?;
-                sample.write_payload(value).send().map_err(iox(concat!("send ", stringify!($t))))?;
-                Ok(())
-            }
-
-            /// Connects subscribers that joined since the last send and hands them the history
-            /// (the newest message, for a late controller): call it while waiting.
-            pub fn update_connections(&self) -> Result<(), BusError> {
-                use iceoryx2::port::update_connections::UpdateConnections;
-                self.0.update_connections().map_err(iox(concat!("connect ", stringify!($t))))
-            }
-        }
-    };
-}
-
-macro_rules! subscriber_port {
-    ($name:ident, $t:ty, $doc:literal) => {
-        #[doc = $doc]
-        pub struct $name(Subscriber<Svc, $t, ()>);
-
-        impl $name {
-            /// The next buffered message, if any.
-            pub fn receive(&self) -> Result<Option<$t>, BusError> {
-                Ok(self.0.receive().map_err(iox(concat!("receive ", stringify!($t))))?.map(|s| *s))
-            }
-
-            /// Drains the buffer and returns the newest message and how many were drained.
-            pub fn latest(&self) -> Result<(Option<$t>, u32), BusError> {
-                let mut last = None;
-                let mut n = 0;
-                while let Some(v) = self.receive()? {
-                    last = Some(v);
-                    n += 1;
-                }
-                Ok((last, n))
-            }
-        }
-    };
-}
-
-publisher_port!(StatePublisher, RobotState, "Publishes robot states.");
-publisher_port!(CommandPublisher, VelocityCommand, "Publishes velocity commands (one per robot).");
-publisher_port!(TelemetryPublisher, Telemetry, "Publishes controller telemetry.");
-publisher_port!(DiagnosticsPublisher, Diagnostics, "Publishes robot-link diagnostics.");
-subscriber_port!(DiagnosticsSubscriber, Diagnostics, "Receives robot-link diagnostics.");
-subscriber_port!(StateSubscriber, RobotState, "Receives robot states.");
-subscriber_port!(CommandSubscriber, VelocityCommand, "Receives velocity commands.");
-subscriber_port!(TelemetrySubscriber, Telemetry, "Receives controller telemetry.");
-
-/// Wakes the peers waiting on an event.
-pub struct Wakeup(Notifier<Svc>);
-
-impl Wakeup {
-    /// Wakes every listener.
-    pub fn notify(&self) -> Result<(), BusError> {
-        self.0.notify().map_err(iox("notify"))?;
-        Ok(())
-    }
-}
-
-/// Waits on an event.
-pub struct WakeupListener(Listener<Svc>);
-
-impl WakeupListener {
-    /// Blocks until notified or `timeout` passed; returns whether a notification came.
-    /// Pending notifications are drained, so the next wait blocks again.
-    pub fn wait(&self, timeout: Duration) -> Result<bool, BusError> {
-        // iceoryx2 0.10 sets the timeout as the socket's SO_RCVTIMEO in whole microseconds, and
-        // a zero timeval there means "block forever": a wait of under 1 us would sleep until the
-        // next notification, which never comes once the peer is gone (a plant stopping after
-        // its controller blocked there). Under 1 us, look without waiting.
-        if timeout < Duration::from_micros(1) {
-            return match self.0.try_wait(|_| {}) {
-                Ok(n) => Ok(n > 0),
-                Err(ListenerWaitError::InterruptSignal) => Ok(false),
-                Err(e) => Err(iox("wait for event")(e)),
-            };
-        }
-        match self.0.timed_wait(|_| {}, timeout) {
-            Ok(n) => Ok(n > 0),
-            // a signal (Ctrl-C) interrupted the wait: the caller checks its stop flag
-            Err(ListenerWaitError::InterruptSignal) => Ok(false),
-            Err(e) => Err(iox("wait for event")(e)),
-        }
-    }
-
-    /// Drains pending notifications without blocking.
-    pub fn drain(&self) -> Result<(), BusError> {
-        match self.0.try_wait(|_| {}) {
-            Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
-            Err(e) => Err(iox("drain event")(e)),
-        }
-    }
-}
-
-/// Removes the robot's dead nodes' resources every `every`, in a thread with a node of its own;
-/// the loop asks [`Janitor::take_dead`] how many died since it last asked.
-pub struct Janitor {
-    dead: std::sync::Arc<std::sync::atomic::AtomicU64>,
-    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
-    thread: Option<std::thread::JoinHandle<()>>,
-}
-
-impl Janitor {
-    /// Starts the janitor of process `role` of `robot`.
-    pub fn start(robot: &str, role: &str, every: Duration) -> Result<Janitor, BusError> {
-        use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-        use std::sync::Arc;
-        let (dead, stop) = (Arc::new(AtomicU64::new(0)), Arc::new(AtomicBool::new(false)));
-        let (d, st) = (dead.clone(), stop.clone());
-        let (robot, role) = (robot.to_string(), format!("{role}-janitor"));
-        // the node is created in the thread: iceoryx2 nodes stay on the thread that made them
-        let thread = std::thread::Builder::new()
-            .name(role.clone())
-            .spawn(move || {
-                let Ok(bus) = Bus::open(&robot, &role) else { return };
-                let mut next = std::time::Instant::now() + every;
-                while !st.load(Ordering::Relaxed) {
-                    std::thread::sleep(Duration::from_millis(100));
-                    if std::time::Instant::now() >= next {
-                        d.fetch_add(bus.cleanup_dead_nodes(), Ordering::Relaxed);
-                        next += every;
-                    }
-                }
-            })
-            .map_err(|e| BusError::Iceoryx { context: "start the janitor thread".into(), message: e.to_string() })?;
-        Ok(Janitor { dead, stop, thread: Some(thread) })
-    }
-
-    /// How many of the robot's processes died (their resources removed) since the last call.
-    pub fn take_dead(&self) -> u64 {
-        self.dead.swap(0, std::sync::atomic::Ordering::Relaxed)
-    }
-
-    /// Says (a warning) that processes of this robot died since the last call, if any did.
-    pub fn report(&self) {
-        let dead = self.take_dead();
-        if dead > 0 {
-            tracing::warn!(dead, "a process of this robot died: removed its stale iceoryx2 resources");
-        }
-    }
-}
-
-impl Drop for Janitor {
-    fn drop(&mut self) {
-        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
-        // its node is removed when it ends; a cleanup stuck on a dead peer is left behind
-        // after 1 s rather than holding up the exit
-        if let Some(t) = self.thread.take() {
-            let until = std::time::Instant::now() + Duration::from_secs(1);
-            while !t.is_finished() && std::time::Instant::now() < until {
-                std::thread::sleep(Duration::from_millis(10));
-            }
-            if t.is_finished() {
-                let _ = t.join();
-            }
-        }
-    }
 }
 
 impl Bus {

@@ -1,0 +1,70 @@
+//! The janitor: dead peers' resources removed in a thread of its own, never in a loop.
+
+use std::time::Duration;
+
+use super::{Bus, BusError};
+
+/// Removes the robot's dead nodes' resources every `every`, in a thread with a node of its own;
+/// the loop asks [`Janitor::take_dead`] how many died since it last asked.
+pub struct Janitor {
+    dead: std::sync::Arc<std::sync::atomic::AtomicU64>,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Janitor {
+    /// Starts the janitor of process `role` of `robot`.
+    pub fn start(robot: &str, role: &str, every: Duration) -> Result<Janitor, BusError> {
+        use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+        use std::sync::Arc;
+        let (dead, stop) = (Arc::new(AtomicU64::new(0)), Arc::new(AtomicBool::new(false)));
+        let (d, st) = (dead.clone(), stop.clone());
+        let (robot, role) = (robot.to_string(), format!("{role}-janitor"));
+        // the node is created in the thread: iceoryx2 nodes stay on the thread that made them
+        let thread = std::thread::Builder::new()
+            .name(role.clone())
+            .spawn(move || {
+                let Ok(bus) = Bus::open(&robot, &role) else { return };
+                let mut next = std::time::Instant::now() + every;
+                while !st.load(Ordering::Relaxed) {
+                    std::thread::sleep(Duration::from_millis(100));
+                    if std::time::Instant::now() >= next {
+                        d.fetch_add(bus.cleanup_dead_nodes(), Ordering::Relaxed);
+                        next += every;
+                    }
+                }
+            })
+            .map_err(|e| BusError::Iceoryx { context: "start the janitor thread".into(), message: e.to_string() })?;
+        Ok(Janitor { dead, stop, thread: Some(thread) })
+    }
+
+    /// How many of the robot's processes died (their resources removed) since the last call.
+    pub fn take_dead(&self) -> u64 {
+        self.dead.swap(0, std::sync::atomic::Ordering::Relaxed)
+    }
+
+    /// Says (a warning) that processes of this robot died since the last call, if any did.
+    pub fn report(&self) {
+        let dead = self.take_dead();
+        if dead > 0 {
+            tracing::warn!(dead, "a process of this robot died: removed its stale iceoryx2 resources");
+        }
+    }
+}
+
+impl Drop for Janitor {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        // its node is removed when it ends; a cleanup stuck on a dead peer is left behind
+        // after 1 s rather than holding up the exit
+        if let Some(t) = self.thread.take() {
+            let until = std::time::Instant::now() + Duration::from_secs(1);
+            while !t.is_finished() && std::time::Instant::now() < until {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            if t.is_finished() {
+                let _ = t.join();
+            }
+        }
+    }
+}
