@@ -12,7 +12,6 @@
 
 use aria_protocol::link::{Link, LinkConfig, LinkEvent, LinkState};
 use aria_protocol::packet::Packet;
-use aria_protocol::sip::{ConfigPac, Identity};
 use aria_protocol::units::{Odometry, Units};
 use shared_types::messages::{DIAG_BUMPED, DIAG_ESTOP, DIAG_MOTORS_ENABLED, DIAG_STALLED, DIAG_WATCHDOG_STOP};
 use shared_types::{Diagnostics, RobotState, VelocityCommand};
@@ -24,40 +23,11 @@ use crate::watchdog::{CommandGuard, Limits, Verdict};
 #[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Output {
-    /// (Re)open the transport now; report failure with [`BridgeNode::handle_transport_lost`].
-    Reopen,
     /// Publish this state (a SIP arrived).
     State(RobotState),
-    /// The robot is connected.
-    Connected {
-        /// Its SYNC2 identity.
-        identity: Identity,
-        /// The units chosen.
-        units: Units,
-        /// False: unknown subclass, fallback units.
-        units_known: bool,
-        /// Its CONFIG, if it answered.
-        config: Option<ConfigPac>,
-    },
-    /// The link is lost (drop the transport).
-    Lost {
-        /// Time since the last packet [ns].
-        silent_ns: u64,
-        /// The transport closed, rather than the robot falling silent.
-        closed: bool,
-    },
-    /// Sync failed (drop the transport; retried with backoff).
-    SyncFailed {
-        /// The step without an answer.
-        step: u8,
-    },
-    /// The robot was still open from an earlier session: closing and resyncing.
-    WasOpen,
-    /// Switch the serial line to this rate.
-    SetBaud {
-        /// The rate.
-        baud: u32,
-    },
+    /// The link's own events, as `aria_protocol::link` says them (reopen the transport, drop it
+    /// on `Lost` and `SyncFailed`, switch the baud rate, log the rest); never `Sip` or `Io`.
+    Link(LinkEvent),
     /// The command timeout fired: the robot is being stopped.
     CommandTimeout {
         /// Time since the last command [ns].
@@ -196,14 +166,13 @@ impl BridgeNode {
         }
         loop {
             let out = match self.link.poll_event()? {
-                LinkEvent::Reopen => Output::Reopen,
-                LinkEvent::Connected { identity, units, units_known, config } => {
+                ev @ LinkEvent::Connected { units, .. } => {
                     self.units = units;
                     // fresh odometry from the robot's counters: a new frame for the controller
                     self.odometry = Odometry::new(units);
                     self.epoch = self.epoch.wrapping_add(1);
                     self.answered_sip = None;
-                    Output::Connected { identity, units, units_known, config }
+                    Output::Link(ev)
                 }
                 LinkEvent::Sip(sip) => {
                     let (x, y, psi) = self.odometry.update(sip.x, sip.y, sip.th);
@@ -239,17 +208,15 @@ impl BridgeNode {
                         session_start_ns: self.session_start,
                     })
                 }
-                LinkEvent::Lost { silent_ns, closed } => {
+                ev @ LinkEvent::Lost { .. } => {
                     // an answer pending across the outage is not a latency sample
                     self.answered_sip = None;
                     self.odometry.reset();
-                    Output::Lost { silent_ns, closed }
+                    Output::Link(ev)
                 }
-                LinkEvent::SyncFailed { step } => Output::SyncFailed { step },
                 // the bridge asks for no IOpac
                 LinkEvent::Io(_) => continue,
-                LinkEvent::WasOpen => Output::WasOpen,
-                LinkEvent::SetBaud { baud } => Output::SetBaud { baud },
+                ev => Output::Link(ev),
             };
             return Some(out);
         }
@@ -354,7 +321,7 @@ mod tests {
     fn sips_become_states_and_commands_reach_the_wheels_until_they_stop() {
         let mut w = World::new();
         w.run(1500, |_, _, _| {});
-        assert!(w.outputs.iter().any(|o| matches!(o, Output::Connected { .. })), "{:?}", w.outputs);
+        assert!(w.outputs.iter().any(|o| matches!(o, Output::Link(LinkEvent::Connected { .. }))), "{:?}", w.outputs);
         let s = *w.states.last().expect("states from SIPs");
         assert!((s.x - 0.5).abs() < 1e-3 && (s.y + 0.25).abs() < 1e-3 && (s.psi - 0.3).abs() < 2e-3, "{s:?}");
         assert_eq!(s.session_start_ns, 0);

@@ -5,6 +5,7 @@
 
 use std::time::Duration;
 
+use aria_protocol::link::LinkEvent;
 use bridge_serial::node::{BridgeNode, Output};
 use bridge_serial::watchdog::{Limits, Verdict};
 use runtime::clock::monotonic_ns;
@@ -70,7 +71,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
                     state_ready.notify()?;
                     debug!(seq = state.seq, x = state.x, y = state.y, psi = state.psi, u = state.u, w = state.w, "SIP");
                 }
-                Output::Reopen => {
+                Output::Link(LinkEvent::Reopen) => {
                     transport = Transport::open(&spec)
                         .inspect(|_| info!(link = %spec, "transport open; syncing"))
                         .inspect_err(|e| {
@@ -83,11 +84,11 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
                         node.handle_transport_lost(now);
                     }
                 }
-                Output::Lost { .. } | Output::SyncFailed { .. } => {
-                    crate::report::link_down(&out, &mut open_warn, now);
+                Output::Link(ev @ (LinkEvent::Lost { .. } | LinkEvent::SyncFailed { .. })) => {
+                    crate::report::link_down(&ev, &mut open_warn, now);
                     transport = None;
                 }
-                Output::SetBaud { baud } => {
+                Output::Link(LinkEvent::SetBaud { baud }) => {
                     info!(baud, "switching the serial line to {baud} baud (HOSTBAUD)");
                     if let Some(Err(e)) = transport.as_mut().map(|t| t.set_baud(baud)) {
                         warn!(baud, "cannot change the baud rate: {e}");
@@ -101,7 +102,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
                         "no fresh command for {silent_ms:.0} ms (timeout {timeout_ms} ms): stopping the robot"
                     );
                 }
-                other => crate::report::link_up(&other),
+                Output::Link(ev) => crate::report::link_up(&ev),
             }
         }
 

@@ -1,13 +1,13 @@
 //! What the bridge says about its link: one place for the log lines of the link's outputs.
 
-use bridge_serial::node::Output;
+use aria_protocol::link::LinkEvent;
 use runtime::monitor::RateLimit;
 use tracing::{debug, info, warn};
 
 /// The link went down (lost, or sync failed); repeated sync failures are rate-limited.
-pub fn link_down(out: &Output, open_warn: &mut RateLimit, now: u64) {
-    match *out {
-        Output::Lost { silent_ns, closed } => {
+pub fn link_down(ev: &LinkEvent, open_warn: &mut RateLimit, now: u64) {
+    match *ev {
+        LinkEvent::Lost { silent_ns, closed } => {
             let ago_ms = silent_ns as f64 / 1e6;
             if closed {
                 debug!(last_packet_ms_ago = ago_ms, "robot link closed (last packet {ago_ms:.0} ms ago)");
@@ -15,7 +15,7 @@ pub fn link_down(out: &Output, open_warn: &mut RateLimit, now: u64) {
                 warn!(silent_ms = ago_ms, "robot link lost: no packet for {ago_ms:.0} ms; reconnecting");
             }
         }
-        Output::SyncFailed { step } => {
+        LinkEvent::SyncFailed { step } => {
             if let Some(held_back) = open_warn.allow(now) {
                 warn!(step, held_back, "no answer to SYNC{step}; retrying with backoff");
             }
@@ -25,9 +25,9 @@ pub fn link_down(out: &Output, open_warn: &mut RateLimit, now: u64) {
 }
 
 /// The link came up, or the robot was found still open.
-pub fn link_up(out: &Output) {
-    match out {
-        Output::Connected { identity, units, units_known, config } => {
+pub fn link_up(ev: &LinkEvent) {
+    match ev {
+        LinkEvent::Connected { identity, units, units_known, config } => {
             if !units_known {
                 warn!(
                     subclass = identity.subclass.as_str(),
@@ -45,7 +45,7 @@ pub fn link_up(out: &Output) {
                 "robot connected"
             );
         }
-        Output::WasOpen => info!("the robot was still open from an earlier session: closing and resyncing"),
+        LinkEvent::WasOpen => info!("the robot was still open from an earlier session: closing and resyncing"),
         _ => {}
     }
 }
