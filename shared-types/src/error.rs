@@ -47,7 +47,62 @@ pub enum ConfigError {
 
 impl ConfigError {
     /// Shorthand for [`ConfigError::Invalid`].
-    pub fn invalid(key: impl Into<String>, value: impl ToString, allowed: impl Into<String>) -> Self {
-        ConfigError::Invalid { key: key.into(), value: value.to_string(), allowed: allowed.into() }
+    pub fn invalid(key: impl Into<String>, value: impl Shown, allowed: impl Into<String>) -> Self {
+        ConfigError::Invalid { key: key.into(), value: value.shown(), allowed: allowed.into() }
+    }
+}
+
+/// A value as an error message shows it: numbers in their shortest round-trip form (`1e308`,
+/// not 309 digits; `0.1`, not `0.1000000000000000055`), text as it is.
+pub trait Shown {
+    /// The text.
+    fn shown(&self) -> String;
+}
+
+impl Shown for f64 {
+    fn shown(&self) -> String {
+        // Debug is the shortest form that reads back to the same bits, with an exponent when
+        // that is shorter; integral values drop the ".0" Debug adds
+        let s = format!("{self:?}");
+        s.strip_suffix(".0").map(str::to_string).unwrap_or(s)
+    }
+}
+
+impl Shown for f32 {
+    fn shown(&self) -> String {
+        (*self as f64).shown()
+    }
+}
+
+macro_rules! shown_display {
+    ($($t:ty),*) => {$(
+        impl Shown for $t {
+            fn shown(&self) -> String {
+                self.to_string()
+            }
+        }
+    )*};
+}
+shown_display!(u8, u16, u32, u64, usize, i32, i64, str, String, bool);
+
+impl<T: Shown + ?Sized> Shown for &T {
+    fn shown(&self) -> String {
+        (**self).shown()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_are_shown_in_their_shortest_form() {
+        assert_eq!(1e308.shown(), "1e308");
+        assert_eq!((-f64::MAX).shown(), "-1.7976931348623157e308");
+        assert_eq!(0.1.shown(), "0.1");
+        assert_eq!(250.0.shown(), "250");
+        assert_eq!(f64::NAN.shown(), "NaN");
+        let e = ConfigError::invalid("plant.limits.u_max", 1e308, "must be within [0, 100]");
+        assert!(e.to_string().len() < 80, "{e}");
     }
 }

@@ -7,8 +7,9 @@
 pub mod config;
 pub mod error;
 pub mod messages;
+pub mod mission;
 pub mod params;
 
-pub use error::ConfigError;
+pub use error::{ConfigError, Shown};
 pub use messages::{Diagnostics, RobotState, Telemetry, VelocityCommand};
 pub use params::{Preset, Theta};

@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::check::{self, range};
-use super::{Limits, ParamSource};
+use super::{Limits, MissionConfig, ParamSource};
 use crate::ConfigError;
 
 /// The whole cascaded controller.
@@ -30,6 +30,8 @@ pub struct ControllerConfig {
     /// What to do when the odometry epoch changes (the robot restarted or reconnected with its
     /// odometry reset to the origin).
     pub on_reset: OnReset,
+    /// Missions at runtime.
+    pub mission: MissionConfig,
 }
 
 /// The controller's answer to an odometry reset.
@@ -56,6 +58,7 @@ impl Default for ControllerConfig {
             adaptation: AdaptationConfig::default(),
             limits: None,
             on_reset: OnReset::Stop,
+            mission: MissionConfig::default(),
         }
     }
 }
@@ -309,6 +312,7 @@ impl ControllerConfig {
         if let Some(l) = &self.limits {
             l.validate(&format!("{key}.limits"))?;
         }
+        self.mission.validate(&format!("{key}.mission"))?;
         if let Some(p) = &self.adaptation.projection {
             check::all_within(&format!("{k}.projection.min"), &p.min, -range::THETA, range::THETA)?;
             check::all_within(&format!("{k}.projection.max"), &p.max, -range::THETA, range::THETA)?;

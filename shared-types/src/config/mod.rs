@@ -7,6 +7,7 @@
 
 mod check;
 mod controller;
+mod mission;
 mod plant;
 mod runtime;
 mod trajectory;
@@ -19,6 +20,7 @@ pub use controller::{
     AdaptationConfig, CompensationForm, ControllerConfig, DerivativeConfig, DerivativeKind, DynamicConfig,
     KinematicGains, OnReset, Predictor, Projection, RobustConfig, UpdateLaw,
 };
+pub use mission::{MissionConfig, OnNewSession};
 pub use plant::{
     DeadZoneConfig, DisturbanceConfig, Limits, LoadConfig, NoiseConfig, PlantConfig, PlantModel, Quantization,
     RampConfig,

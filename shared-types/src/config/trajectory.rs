@@ -94,7 +94,8 @@ impl Default for TrajectoryConfig {
 }
 
 impl TrajectoryConfig {
-    pub(crate) fn validate(&self, key: &str) -> Result<(), ConfigError> {
+    /// Checks every parameter's range, naming the key under `key`.
+    pub fn validate(&self, key: &str) -> Result<(), ConfigError> {
         match self {
             TrajectoryConfig::Eight { radius, omega, start } => {
                 check::within(&format!("{key}.radius"), *radius, 1e-3, 1e4)?;
