@@ -15,6 +15,8 @@
 //! waypoints = [[1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.0, 0.0, 3.14159]]   # (x, y[, heading])
 //! ```
 
+#[cfg(feature = "ipc")]
+use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
 use crate::config::TrajectoryConfig;
@@ -357,7 +359,7 @@ impl MissionState {
 /// Fixed-size UTF-8 text in a message (cut at a character boundary, NUL-padded).
 #[repr(C)]
 #[derive(Clone, Copy, PartialEq, Eq)]
-#[cfg_attr(feature = "ipc", derive(iceoryx2::prelude::ZeroCopySend))]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend))]
 pub struct Text {
     len: u32,
     bytes: [u8; TEXT_BYTES],
@@ -410,7 +412,7 @@ pub mod op {
 /// A request to the controller's mission service (`<robot>/mission`).
 #[repr(C)]
 #[derive(Clone, Copy)]
-#[cfg_attr(feature = "ipc", derive(iceoryx2::prelude::ZeroCopySend), type_name("pioneer::MissionRequest"))]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("pioneer::MissionRequest"))]
 pub struct MissionRequest {
     /// Chosen by the client, echoed in the reply.
     pub request_id: u64,
@@ -444,7 +446,7 @@ impl MissionRequest {
 /// The controller's answer to a request.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default)]
-#[cfg_attr(feature = "ipc", derive(iceoryx2::prelude::ZeroCopySend), type_name("pioneer::MissionReply"))]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("pioneer::MissionReply"))]
 pub struct MissionReply {
     /// The request's id.
     pub request_id: u64,
@@ -461,7 +463,7 @@ pub struct MissionReply {
 /// The mission in force and its progress (`<robot>/mission/status`, history 1).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default)]
-#[cfg_attr(feature = "ipc", derive(iceoryx2::prelude::ZeroCopySend), type_name("pioneer::MissionStatus"))]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("pioneer::MissionStatus"))]
 pub struct MissionStatus {
     /// Monotonic time [ns].
     pub timestamp_ns: u64,
@@ -496,7 +498,7 @@ pub struct MissionStatus {
 /// enough to continue it where the robot side's session is.
 #[repr(C)]
 #[derive(Clone, Copy)]
-#[cfg_attr(feature = "ipc", derive(iceoryx2::prelude::ZeroCopySend), type_name("pioneer::MissionRecord"))]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("pioneer::MissionRecord"))]
 pub struct MissionRecord {
     /// Monotonic time it was made [ns].
     pub timestamp_ns: u64,
