@@ -12,6 +12,7 @@ pub mod controller;
 pub mod derivative;
 pub mod dynamic;
 pub mod kinematic;
+pub mod mission;
 pub mod node;
 pub mod predictor;
 pub mod robust;

@@ -35,6 +35,16 @@ impl Frame {
         Frame { cos, sin, tx, ty, dpsi }
     }
 
+    /// A point of the odometry frame in the controller's.
+    pub fn point(&self, x: f64, y: f64) -> (f64, f64) {
+        (self.cos * x - self.sin * y + self.tx, self.sin * x + self.cos * y + self.ty)
+    }
+
+    /// The rotation from the odometry frame into the controller's [rad].
+    pub fn rotation(&self) -> f64 {
+        self.dpsi
+    }
+
     /// `s` with its pose in the controller's frame.
     pub fn apply(&self, s: &RobotState) -> RobotState {
         if *self == Frame::IDENTITY {

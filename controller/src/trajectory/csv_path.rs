@@ -170,6 +170,27 @@ impl CsvPath {
         Ok(CsvPath { x: Spline::natural(&ts, &xs), y: Spline::natural(&ts, &ys), t: ts })
     }
 
+    /// The rows as a path: at least two, times increasing by at least 1 ms (`Err` names the
+    /// first row that is not). For timed missions, whose rows were checked finite already.
+    pub fn from_rows(rows: &[[f64; 3]]) -> Result<Self, String> {
+        if rows.len() < 2 {
+            return Err(format!("needs at least 2 rows, found {}", rows.len()));
+        }
+        for (i, w) in rows.windows(2).enumerate() {
+            if w[1][0] < w[0][0] + MIN_DT_S {
+                return Err(format!("row {}: time {} does not increase by at least {MIN_DT_S} s", i + 2, w[1][0]));
+            }
+        }
+        let col = |c: usize| rows.iter().map(|r| r[c]).collect::<Vec<f64>>();
+        let (ts, xs, ys) = (col(0), col(1), col(2));
+        Ok(CsvPath { x: Spline::natural(&ts, &xs), y: Spline::natural(&ts, &ys), t: ts })
+    }
+
+    /// The waypoints' times [s].
+    pub fn times(&self) -> &[f64] {
+        &self.t
+    }
+
     /// Time span [first, last] of the waypoints [s].
     pub fn span(&self) -> (f64, f64) {
         (self.t[0], self.t[self.t.len() - 1])
