@@ -10,14 +10,19 @@ use std::path::Path;
 
 use shared_types::config::{ControllerConfig, TrajectoryConfig};
 use shared_types::messages::{
-    TELEMETRY_ADAPTING, TELEMETRY_FRAME_RESET, TELEMETRY_FROZEN, TELEMETRY_NONFINITE, TELEMETRY_SATURATED,
+    TELEMETRY_ADAPTING, TELEMETRY_FRAME_RESET, TELEMETRY_FROZEN, TELEMETRY_IDLE, TELEMETRY_NONFINITE,
+    TELEMETRY_SATURATED,
 };
 use shared_types::{ConfigError, RobotState, Telemetry, Theta, VelocityCommand};
 
+use shared_types::mission::{MissionRecord, MissionReply, MissionRequest, MissionStatus};
+
 use crate::kinematic::KinematicLaw;
+use crate::mission::executor::Missions;
+use crate::mission::reference::Start;
 use crate::session::Session;
 use crate::tracking::TrackingLaw;
-use crate::{Trajectory, TrajectoryError};
+use crate::{Trajectory, TrajectoryError, Vec2};
 
 /// Why a controller could not be built.
 #[derive(Debug, thiserror::Error)]
@@ -30,14 +35,16 @@ pub enum ControllerError {
     Trajectory(#[from] TrajectoryError),
 }
 
-/// The whole controller: the session, the reference, the tracking law.
+/// The whole controller: the session, the missions, the tracking law.
 #[derive(Debug, Clone)]
 pub struct Controller {
     session: Session,
     tracking: TrackingLaw,
-    trajectory: Trajectory,
+    missions: Missions,
+    a: f64,
     seq: u64,
     telemetry: Telemetry,
+    session_start_ns: u64,
 }
 
 impl Controller {
@@ -48,18 +55,70 @@ impl Controller {
         base_dir: &Path,
     ) -> Result<Self, ControllerError> {
         let theta0 = cfg.initial_estimate.resolve("controller.initial_estimate")?;
-        Ok(Self::with_trajectory(cfg, Trajectory::from_config(trajectory, base_dir)?, theta0))
+        Ok(Self::with_trajectory(cfg, Some(Trajectory::from_config(trajectory, base_dir)?), theta0))
     }
 
-    /// Builds a controller from parts (the configuration is assumed validated).
-    pub fn with_trajectory(cfg: &ControllerConfig, trajectory: Trajectory, theta0: Theta) -> Self {
+    /// Builds a controller from parts (the configuration is assumed validated): the
+    /// trajectory is its default mission; `None` starts it idle (holding still until it is
+    /// given a mission).
+    pub fn with_trajectory(cfg: &ControllerConfig, trajectory: Option<Trajectory>, theta0: Theta) -> Self {
+        let limits = cfg.limits.unwrap_or_default();
         Self {
             session: Session::new(cfg.on_reset),
             tracking: TrackingLaw::new(cfg, theta0),
-            trajectory,
+            missions: Missions::new(cfg.mission, limits, cfg.a, trajectory),
+            a: cfg.a,
             seq: 0,
             telemetry: Telemetry::default(),
+            session_start_ns: 0,
         }
+    }
+
+    /// The same controller without its default mission: it holds the robot still until it is
+    /// given one (`controller run --idle`). Before the first step only.
+    pub fn without_mission(mut self) -> Self {
+        self.missions.clear_default();
+        self
+    }
+
+    /// Where the scenario starts the robot (its plant's `initial_h`, `initial_psi`): a robot
+    /// found more than `[controller.mission] anchor_default_beyond_m` from there at a session's
+    /// first state gets the scenario's trajectory anchored where it is (the process sets this;
+    /// the in-process runner, whose robot starts there, need not).
+    pub fn expect_start(mut self, h: [f64; 2], psi: f64) -> Self {
+        self.missions.expect_start(Vec2::from(h), psi);
+        self
+    }
+
+    /// Whether (and how far from the scenario's start) the default mission was anchored where
+    /// the robot is at this session's first state; once.
+    pub fn take_anchored(&mut self) -> Option<f64> {
+        self.missions.take_anchored()
+    }
+
+    /// Handles a mission request; the reply says whether it was taken and why not.
+    pub fn handle_request(&mut self, req: &MissionRequest) -> MissionReply {
+        self.missions.request(req)
+    }
+
+    /// The mission in force and its progress, at monotonic time `now_ns`.
+    pub fn mission_status(&self, now_ns: u64) -> MissionStatus {
+        self.missions.status(now_ns)
+    }
+
+    /// The mission record for the robot side to keep, when it changed.
+    pub fn take_mission_record(&mut self, now_ns: u64) -> Option<Box<MissionRecord>> {
+        self.missions.take_record(now_ns, self.session_start_ns)
+    }
+
+    /// A kept record from before a restart, taken up at the first state of its session.
+    pub fn restore_mission(&mut self, record: Box<MissionRecord>) {
+        self.missions.restore_from(record);
+    }
+
+    /// No state from the robot for `silent_s`: a runtime mission fails.
+    pub fn link_lost(&mut self, silent_s: f64) {
+        self.missions.link_lost(silent_s);
     }
 
     /// The current estimate theta^.
@@ -70,11 +129,6 @@ impl Controller {
     /// The kinematic law (for h and a).
     pub fn kinematic(&self) -> &KinematicLaw {
         self.tracking.kinematic()
-    }
-
-    /// The reference being followed.
-    pub fn trajectory(&self) -> &Trajectory {
-        &self.trajectory
     }
 
     /// What the last step computed.
@@ -103,6 +157,15 @@ impl Controller {
             self.tracking.restart_measurement();
         }
         let state = &placed.state;
+        self.session_start_ns = state.session_start_ns;
+        let start = Start { axle: Vec2::new(state.x, state.y), psi: state.psi, a: self.a, frame: self.session.frame() };
+        let finite = state.x.is_finite() && state.y.is_finite() && state.psi.is_finite();
+        if finite {
+            self.missions.begin(placed.t, start, state.session_start_ns, placed.new_session);
+        }
+        if self.missions.take_restart() {
+            self.tracking.restart();
+        }
         self.seq += 1;
         if placed.stop {
             self.telemetry.flags = TELEMETRY_FRAME_RESET;
@@ -110,7 +173,10 @@ impl Controller {
             self.telemetry.timestamp_ns = now_ns;
             return VelocityCommand::zero(now_ns, self.seq, state.seq);
         }
-        let out = self.tracking.step(placed.t, placed.dt, state, &self.trajectory);
+        let Some(view) = self.missions.view() else {
+            return self.hold(now_ns, placed.t, state);
+        };
+        let out = self.tracking.step(placed.t, placed.dt, state, &view);
         let flag = |on: bool, f: u32| if on { f } else { 0 };
         self.telemetry = Telemetry {
             timestamp_ns: now_ns,
@@ -131,6 +197,7 @@ impl Controller {
             _pad: 0,
             saturated_steps: self.tracking.saturated_steps(),
         };
+        self.missions.observe(placed.t, self.telemetry.dist_error, out.command, Vec2::new(state.u, state.w));
         VelocityCommand {
             timestamp_ns: now_ns,
             seq: self.seq,
@@ -138,6 +205,23 @@ impl Controller {
             u_ref: out.command.x,
             w_ref: out.command.y,
         }
+    }
+
+    /// No mission in force: a zero command, and the telemetry of a robot holding still.
+    fn hold(&mut self, now_ns: u64, t: f64, state: &RobotState) -> VelocityCommand {
+        let h = self.tracking.kinematic().point_of_interest(state.x, state.y, state.psi);
+        self.telemetry = Telemetry {
+            timestamp_ns: now_ns,
+            state_seq: state.seq,
+            t,
+            h_d: h.into(),
+            h: h.into(),
+            theta_hat: self.tracking.theta_hat().0,
+            flags: TELEMETRY_IDLE,
+            saturated_steps: self.tracking.saturated_steps(),
+            ..Telemetry::default()
+        };
+        VelocityCommand::zero(now_ns, self.seq, state.seq)
     }
 }
 

@@ -8,6 +8,7 @@
 //! waits, publishes and logs. No allocation, no I/O.
 
 use shared_types::messages::{TELEMETRY_FRAME_RESET, TELEMETRY_NONFINITE};
+use shared_types::mission::{MissionRecord, MissionReply, MissionRequest, MissionStatus};
 use shared_types::{RobotState, Telemetry, VelocityCommand};
 
 use crate::Controller;
@@ -25,6 +26,9 @@ pub struct Notes {
     pub frame_reset: Option<bool>,
     /// The law gave a non-finite command: a zero was sent instead.
     pub non_finite: bool,
+    /// The robot was this far from where the scenario starts it [m]: the default mission was
+    /// anchored where it is.
+    pub anchored: Option<f64>,
 }
 
 /// The answer to one state.
@@ -66,9 +70,14 @@ pub struct ControlNode {
     /// When the last new state was taken [ns].
     last_at: u64,
     timed_out: bool,
+    /// The outage has lasted long enough to fail a runtime mission (once per outage).
+    link_lost: bool,
     counts: Counts,
     total: Counts,
 }
+
+/// An outage this many state timeouts long (and at least 1 s) fails a runtime mission.
+const LINK_LOST_TIMEOUTS: u64 = 4;
 
 impl ControlNode {
     /// Wraps `ctl`; states come every `period_ns`, and none for `state_timeout_ns` stops the
@@ -81,9 +90,30 @@ impl ControlNode {
             last: None,
             last_at: 0,
             timed_out: false,
+            link_lost: false,
             counts: Counts::default(),
             total: Counts::default(),
         }
+    }
+
+    /// The controller, to be changed (a kept mission to take up).
+    pub fn controller_mut(&mut self) -> &mut Controller {
+        &mut self.ctl
+    }
+
+    /// Answers a mission request.
+    pub fn handle_request(&mut self, req: &MissionRequest) -> MissionReply {
+        self.ctl.handle_request(req)
+    }
+
+    /// The mission status at `now`.
+    pub fn mission_status(&self, now: u64) -> MissionStatus {
+        self.ctl.mission_status(now)
+    }
+
+    /// The mission record for the robot side to keep, when it changed.
+    pub fn take_mission_record(&mut self, now: u64) -> Option<Box<MissionRecord>> {
+        self.ctl.take_mission_record(now)
     }
 
     /// The controller.
@@ -113,6 +143,7 @@ impl ControlNode {
             gap = gap.max(missing);
             notes.resumed = Some((silent, missing));
             self.timed_out = false;
+            self.link_lost = false;
         }
         self.counts.lost += gap;
         let command = self.ctl.step(state.timestamp_ns, &state);
@@ -121,6 +152,7 @@ impl ControlNode {
             notes.frame_reset = Some(command.u_ref == 0.0 && command.w_ref == 0.0);
         }
         notes.non_finite = telemetry.flags & TELEMETRY_NONFINITE != 0;
+        notes.anchored = self.ctl.take_anchored();
         self.counts.handled += 1;
         self.counts.dist_error_sum += telemetry.dist_error;
         self.last = Some(state);
@@ -136,6 +168,11 @@ impl ControlNode {
     /// At `now`: if the state timeout has passed, the zero command to publish and how long the
     /// states have been silent [ns]. Fires once per outage.
     pub fn handle_timeout(&mut self, now: u64) -> Option<(VelocityCommand, u64)> {
+        let lost_after = (LINK_LOST_TIMEOUTS * self.state_timeout_ns).max(1_000_000_000);
+        if self.timed_out && !self.link_lost && now.saturating_sub(self.last_at) > lost_after {
+            self.link_lost = true;
+            self.ctl.link_lost(now.saturating_sub(self.last_at) as f64 * 1e-9);
+        }
         let due = self.poll_timeout()?;
         // strictly after: a state exactly on the timeout is still on time
         if now <= due {

@@ -117,6 +117,13 @@ impl TrackingLaw {
         self.prev_v = None;
     }
 
+    /// A new mission after none was in force: the derivative of v_c and the measured motion
+    /// start over (the estimate theta^ and the step history are kept).
+    pub fn restart(&mut self) {
+        self.prev_v = None;
+        self.differentiator.reset();
+    }
+
     /// One step at trajectory time `t`, `dt` after the previous one, for the measured `state`
     /// (in the controller's frame), following `reference`.
     pub fn step(&mut self, t: f64, dt: f64, state: &RobotState, reference: &impl Reference) -> Tracked {

@@ -76,6 +76,43 @@ pub fn fail(binary: &str, e: impl std::fmt::Display) -> std::process::ExitCode {
     std::process::ExitCode::from(EXIT_ERROR)
 }
 
+/// Parses the command line of `binary`; a bad one is reported in the one error style
+/// (`<binary>: error: ...`, one line, with clap's usage hint after it) with exit code 2;
+/// `--help` and `--version` print and exit 0.
+pub fn parse<C: clap::Parser>(binary: &str) -> C {
+    match C::try_parse() {
+        Ok(c) => c,
+        Err(e) => std::process::exit(clap_exit(binary, &e)),
+    }
+}
+
+/// Reports a clap error in the one style; the exit code.
+fn clap_exit(binary: &str, e: &clap::Error) -> i32 {
+    use clap::error::ErrorKind;
+    match e.kind() {
+        ErrorKind::DisplayHelp | ErrorKind::DisplayVersion => {
+            let _ = e.print();
+            0
+        }
+        _ => {
+            let text = e.render().to_string();
+            let mut lines = text.lines().filter(|l| !l.trim().is_empty());
+            let first = lines.next().unwrap_or("invalid command line");
+            let first = first.strip_prefix("error: ").unwrap_or(first);
+            eprintln!("{binary}: error: {first}");
+            for l in lines.filter(|l| l.starts_with("Usage:") || l.starts_with("For more information")) {
+                eprintln!("  {l}");
+            }
+            EXIT_ERROR as i32
+        }
+    }
+}
+
+/// [`parse`]'s reporting for a binary that parses itself: the exit code as an `ExitCode`.
+pub fn clap_error(binary: &str, e: clap::Error) -> std::process::ExitCode {
+    std::process::ExitCode::from(clap_exit(binary, &e) as u8)
+}
+
 /// Default safety timeouts in periods: a command (or state) older than this stops the robot.
 /// 2.5 periods tolerate two lost messages and keep kill-to-stop under 3 periods whatever the
 /// phase of the kill.

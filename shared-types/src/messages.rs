@@ -80,6 +80,8 @@ pub const TELEMETRY_FRAME_RESET: u32 = 1 << 4;
 /// Telemetry flag: the law produced a non-finite command (a non-finite state, or an estimate
 /// gone bad); a zero command was sent instead.
 pub const TELEMETRY_NONFINITE: u32 = 1 << 3;
+/// No mission in force: the command is zero and the robot holds still.
+pub const TELEMETRY_IDLE: u32 = 1 << 5;
 
 /// What the controller computed for one state: for recording, plotting and monitoring.
 #[repr(C)]

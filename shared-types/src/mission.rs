@@ -424,6 +424,16 @@ pub struct MissionRequest {
     pub bytes: [u8; MISSION_BYTES],
 }
 
+impl std::fmt::Debug for MissionRequest {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("MissionRequest")
+            .field("request_id", &self.request_id)
+            .field("op", &self.op)
+            .field("len", &self.len)
+            .finish_non_exhaustive()
+    }
+}
+
 impl MissionRequest {
     /// A request without a mission.
     pub fn simple(request_id: u64, op: u32) -> MissionRequest {
@@ -519,6 +529,17 @@ pub struct MissionRecord {
     pub timing: [f64; 6],
     /// The accepted mission, encoded.
     pub bytes: [u8; MISSION_BYTES],
+}
+
+impl std::fmt::Debug for MissionRecord {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("MissionRecord")
+            .field("session_start_ns", &self.session_start_ns)
+            .field("mission_id", &self.mission_id)
+            .field("state", &self.state)
+            .field("len", &self.len)
+            .finish_non_exhaustive()
+    }
 }
 
 impl Default for MissionRecord {

@@ -113,6 +113,8 @@ impl MissionReference {
     /// The scenario's trajectory as it always was: session time, the odometry frame, no
     /// approach and no soft start.
     pub fn scenario(trajectory: Trajectory) -> MissionReference {
+        let n = (HORIZON_S / CHECK_STEP_S) as usize;
+        let peak = (0..=n).map(|k| trajectory.sample(k as f64 * CHECK_STEP_S).vel.norm()).fold(1e-3, f64::max);
         MissionReference {
             approach: None,
             approach_s: 0.0,
@@ -120,7 +122,7 @@ impl MissionReference {
             transform: Transform::IDENTITY,
             soft_s: 0.0,
             main_s: None,
-            peak_speed: 1.0,
+            peak_speed: if peak.is_finite() { peak } else { 1.0 },
         }
     }
 
@@ -275,6 +277,22 @@ impl MissionReference {
             }
             _ => String::new(),
         }
+    }
+
+    /// Anchors the scenario's trajectory at the robot: its start moved onto `h`, turned by
+    /// `psi` (as a relative mission); `None` if it starts within `beyond` of `h` already.
+    pub fn anchor_scenario(&mut self, h: Vec2, psi: f64, beyond: f64) -> Option<f64> {
+        let p0 = Transform::IDENTITY.apply(match &self.main {
+            Main::Trajectory(t) => t.sample(0.0),
+            _ => return None,
+        });
+        let off = (p0.pos - h).norm();
+        if off <= beyond {
+            return None;
+        }
+        let rot = Transform::new(psi, Vec2::zeros());
+        self.transform = Transform::new(psi, h - rot.rotate(p0.pos));
+        Some(off)
     }
 
     /// The whole mission's duration in mission time [s] (None: endless).

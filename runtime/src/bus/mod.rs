@@ -33,10 +33,16 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use shared_types::{Diagnostics, RobotState, Telemetry, VelocityCommand};
 
-mod janitor;
+#[macro_use]
 mod ports;
+mod janitor;
+mod mission;
 
 pub use janitor::Janitor;
+pub use mission::{
+    MissionClient, MissionKeeper, MissionRecordPublisher, MissionServer, MissionStatusPublisher,
+    MissionStatusSubscriber,
+};
 pub use ports::*;
 
 type Svc = ipc::Service;

@@ -40,6 +40,10 @@ pub struct MissionConfig {
     pub goal_tolerance_m: f64,
     /// ... within this long after its reference ended, else it fails [s].
     pub settle_s: f64,
+    /// At a session's first state, a robot whose point of interest is farther than this from
+    /// the scenario's trajectory start gets the scenario's default mission anchored where it
+    /// is (as a relative mission), instead of a reference that starts metres away [m].
+    pub anchor_default_beyond_m: f64,
     /// Missions that may wait in the queue.
     pub queue_max: u32,
     /// Mission requests taken per control step (the rest wait in the service's queue).
@@ -58,7 +62,8 @@ impl Default for MissionConfig {
             fail_after_s: 5.0,
             stall_after_s: 3.0,
             goal_tolerance_m: 0.05,
-            settle_s: 10.0,
+            settle_s: 30.0,
+            anchor_default_beyond_m: 0.5,
             queue_max: 8,
             requests_per_step: 4,
             on_new_session: OnNewSession::Fail,
@@ -76,6 +81,7 @@ impl MissionConfig {
         check::within(&format!("{key}.stall_after_s"), self.stall_after_s, 0.1, 3600.0)?;
         check::within(&format!("{key}.goal_tolerance_m"), self.goal_tolerance_m, 1e-3, 10.0)?;
         check::within(&format!("{key}.settle_s"), self.settle_s, 0.1, 3600.0)?;
+        check::within(&format!("{key}.anchor_default_beyond_m"), self.anchor_default_beyond_m, 0.0, 1e4)?;
         if !(1..=64).contains(&self.queue_max) {
             return Err(ConfigError::invalid(format!("{key}.queue_max"), self.queue_max, "must be within [1, 64]"));
         }

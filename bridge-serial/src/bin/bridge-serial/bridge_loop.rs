@@ -47,6 +47,8 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     let (state_pub, state_ready, diag_pub) =
         (bus.state_publisher()?, bus.state_ready_notifier()?, bus.diagnostics_publisher()?);
     let (cmd_sub, cmd_ready) = (bus.command_subscriber()?, bus.command_ready_listener()?);
+    // the robot side keeps the controller's mission record for a restarted controller
+    let keeper = bus.mission_keeper()?;
     info!(robot = bus.robot(), link = %spec, "bridge-serial starting");
 
     let mut transport: Option<Transport> = None;
@@ -161,6 +163,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
         }
 
         watch.enter(REPORT);
+        keeper.pump()?;
         if summary.due(monotonic_ns()) {
             let (diag, sips) = node.diagnostics(monotonic_ns());
             diag_pub.send(diag)?;
@@ -188,7 +191,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
         std::thread::sleep(Duration::from_millis(100));
     }
     // the ports and the janitor go while the watch still looks
-    drop((state_pub, state_ready, diag_pub, cmd_sub, cmd_ready, janitor));
+    drop((state_pub, state_ready, diag_pub, cmd_sub, cmd_ready, keeper, janitor));
     drop(watch);
     info!("bridge-serial stopped: robot link closed");
     Ok(())

@@ -15,6 +15,7 @@ use runtime::monitor::Every;
 use shared_types::config::WaitMode;
 use tracing::info;
 
+use crate::missions::MissionPorts;
 use crate::report::Report;
 use crate::RunArgs;
 
@@ -23,6 +24,7 @@ runtime::loop_stages! {
     RECEIVE = "receive the state",
     STEP = "step the law and publish the command",
     TELEMETRY = "publish the telemetry",
+    MISSIONS = "answer mission requests and publish the mission status",
     REPORT = "log and report",
     CLOSE = "send the final zero and close the ports",
 }
@@ -39,6 +41,9 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     )?;
     let wait = if args.busy_poll { WaitMode::BusyPoll } else { scenario.runtime.wait };
     let ctl = Controller::new(&loaded.run.controller, &scenario.trajectory, &loaded.base_dir)?;
+    let plant = &loaded.run.plant;
+    let ctl = ctl.expect_start(plant.initial_h, plant.initial_psi);
+    let ctl = if args.idle { ctl.without_mission() } else { ctl };
     let mut node = ControlNode::new(ctl, (period_s * 1e9) as u64, (timeout_s * 1e9) as u64);
 
     let stop = runtime::shutdown::Stop::on_signals()?;
@@ -48,6 +53,8 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     let (cmd_pub, cmd_ready) = (bus.command_publisher()?, bus.command_ready_notifier()?);
     let tel_pub = bus.telemetry_publisher()?;
     let (state_sub, state_ready) = (bus.state_subscriber(1)?, bus.state_ready_listener()?);
+    let per_step = loaded.run.controller.mission.requests_per_step as usize;
+    let mut missions = MissionPorts::open(&bus, &mut node, per_step)?;
     let mut log = args.log.as_deref().map(TelemetryLog::create).transpose()?;
     let timeout_ms = runtime::cli::ms(timeout_s);
     info!(robot = bus.robot(), scenario = %scenario.name, run = %loaded.run.name, mode = ?wait, state_timeout_ms = timeout_ms, "controller ready; waiting for the first state");
@@ -55,6 +62,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     let wait_slice = Duration::from_secs_f64(timeout_s.min(0.1));
     let mut report = Report::new(monotonic_ns(), scenario.runtime.summary_every_s, timeout_ms);
     let mut flush = Every::new(monotonic_ns(), 1_000_000_000);
+    let mut mission_tick = Every::new(monotonic_ns(), 50_000_000);
     let limits = Limits { warn_after: Duration::from_secs(1), exit_after: Duration::from_secs(3) };
     let watch = LoopWatch::start("controller", STAGES, limits, stop.clone());
     while !stop.requested() {
@@ -66,7 +74,9 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
         watch.enter(RECEIVE);
         let (newest, _) = state_sub.latest()?;
         let now = monotonic_ns();
-        if let Some(mut a) = newest.and_then(|s| node.handle_state(now, s)) {
+        let answer = newest.and_then(|s| node.handle_state(now, s));
+        let stepped = answer.is_some();
+        if let Some(mut a) = answer {
             let sent = monotonic_ns();
             watch.enter(STEP);
             a.command.timestamp_ns = sent;
@@ -84,6 +94,11 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
             cmd_ready.notify()?;
             report.timed_out(silent_ns);
         }
+        // after each step, and every 50 ms while no state comes (busy-polling: not every spin)
+        if stepped || mission_tick.due(now) {
+            watch.enter(MISSIONS);
+            missions.serve(&mut node, monotonic_ns())?;
+        }
         watch.enter(REPORT);
         if flush.due(now) {
             log.as_mut().map(TelemetryLog::flush).transpose()?;
@@ -98,7 +113,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     cmd_ready.notify()?;
     log.map(TelemetryLog::close).transpose()?;
     // the ports and the janitor go while the watch still looks
-    drop((cmd_pub, cmd_ready, tel_pub, state_sub, state_ready, janitor));
+    drop((cmd_pub, cmd_ready, tel_pub, state_sub, state_ready, missions, janitor));
     drop(watch);
     Report::stopped(&node);
     Ok(())

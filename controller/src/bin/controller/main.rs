@@ -5,6 +5,7 @@
 //! `controller nodes` lists the processes connected to a robot.
 
 mod control_loop;
+mod missions;
 mod report;
 
 use std::path::PathBuf;
@@ -47,6 +48,9 @@ pub struct RunArgs {
     /// Spin on the state subscriber (lowest latency; takes a whole core).
     #[arg(long)]
     busy_poll: bool,
+    /// Start with no mission: the robot holds still until a mission is sent (`mission send`).
+    #[arg(long)]
+    idle: bool,
     /// Record every step's telemetry into this CSV file.
     #[arg(long)]
     log: Option<PathBuf>,

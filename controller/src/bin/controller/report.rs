@@ -48,6 +48,9 @@ impl Report {
             let stop = if stopped { "; sent a zero command (on_reset = stop)" } else { "" };
             warn!(seq, "the robot's odometry was reset (a new epoch): frame carried over from the last pose{stop}");
         }
+        if let Some(away) = notes.anchored {
+            warn!(away_m = away, "the robot is {away:.2} m from where the scenario starts it: the scenario's trajectory starts where the robot is");
+        }
         if let Some(held_back) = notes.non_finite.then(|| self.nonfinite_warn.allow(sent)).flatten() {
             warn!(seq, held_back, "the control law gave a non-finite command for state {seq}: sent a zero instead");
         }

@@ -38,6 +38,8 @@ pub fn run(
     let Parts { plant, state_pub, state_ready, cmd_sub, cmd_ready, mut log } = parts;
     // dead peers' resources are removed in a thread of their own, never in this loop
     let janitor = runtime::bus::Janitor::start(bus.robot(), "plant-sim", Duration::from_secs(5))?;
+    // the robot side keeps the controller's mission record for a restarted controller
+    let keeper = bus.mission_keeper()?;
     let period_wall = Duration::from_secs_f64(s.period_s / s.time_scale);
     let (warn_after, exit_after) =
         ((10 * period_wall).max(Duration::from_secs(1)), (20 * period_wall).max(Duration::from_secs(3)));
@@ -117,6 +119,7 @@ pub fn run(
         }
 
         watch.enter(REPORT);
+        keeper.pump()?;
         if flush.due(monotonic_ns()) {
             log.as_mut().map(|l| l.flush()).transpose()?;
         }
@@ -128,7 +131,7 @@ pub fn run(
     watch.enter(CLOSE);
     log.map(|l| l.close()).transpose()?;
     // the ports and the janitor go while the watch still looks
-    drop((state_pub, state_ready, cmd_sub, cmd_ready, janitor));
+    drop((state_pub, state_ready, cmd_sub, cmd_ready, keeper, janitor));
     drop(watch);
     let st = core.plant().true_state();
     if core.at_rest() {

@@ -1,0 +1,573 @@
+//! The missions of one controller: the one in force, the queue behind it, the requests that
+//! change them, and the lifecycle (ROS 2 action words where they fit):
+//!
+//! ```text
+//! queued --> active <--> paused          (pause: the time rate ramps to 0, the robot comes
+//!              |            |             to rest along its limits; resume: it ramps back)
+//!              +--> succeeded            (the reference ended and h is within the tolerance)
+//!              +--> cancelled            (cancel or preemption: ramps to rest first)
+//!              +--> failed               (error too large for too long, stalled, link lost,
+//!                                         the robot side restarted: the robot is stopped)
+//! ```
+//!
+//! The scenario's `[trajectory]` is the default mission at start: session-timed, in the
+//! odometry frame, restarted with each new session of the robot side, and never failed,
+//! exactly as the controller always followed it (it can be paused, cancelled, preempted). A runtime mission starts where the robot is when it becomes
+//! active. With no mission the controller commands zero: the robot holds still.
+//!
+//! Sans-IO and bounded: requests arrive as values, the queue has a fixed capacity, a mission's
+//! reference is built (and allocates) only when it is accepted or becomes active.
+
+use std::collections::VecDeque;
+
+use shared_types::config::{Limits, MissionConfig, OnNewSession};
+use shared_types::mission::{
+    op, MissionKind, MissionRecord, MissionReply, MissionRequest, MissionSpec, MissionState, MissionStatus, Text,
+    MISSION_BYTES,
+};
+
+use crate::mission::reference::{MissionReference, Start};
+use crate::mission::timing::TimeMap;
+use crate::{RefPoint, Reference, Trajectory, Vec2};
+
+/// The scenario's mission's id.
+pub const SCENARIO_ID: u64 = 1;
+
+/// A mission accepted into the queue.
+#[derive(Debug, Clone)]
+struct Pending {
+    id: u64,
+    spec: MissionSpec,
+    bytes: Vec<u8>,
+}
+
+/// The mission in force.
+#[derive(Debug, Clone)]
+struct Current {
+    id: u64,
+    spec: MissionSpec,
+    bytes: Vec<u8>,
+    kind: MissionKind,
+    scenario: bool,
+    reference: MissionReference,
+    time: TimeMap,
+    start: Start,
+    state: MissionState,
+    /// Coming to rest to end as this (cancelled, preempted), with the reason.
+    stopping: Option<(MissionState, String)>,
+    err_now: f64,
+    err_sum: f64,
+    err_n: u64,
+    high_since: Option<f64>,
+    stall_since: Option<f64>,
+    end_since: Option<f64>,
+}
+
+/// How the last mission ended, for the status once none is in force.
+#[derive(Debug, Clone, Default)]
+struct Ended {
+    id: u64,
+    state: u32,
+    kind: u32,
+    name: Text,
+    reason: Text,
+    mean: f64,
+}
+
+/// The reference of the mission in force at the session time the tracking law asks for.
+#[derive(Debug, Clone, Copy)]
+pub struct MissionView<'a> {
+    reference: &'a MissionReference,
+    time: TimeMap,
+}
+
+impl Reference for MissionView<'_> {
+    fn sample(&self, t: f64) -> RefPoint {
+        let tau = self.time.at(t);
+        let r = self.reference.sample(tau.tau);
+        if tau.s == 1.0 && tau.s_dot == 0.0 {
+            return r;
+        }
+        RefPoint { pos: r.pos, vel: r.vel * tau.s, acc: r.acc * (tau.s * tau.s) + r.vel * tau.s_dot }
+    }
+}
+
+/// The missions of one controller.
+#[derive(Debug, Clone)]
+pub struct Missions {
+    cfg: MissionConfig,
+    limits: Limits,
+    a: f64,
+    current: Option<Current>,
+    queue: VecDeque<Pending>,
+    next_id: u64,
+    ended: Ended,
+    last_t: f64,
+    last_start: Option<Start>,
+    restart: bool,
+    record_due: bool,
+    restore: Option<Box<MissionRecord>>,
+    scenario_trajectory: Option<Trajectory>,
+    seen_state: bool,
+    anchored: Option<f64>,
+    /// Where the scenario starts the robot: h and psi.
+    expected_start: Option<(Vec2, f64)>,
+}
+
+fn reply(request_id: u64, mission_id: u64, accepted: bool, state: MissionState, reason: &str) -> MissionReply {
+    MissionReply { request_id, mission_id, accepted: accepted as u32, state: state as u32, reason: Text::new(reason) }
+}
+
+impl Missions {
+    /// With the scenario's trajectory as the default mission, or none (`--idle`).
+    pub fn new(cfg: MissionConfig, limits: Limits, a: f64, scenario: Option<Trajectory>) -> Self {
+        let scenario_trajectory = scenario.clone();
+        let current = scenario.map(|tr| Current {
+            id: SCENARIO_ID,
+            spec: MissionSpec { name: "scenario".into(), ..Default::default() },
+            bytes: vec![],
+            kind: MissionKind::Trajectory,
+            scenario: true,
+            reference: MissionReference::scenario(tr),
+            time: TimeMap::running_from(0.0),
+            start: Start { axle: Vec2::zeros(), psi: 0.0, a, frame: crate::session::Frame::IDENTITY },
+            state: MissionState::Active,
+            stopping: None,
+            err_now: 0.0,
+            err_sum: 0.0,
+            err_n: 0,
+            high_since: None,
+            stall_since: None,
+            end_since: None,
+        });
+        Self {
+            cfg,
+            limits,
+            a,
+            current,
+            queue: VecDeque::with_capacity(cfg.queue_max as usize),
+            next_id: SCENARIO_ID + 1,
+            ended: Ended::default(),
+            last_t: 0.0,
+            last_start: None,
+            restart: false,
+            record_due: false,
+            restore: None,
+            scenario_trajectory,
+            seen_state: false,
+            anchored: None,
+            expected_start: None,
+        }
+    }
+
+    /// Where the scenario starts the robot (its h and heading): a robot found elsewhere at a
+    /// session's first state gets the default mission anchored where it is.
+    pub fn expect_start(&mut self, h: Vec2, psi: f64) {
+        self.expected_start = Some((h, psi));
+    }
+
+    /// How far the robot was from the scenario's start when its trajectory was anchored where
+    /// the robot is, at this session's first state (once).
+    pub fn take_anchored(&mut self) -> Option<f64> {
+        self.anchored.take()
+    }
+
+    /// Drops the default mission (before the first step): the controller starts idle.
+    pub fn clear_default(&mut self) {
+        if self.current.as_ref().is_some_and(|c| c.scenario) {
+            self.current = None;
+        }
+    }
+
+    /// A record kept from before a restart, taken up at the first state of its session.
+    pub fn restore_from(&mut self, record: Box<MissionRecord>) {
+        self.restore = Some(record);
+    }
+
+    /// Whether the tracking law must start over (a mission began after none was in force).
+    pub fn take_restart(&mut self) -> bool {
+        std::mem::take(&mut self.restart)
+    }
+
+    /// Before the step at session time `t` with the robot at `start`: restores a kept mission,
+    /// applies a new session's policy, starts the next mission when none is in force.
+    pub fn begin(&mut self, t: f64, start: Start, session_start_ns: u64, new_session: bool) {
+        self.last_t = t;
+        self.last_start = Some(start);
+        if let Some(rec) = self.restore.take() {
+            if rec.session_start_ns == session_start_ns {
+                self.take_record_up(&rec);
+            }
+        }
+        let first_of_session = new_session || !self.seen_state;
+        self.seen_state = true;
+        if first_of_session {
+            self.anchored = None;
+            let away = self.expected_start.map(|(h, _)| (start.h() - h).norm());
+            if let (Some(c), Some(away)) = (self.current.as_mut().filter(|c| c.scenario), away) {
+                // a robot far from where the scenario starts it (left there by an earlier
+                // session): the trajectory starts where the robot is, not metres away
+                c.reference = MissionReference::scenario(self.scenario_trajectory.clone().expect("the scenario's"));
+                if away > self.cfg.anchor_default_beyond_m {
+                    self.anchored = c.reference.anchor_scenario(start.h(), start.psi, 0.0).map(|_| away);
+                }
+            }
+        }
+        if new_session {
+            let policy = self.cfg.on_new_session;
+            match &mut self.current {
+                // the scenario's mission is session-timed: it starts over, as it always did
+                Some(c) if c.scenario => c.time = TimeMap::running_from(0.0),
+                Some(c) if policy == OnNewSession::Reanchor => {
+                    let here = c.reference.sample(c.time.at(t).tau).pos;
+                    c.reference.shift(start.h() - here);
+                    self.record_due = true;
+                }
+                Some(_) => self.end(MissionState::Failed, "the robot side restarted under the mission (a new session)"),
+                None => {}
+            }
+        }
+        if self.current.is_none() {
+            self.activate(t, start);
+        }
+    }
+
+    fn activate(&mut self, t: f64, start: Start) {
+        let Some(p) = self.queue.pop_front() else { return };
+        match MissionReference::build(&p.spec, &start, &self.limits, &self.cfg) {
+            Ok(reference) => {
+                self.current = Some(Current {
+                    id: p.id,
+                    kind: p.spec.kind(),
+                    spec: p.spec,
+                    bytes: p.bytes,
+                    scenario: false,
+                    reference,
+                    time: TimeMap::running_from(t),
+                    start,
+                    state: MissionState::Active,
+                    stopping: None,
+                    err_now: 0.0,
+                    err_sum: 0.0,
+                    err_n: 0,
+                    high_since: None,
+                    stall_since: None,
+                    end_since: None,
+                });
+                self.restart = true;
+            }
+            Err(why) => {
+                let name = Text::new(&p.spec.name);
+                let reason = Text::new(&format!("cannot start from where the robot is: {why}"));
+                let (kind, state) = (p.spec.kind() as u32, MissionState::Failed as u32);
+                self.ended = Ended { id: p.id, state, kind, name, reason, mean: f64::NAN };
+            }
+        }
+        self.record_due = true;
+    }
+
+    /// The reference to track now, or none (command zero).
+    pub fn view(&self) -> Option<MissionView<'_>> {
+        self.current.as_ref().map(|c| MissionView { reference: &c.reference, time: c.time })
+    }
+
+    /// Whether the command must be zero whatever the law says (no mission, or it failed).
+    pub fn idle(&self) -> bool {
+        self.current.is_none()
+    }
+
+    /// After the step at `t`: the distance error, the command sent and the velocities measured
+    /// decide success, failure and the end of a stop.
+    pub fn observe(&mut self, t: f64, dist_error: f64, command: Vec2, measured: Vec2) {
+        let cfg = self.cfg;
+        let Some(c) = &mut self.current else { return };
+        c.err_now = dist_error;
+        c.err_sum += dist_error;
+        c.err_n += 1;
+        if let Some((state, reason)) = &c.stopping {
+            if c.time.at_rest(t) {
+                let (state, reason) = (*state, reason.clone());
+                self.end(state, &reason);
+            }
+            return;
+        }
+        // the scenario's mission is followed as it always was: it does not fail
+        if c.state != MissionState::Active || c.scenario {
+            return;
+        }
+        let since = |s: &mut Option<f64>, on: bool| -> f64 {
+            if on {
+                t - *s.get_or_insert(t)
+            } else {
+                *s = None;
+                0.0
+            }
+        };
+        let high = since(&mut c.high_since, dist_error > cfg.fail_error_m);
+        let stalled = command.x.abs() > 0.05 && measured.x.abs() < 5e-3 && measured.y.abs() < 0.02;
+        let stall = since(&mut c.stall_since, stalled);
+        let tau = c.time.at(t).tau;
+        let over = c.reference.duration().is_some_and(|d| tau >= d);
+        let settling = since(&mut c.end_since, over);
+        if high >= cfg.fail_after_s {
+            let why = format!("tracking error {dist_error:.2} m above {} m for {high:.1} s", cfg.fail_error_m);
+            self.end(MissionState::Failed, &why);
+        } else if stall >= cfg.stall_after_s {
+            let why = format!("the robot stalled: commanded {:.2} m/s, not moving for {stall:.1} s", command.x);
+            self.end(MissionState::Failed, &why);
+        } else if over && dist_error <= cfg.goal_tolerance_m {
+            self.end(MissionState::Succeeded, "");
+        } else if over && settling >= cfg.settle_s {
+            let why = format!(
+                "ended {dist_error:.2} m from the goal after {settling:.1} s (tolerance {} m)",
+                cfg.goal_tolerance_m
+            );
+            self.end(MissionState::Failed, &why);
+        }
+    }
+
+    /// No state from the robot for `silent_s`: a runtime mission fails (link lost); the
+    /// scenario's mission waits for the robot, as it always did.
+    pub fn link_lost(&mut self, silent_s: f64) {
+        if self.current.as_ref().is_some_and(|c| !c.scenario) {
+            self.end(MissionState::Failed, &format!("link lost: no state from the robot for {silent_s:.1} s"));
+        }
+    }
+
+    fn end(&mut self, state: MissionState, reason: &str) {
+        if let Some(c) = self.current.take() {
+            let mean = c.err_sum / c.err_n.max(1) as f64;
+            let (kind, name) = (c.kind as u32, Text::new(&c.spec.name));
+            self.ended = Ended { id: c.id, state: state as u32, kind, name, reason: Text::new(reason), mean };
+        }
+        self.record_due = true;
+    }
+
+    /// The rate ramps' slope: the reference decelerates within the share of du_max.
+    fn slope(&self, c: &Current) -> f64 {
+        (self.cfg.accel_fraction * self.limits.du_max / c.reference.peak_speed()).clamp(0.05, 10.0)
+    }
+
+    /// Handles one request; the reply says whether it was taken and why not.
+    pub fn request(&mut self, req: &MissionRequest) -> MissionReply {
+        let (id, t) = (req.request_id, self.last_t);
+        let state = |m: &Missions| m.current.as_ref().map_or(MissionState::Idle, |c| c.state);
+        match req.op {
+            op::SEND => self.send(req),
+            op::PAUSE | op::RESUME | op::CANCEL => {
+                let Some(c) = &self.current else {
+                    if req.op == op::CANCEL && !self.queue.is_empty() {
+                        self.queue.clear();
+                        return reply(id, 0, true, MissionState::Idle, "cancelled the queued missions");
+                    }
+                    return reply(id, 0, false, MissionState::Idle, "no mission is in force");
+                };
+                if c.stopping.is_some() {
+                    return reply(id, c.id, false, c.state, "the mission is already coming to rest to end");
+                }
+                let slope = self.slope(c);
+                let c = self.current.as_mut().expect("checked");
+                match (req.op, c.state) {
+                    (op::PAUSE, MissionState::Active) => {
+                        c.time.ramp_to(t, 0.0, slope);
+                        c.state = MissionState::Paused;
+                    }
+                    (op::RESUME, MissionState::Paused) => {
+                        c.time.ramp_to(t, 1.0, slope);
+                        c.state = MissionState::Active;
+                    }
+                    (op::CANCEL, _) => {
+                        c.time.ramp_to(t, 0.0, slope);
+                        c.stopping = Some((MissionState::Cancelled, "cancelled on request".into()));
+                        if req.mission_bytes().first() == Some(&1) {
+                            self.queue.clear();
+                        }
+                    }
+                    (_, s) => {
+                        let why = if req.op == op::PAUSE { "it is not active" } else { "it is not paused" };
+                        return reply(id, c.id, false, s, &format!("mission {} is {}: {why}", c.id, s.name()));
+                    }
+                }
+                self.record_due = true;
+                let c = self.current.as_ref().expect("checked");
+                reply(id, c.id, true, c.state, "")
+            }
+            op::STATUS => {
+                let mid = self.current.as_ref().map_or(self.ended.id, |c| c.id);
+                reply(id, mid, true, state(self), "")
+            }
+            other => reply(id, 0, false, state(self), &format!("unknown operation {other}")),
+        }
+    }
+
+    fn send(&mut self, req: &MissionRequest) -> MissionReply {
+        let id = req.request_id;
+        let spec = match MissionSpec::decode(req.mission_bytes()) {
+            Ok(s) => s,
+            Err(e) => return reply(id, 0, false, MissionState::Idle, &format!("refused: {e}")),
+        };
+        let Some(start) = self.last_start else {
+            return reply(id, 0, false, MissionState::Idle, "refused: no state from the robot yet");
+        };
+        // refused now if the robot could not follow it from where it is
+        if let Err(why) = MissionReference::build(&spec, &start, &self.limits, &self.cfg) {
+            return reply(id, 0, false, MissionState::Idle, &format!("refused: {why}"));
+        }
+        if self.queue.len() >= self.cfg.queue_max as usize {
+            return reply(
+                id,
+                0,
+                false,
+                MissionState::Idle,
+                &format!("refused: {} missions are queued already", self.queue.len()),
+            );
+        }
+        let mid = self.next_id;
+        self.next_id += 1;
+        let pending = Pending { id: mid, bytes: req.mission_bytes().to_vec(), spec };
+        let queue = pending.spec.queue;
+        if queue {
+            self.queue.push_back(pending);
+        } else {
+            self.queue.push_front(pending);
+            let t = self.last_t;
+            if let Some(c) = &self.current {
+                if c.stopping.is_none() {
+                    let slope = self.slope(c);
+                    let c = self.current.as_mut().expect("checked");
+                    c.time.ramp_to(t, 0.0, slope);
+                    c.stopping = Some((MissionState::Cancelled, format!("preempted by mission {mid}")));
+                }
+            }
+        }
+        self.record_due = true;
+        reply(
+            id,
+            mid,
+            true,
+            MissionState::Queued,
+            if queue { "queued" } else { "starts when the robot has come to rest" },
+        )
+    }
+
+    /// The status at monotonic time `now_ns`.
+    pub fn status(&self, now_ns: u64) -> MissionStatus {
+        let queued = self.queue.len() as u32;
+        let Some(c) = &self.current else {
+            let e = &self.ended;
+            let (fraction, left) =
+                if e.state == MissionState::Succeeded as u32 { (1.0, 0.0) } else { (f64::NAN, f64::NAN) };
+            return MissionStatus {
+                timestamp_ns: now_ns,
+                mission_id: e.id,
+                state: if e.id == 0 { MissionState::Idle as u32 } else { e.state },
+                kind: e.kind,
+                queued,
+                fraction,
+                dist_error_m: f64::NAN,
+                mean_dist_error_m: e.mean,
+                time_left_s: left,
+                elapsed_s: f64::NAN,
+                name: e.name,
+                reason: e.reason,
+                ..Default::default()
+            };
+        };
+        let tau = c.time.at(self.last_t).tau;
+        let (fraction, left) = match c.reference.duration() {
+            Some(d) if d > 0.0 => ((tau / d).clamp(0.0, 1.0), (d - tau).max(0.0)),
+            Some(_) => (1.0, 0.0),
+            None => (f64::NAN, f64::INFINITY),
+        };
+        let reason = c.stopping.as_ref().map_or(Text::default(), |(_, r)| Text::new(r));
+        MissionStatus {
+            timestamp_ns: now_ns,
+            mission_id: c.id,
+            state: c.state as u32,
+            kind: c.kind as u32,
+            queued,
+            fraction,
+            dist_error_m: c.err_now,
+            mean_dist_error_m: c.err_sum / c.err_n.max(1) as f64,
+            time_left_s: left,
+            elapsed_s: tau,
+            name: Text::new(&c.spec.name),
+            reason,
+            ..Default::default()
+        }
+    }
+
+    /// The record for the robot side to keep, when the mission in force changed.
+    pub fn take_record(&mut self, now_ns: u64, session_start_ns: u64) -> Option<Box<MissionRecord>> {
+        if !std::mem::take(&mut self.record_due) {
+            return None;
+        }
+        let mut r = Box::<MissionRecord>::default();
+        r.timestamp_ns = now_ns;
+        r.session_start_ns = session_start_ns;
+        r.next_id = self.next_id;
+        match &self.current {
+            Some(c) if !c.scenario && c.stopping.is_none() => {
+                r.mission_id = c.id;
+                r.state = c.state as u32;
+                r.anchor = [c.start.axle.x, c.start.axle.y, c.start.psi];
+                r.timing = c.time.to_array(0.0);
+                let n = c.bytes.len().min(MISSION_BYTES);
+                r.bytes[..n].copy_from_slice(&c.bytes[..n]);
+                r.len = n as u32;
+            }
+            // the scenario's mission: a restarted controller takes it up by default
+            Some(c) if c.scenario => r.mission_id = SCENARIO_ID,
+            // none, or one ending: a restarted controller holds still
+            _ => r.state = MissionState::Idle as u32,
+        }
+        Some(r)
+    }
+
+    /// Takes up a kept record of this session.
+    fn take_record_up(&mut self, rec: &MissionRecord) {
+        self.next_id = self.next_id.max(rec.next_id);
+        if rec.mission_id == SCENARIO_ID {
+            return;
+        }
+        let state = MissionState::from_code(rec.state);
+        let restored = (|| {
+            if !matches!(state, MissionState::Active | MissionState::Paused) {
+                return None;
+            }
+            let spec = MissionSpec::decode(&rec.bytes[..(rec.len as usize).min(MISSION_BYTES)]).ok()?;
+            let (time, _) = TimeMap::from_array(&rec.timing)?;
+            if !rec.anchor.iter().all(|v| v.is_finite()) {
+                return None;
+            }
+            let frame = crate::session::Frame::IDENTITY;
+            let start = Start { axle: Vec2::new(rec.anchor[0], rec.anchor[1]), psi: rec.anchor[2], a: self.a, frame };
+            let reference = MissionReference::build(&spec, &start, &self.limits, &self.cfg).ok()?;
+            Some(Current {
+                id: rec.mission_id,
+                kind: spec.kind(),
+                bytes: rec.bytes[..(rec.len as usize).min(MISSION_BYTES)].to_vec(),
+                spec,
+                scenario: false,
+                reference,
+                time,
+                start,
+                state,
+                stopping: None,
+                err_now: 0.0,
+                err_sum: 0.0,
+                err_n: 0,
+                high_since: None,
+                stall_since: None,
+                end_since: None,
+            })
+        })();
+        self.current = restored;
+        self.restart = true;
+    }
+
+    /// The id, state and kind of the mission in force (or the last one).
+    pub fn current(&self) -> (u64, MissionState) {
+        self.current.as_ref().map_or((self.ended.id, MissionState::from_code(self.ended.state)), |c| (c.id, c.state))
+    }
+}
