@@ -15,22 +15,41 @@ struct Counting;
 
 static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
 
+thread_local! {
+    /// Allocations made by this thread (the test harness's own threads allocate as they report).
+    static MINE: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
+}
+
+fn count() {
+    ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+    let _ = MINE.try_with(|c| c.set(c.get() + 1));
+}
+
+/// This thread's allocations so far.
+fn mine() -> u64 {
+    MINE.with(|c| c.get())
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         System.alloc(layout)
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         System.dealloc(ptr, layout)
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         System.realloc(ptr, layout, new_size)
     }
 }
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
+
+/// The tests take turns (each counts its own thread's allocations; this keeps them apart in time
+/// too).
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 fn count_steps(scenario: &Scenario, derivative: DerivativeKind, steps: u64) -> u64 {
     let mut cfg = scenario.controller.clone();
@@ -46,21 +65,22 @@ fn count_steps(scenario: &Scenario, derivative: DerivativeKind, steps: u64) -> u
         let c = ctl.step(k * period_ns, &s);
         plant.step(0.1, &c);
     }
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    let before = mine();
     for k in 3..3 + steps {
         let s = plant.measure(k * period_ns);
         let c = ctl.step(k * period_ns, &s);
         plant.step(0.1, &c);
     }
-    ALLOCATIONS.load(Ordering::Relaxed) - before
+    mine() - before
 }
 
 #[test]
 fn a_control_step_allocates_nothing() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     // the counter does count
     let before = ALLOCATIONS.load(Ordering::Relaxed);
     let v = std::hint::black_box(vec![1u8; 64]);
-    assert!(ALLOCATIONS.load(Ordering::Relaxed) > before);
+    assert!(ALLOCATIONS.load(Ordering::Relaxed) > before && mine() > 0);
     drop(v);
 
     let csv = std::env::temp_dir().join(format!("alloc-test-{}.csv", std::process::id()));
@@ -101,4 +121,44 @@ fn a_control_step_allocates_nothing() {
         assert_eq!(n, 0, "robust law, {predictor:?} predictor: {n} allocations in 2000 steps");
     }
     let _ = std::fs::remove_file(csv);
+}
+
+#[test]
+fn following_a_runtime_mission_allocates_nothing_per_step() {
+    use shared_types::mission::{op, MissionRequest, MissionSpec, PathSpec};
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let s = Scenario::default();
+    let mut ctl = Controller::new(&s.controller, &s.trajectory, std::path::Path::new(".")).unwrap().without_mission();
+    let mut plant = Plant::new(&s.plant, s.controller.a).unwrap();
+    let mut step = |ctl: &mut Controller, k: u64| {
+        let st = plant.measure(k * 100_000_000);
+        let c = ctl.step(k * 100_000_000, &st);
+        std::hint::black_box(ctl.mission_status(k));
+        plant.step(0.1, &c);
+    };
+    step(&mut ctl, 0);
+    let square = MissionSpec {
+        path: Some(PathSpec { waypoints: vec![vec![1.0, 0.0], vec![1.0, 1.0], vec![0.0, 1.0], vec![0.0, 0.0]] }),
+        ..Default::default()
+    };
+    // accepting and starting a mission allocates (the reference is built then), once
+    assert_eq!(ctl.handle_request(&MissionRequest::send(1, &square).unwrap()).accepted, 1);
+    for k in 1..4 {
+        step(&mut ctl, k);
+    }
+    let before = mine();
+    for k in 4..200 {
+        step(&mut ctl, k);
+    }
+    // a pause and a resume change the time map, nothing else
+    assert_eq!(ctl.handle_request(&MissionRequest::simple(2, op::PAUSE)).accepted, 1);
+    for k in 200..260 {
+        step(&mut ctl, k);
+    }
+    assert_eq!(ctl.handle_request(&MissionRequest::simple(3, op::RESUME)).accepted, 1);
+    for k in 260..320 {
+        step(&mut ctl, k);
+    }
+    let n = mine() - before;
+    assert_eq!(n, 0, "{n} allocations while following, pausing and resuming a path");
 }

@@ -1,0 +1,353 @@
+//! Missions in process: the controller and the simulated robot in lock-step (deterministic), a
+//! mission sent mid-run, paused and resumed, cancelled, refused, queued, flooded, and taken up
+//! by a restarted controller from the record the robot side keeps.
+
+use std::path::Path;
+
+use controller::Controller;
+use plant_sim::Plant;
+use shared_types::config::{ParamSource, Scenario, TrajectoryConfig};
+use shared_types::mission::{
+    op, MissionReply, MissionRequest, MissionSpec, MissionState, MissionStatus, PathSpec, TimedSpec, MISSION_BYTES,
+};
+use shared_types::VelocityCommand;
+
+const PERIOD_NS: u64 = 100_000_000;
+
+/// One sample of the closed loop.
+#[derive(Debug, Clone, Copy)]
+struct Row {
+    t: f64,
+    h: [f64; 2],
+    h_d: [f64; 2],
+    psi: f64,
+    u: f64,
+    w: f64,
+    cmd: VelocityCommand,
+    status: MissionStatus,
+}
+
+struct Sim {
+    ctl: Controller,
+    plant: Plant,
+    k: u64,
+    rows: Vec<Row>,
+    limits: shared_types::config::Limits,
+}
+
+/// The built-in scenario; `exact`: the controller knows the robot (no adaptation), so the
+/// tracking says what the mission machinery does, not what the estimate does.
+fn scenario(exact: bool) -> Scenario {
+    let mut s = Scenario::default();
+    if exact {
+        s.controller.initial_estimate = ParamSource::preset("p3dx-laser");
+        s.controller.adaptation.enabled = false;
+        s.controller.kinematic = shared_types::config::KinematicGains { kx: 1.0, ky: 1.0, lx: 0.3, ly: 0.3 };
+    }
+    s
+}
+
+impl Sim {
+    fn new(s: &Scenario, idle: bool) -> Sim {
+        let ctl = Controller::new(&s.controller, &s.trajectory, Path::new(".")).unwrap();
+        let ctl = if idle { ctl.without_mission() } else { ctl };
+        let plant = Plant::new(&s.plant, s.controller.a).unwrap();
+        Sim { ctl, plant, k: 0, rows: vec![], limits: s.plant.limits }
+    }
+
+    fn step(&mut self) {
+        let now = self.k * PERIOD_NS;
+        let st = self.plant.measure(now);
+        let cmd = self.ctl.step(now, &st);
+        let tel = *self.ctl.telemetry();
+        let s = self.plant.true_state();
+        self.rows.push(Row {
+            t: tel.t,
+            h: tel.h,
+            h_d: tel.h_d,
+            psi: s[2],
+            u: s[3],
+            w: s[4],
+            cmd,
+            status: self.ctl.mission_status(now),
+        });
+        self.plant.step(0.1, &cmd);
+        self.k += 1;
+    }
+
+    fn run(&mut self, seconds: f64) {
+        for _ in 0..(seconds * 10.0).round() as u64 {
+            self.step();
+        }
+    }
+
+    /// Steps until the mission in force ends (at most `limit_s`); its last status.
+    fn until_over(&mut self, id: u64, limit_s: f64) -> MissionStatus {
+        for _ in 0..(limit_s * 10.0) as u64 {
+            self.step();
+            let st = self.rows.last().unwrap().status;
+            if st.mission_id == id && MissionState::from_code(st.state).is_terminal() {
+                return st;
+            }
+        }
+        panic!("mission {id} did not end within {limit_s} s: {:?}", self.rows.last().unwrap().status);
+    }
+
+    fn send(&mut self, spec: &MissionSpec) -> MissionReply {
+        self.ctl.handle_request(&MissionRequest::send(7, spec).unwrap())
+    }
+
+    fn ask(&mut self, what: u32) -> MissionReply {
+        self.ctl.handle_request(&MissionRequest::simple(8, what))
+    }
+
+    fn status(&self) -> MissionStatus {
+        self.rows.last().map(|r| r.status).unwrap_or_default()
+    }
+}
+
+fn square() -> MissionSpec {
+    MissionSpec {
+        name: "square".into(),
+        path: Some(PathSpec { waypoints: vec![vec![1.0, 0.0], vec![1.0, 1.0], vec![0.0, 1.0], vec![0.0, 0.0]] }),
+        ..Default::default()
+    }
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+/// The commands stay within the limits, and their changes within what the wheels can follow.
+fn within_limits(rows: &[Row], lim: &shared_types::config::Limits) {
+    for r in rows {
+        assert!(r.cmd.u_ref.abs() <= lim.u_max && r.cmd.w_ref.abs() <= lim.w_max, "{r:?}");
+        assert!(r.u.abs() <= lim.u_max + 1e-9 && r.w.abs() <= lim.w_max + 1e-9, "{r:?}");
+    }
+}
+
+#[test]
+fn a_square_sent_mid_run_preempts_the_eight_and_is_followed_within_the_limits() {
+    let mut sim = Sim::new(&scenario(true), false);
+    sim.run(20.0);
+    assert_eq!(sim.status().mission_id, 1, "the scenario's eight is the default mission");
+    let r = sim.send(&square());
+    assert_eq!((r.accepted, MissionState::from_code(r.state)), (1, MissionState::Queued), "{r:?}");
+    let before = sim.rows.len();
+    let end = sim.until_over(r.mission_id, 120.0);
+    assert_eq!(MissionState::from_code(end.state), MissionState::Succeeded, "{end:?}");
+    let rows = &sim.rows[before..];
+    // the eight was brought to rest first (preempted), then the square started where h was
+    let first = rows.iter().position(|x| x.status.mission_id == r.mission_id).unwrap();
+    assert!(rows[..first].iter().any(|x| x.status.reason.as_str().contains("preempted")));
+    let start = &rows[first];
+    assert!(start.u.abs() < 0.02, "the robot had come to rest: u = {}", start.u);
+    assert!(dist(start.h, start.h_d) < 0.05, "no jump at the start: {start:?}");
+    within_limits(rows, &sim.limits);
+    let on_square: Vec<f64> = rows[first..].iter().map(|x| dist(x.h, x.h_d)).collect();
+    let max = on_square.iter().cloned().fold(0.0, f64::max);
+    let mean = on_square.iter().sum::<f64>() / on_square.len() as f64;
+    eprintln!("square: max distance error {max:.4} m, mean {mean:.4} m, mission mean {:.4} m", end.mean_dist_error_m);
+    assert!(max < 0.08 && mean < 0.03, "max {max}, mean {mean}");
+    // the corners, relative to where h was and the way the robot faced when the square began:
+    // the reference passes each, and the robot's h passes near
+    let (o, (s0, c0)) = (start.h, start.psi.sin_cos());
+    for c in [[1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.0, 0.0]] {
+        let corner = [o[0] + c0 * c[0] - s0 * c[1], o[1] + s0 * c[0] + c0 * c[1]];
+        let reference = rows[first..].iter().map(|x| dist(x.h_d, corner)).fold(f64::INFINITY, f64::min);
+        let robot = rows[first..].iter().map(|x| dist(x.h, corner)).fold(f64::INFINITY, f64::min);
+        assert!(reference < 0.05 && robot < 0.08, "corner {c:?}: reference {reference:.3} m, robot {robot:.3} m");
+    }
+}
+
+#[test]
+fn pause_holds_the_robot_and_resume_continues_exactly_where_it_left_off() {
+    let s = scenario(true);
+    // the uninterrupted run
+    let mut plain = Sim::new(&s, true);
+    plain.run(1.0);
+    let id = plain.send(&square()).mission_id;
+    let plain_end = plain.until_over(id, 120.0);
+    // the same with a 10 s pause 8 s in
+    let mut paused = Sim::new(&s, true);
+    paused.run(1.0);
+    let id2 = paused.send(&square()).mission_id;
+    paused.run(8.0);
+    let r = paused.ask(op::PAUSE);
+    assert_eq!((r.accepted, MissionState::from_code(r.state)), (1, MissionState::Paused), "{r:?}");
+    let from = paused.rows.len();
+    paused.run(10.0);
+    let hold = &paused.rows[from + 40..];
+    let frozen = hold[0].h_d;
+    for x in hold {
+        assert_eq!(x.h_d, frozen, "the reference is frozen while paused");
+        assert!(x.u.abs() < 1e-3 && x.w.abs() < 1e-2, "the robot holds still: {x:?}");
+    }
+    within_limits(&paused.rows[from..], &paused.limits);
+    let elapsed = paused.status().elapsed_s;
+    assert_eq!(paused.ask(op::RESUME).accepted, 1);
+    let end = paused.until_over(id2, 120.0);
+    assert_eq!(MissionState::from_code(end.state), MissionState::Succeeded, "{end:?}");
+    // after the resume the reference goes on from where it froze, without a jump
+    let resumed = &paused.rows[from + 100..];
+    for w in resumed.windows(2) {
+        assert!(dist(w[0].h_d, w[1].h_d) < 0.1 * 0.5, "a jump in the reference: {w:?}");
+    }
+    assert!(resumed[0].status.elapsed_s >= elapsed - 1e-9);
+    // both runs end at the same goal, with the same tracking
+    let goal = |sim: &Sim| sim.rows.last().unwrap().h_d;
+    assert!(dist(goal(&plain), goal(&paused)) < 1e-9, "{:?} vs {:?}", goal(&plain), goal(&paused));
+    eprintln!("mean error: uninterrupted {:.4} m, paused {:.4} m", plain_end.mean_dist_error_m, end.mean_dist_error_m);
+    assert!(end.mean_dist_error_m < plain_end.mean_dist_error_m * 1.5 + 0.005);
+}
+
+#[test]
+fn cancel_brings_the_robot_to_rest_along_the_decelerations() {
+    let s = scenario(true);
+    let mut sim = Sim::new(&s, true);
+    sim.run(1.0);
+    let long = MissionSpec { path: Some(PathSpec { waypoints: vec![vec![8.0, 0.0]] }), ..Default::default() };
+    let id = sim.send(&long).mission_id;
+    sim.run(6.0);
+    let v0 = sim.rows.last().unwrap().u;
+    assert!(v0 > 0.3, "cruising: {v0}");
+    assert_eq!(sim.ask(op::CANCEL).accepted, 1);
+    let from = sim.rows.len();
+    let end = sim.until_over(id, 30.0);
+    assert_eq!(MissionState::from_code(end.state), MissionState::Cancelled, "{end:?}");
+    sim.run(3.0);
+    let rows = &sim.rows[from..];
+    let dec = s.controller.mission.accel_fraction * s.plant.limits.du_max;
+    let t_stop = rows.iter().position(|r| r.u.abs() < 0.01).map(|i| i as f64 * 0.1).expect("comes to rest");
+    eprintln!("cancel at {v0:.3} m/s: at rest after {t_stop:.1} s (the ramp alone: {:.1} s)", v0 / dec);
+    assert!(t_stop <= v0 / dec + 3.0, "{t_stop} s");
+    for w in rows.windows(2) {
+        assert!((w[1].u - w[0].u).abs() <= s.plant.limits.du_max * 0.1 + 1e-9, "{w:?}");
+    }
+    assert_eq!(MissionState::from_code(sim.status().state), MissionState::Cancelled);
+    assert!(sim.rows.last().unwrap().cmd.u_ref == 0.0, "no mission: zero commands");
+}
+
+#[test]
+fn infeasible_missions_are_refused_and_change_nothing() {
+    let s = scenario(false);
+    let mut plain = Sim::new(&s, false);
+    plain.run(30.0);
+    let mut sim = Sim::new(&s, false);
+    sim.run(10.0);
+    // a CSV that demands 3 m/s
+    let fast =
+        MissionSpec { timed: Some(TimedSpec { points: vec![[0.0, 0.0, 0.0], [1.0, 3.0, 0.0]] }), ..Default::default() };
+    let far = MissionSpec {
+        path: Some(PathSpec { waypoints: vec![vec![1.0, 0.0], vec![500.0, 0.0]] }),
+        ..Default::default()
+    };
+    let close = MissionSpec {
+        path: Some(PathSpec { waypoints: vec![vec![1.0, 0.0], vec![0.95, 0.05]] }),
+        ..Default::default()
+    };
+    for (spec, needle) in [(&fast, "3.00 m/s"), (&far, "max_radius_m"), (&close, "segment 2")] {
+        let r = sim.send(spec);
+        assert_eq!(r.accepted, 0, "{spec:?}");
+        assert!(r.reason.as_str().contains(needle), "{}", r.reason.as_str());
+        if needle == "3.00 m/s" {
+            assert!(r.reason.as_str().contains("between rows 1 and 2"), "the segment is named: {}", r.reason.as_str());
+        }
+    }
+    // raw bytes that are not a mission, a NaN, an unknown operation
+    let mut garbage = MissionRequest::simple(1, op::SEND);
+    garbage.len = 100;
+    garbage.bytes[..100].fill(0xAB);
+    assert_eq!(sim.ctl.handle_request(&garbage).accepted, 0);
+    let mut nan = square();
+    nan.path.as_mut().unwrap().waypoints[1][1] = f64::NAN;
+    let mut req = MissionRequest::simple(2, op::SEND);
+    req.len = postcard::to_slice(&nan, &mut req.bytes[..]).unwrap().len() as u32;
+    let r = sim.ctl.handle_request(&req);
+    assert!(r.accepted == 0 && r.reason.as_str().contains("path.waypoints[1][1]"), "{}", r.reason.as_str());
+    req.len = u32::MAX;
+    assert_eq!(sim.ctl.handle_request(&req).accepted, 0);
+    assert_eq!(sim.ask(99).accepted, 0);
+    assert_eq!(MISSION_BYTES, req.mission_bytes().len());
+    sim.run(20.0);
+    // the eight went on as if nothing had been asked: the same commands, bit for bit
+    for (a, b) in plain.rows.iter().zip(&sim.rows) {
+        assert_eq!((a.cmd.u_ref.to_bits(), a.cmd.w_ref.to_bits()), (b.cmd.u_ref.to_bits(), b.cmd.w_ref.to_bits()));
+    }
+}
+
+#[test]
+fn queued_missions_run_in_order_and_a_flood_is_bounded() {
+    let s = scenario(true);
+    let mut sim = Sim::new(&s, true);
+    sim.run(1.0);
+    let a = sim.send(&square()).mission_id;
+    sim.step();
+    let back =
+        MissionSpec { queue: true, path: Some(PathSpec { waypoints: vec![vec![0.5, 0.0]] }), ..Default::default() };
+    let b = sim.send(&back).mission_id;
+    assert_eq!(sim.ctl.mission_status(0).queued, 1);
+    assert_eq!(MissionState::from_code(sim.until_over(a, 120.0).state), MissionState::Succeeded);
+    assert_eq!(MissionState::from_code(sim.until_over(b, 60.0).state), MissionState::Succeeded);
+    // a flood: the queue takes queue_max, the rest is refused, nothing grows
+    let max = s.controller.mission.queue_max as usize;
+    let mut queued = MissionSpec { queue: true, ..square() };
+    queued.name = "flood".into();
+    let taken = (0..1000).filter(|_| sim.send(&queued).accepted == 1).count();
+    assert_eq!(taken, max, "the queue holds {max}");
+    assert_eq!(sim.ctl.mission_status(0).queued as usize, max);
+    sim.step();
+    assert_eq!(sim.ctl.mission_status(0).queued as usize, max - 1, "one started");
+    let r = sim.ctl.handle_request(&{
+        let mut r = MissionRequest::simple(3, op::CANCEL);
+        (r.len, r.bytes[0]) = (1, 1);
+        r
+    });
+    assert_eq!(r.accepted, 1);
+    sim.run(15.0);
+    assert_eq!(sim.ctl.mission_status(0).queued, 0);
+    assert_eq!(MissionState::from_code(sim.status().state), MissionState::Cancelled);
+}
+
+#[test]
+fn a_restarted_controller_takes_the_mission_up_from_the_kept_record() {
+    let s = scenario(true);
+    let mut sim = Sim::new(&s, true);
+    sim.run(1.0);
+    let id = sim.send(&square()).mission_id;
+    sim.run(12.0);
+    let mut record = None;
+    // what the robot side keeps: the newest record the controller handed it
+    for k in 0..3 {
+        if let Some(r) = sim.ctl.take_mission_record(k) {
+            record = Some(r);
+        }
+    }
+    let record = record.expect("the controller hands over a record");
+    let mid = sim.status();
+    // the controller dies; a new one starts idle and takes the record up at the next state
+    let mut restarted =
+        Controller::new(&s.controller, &TrajectoryConfig::default(), Path::new(".")).unwrap().without_mission();
+    restarted.restore_mission(record);
+    sim.ctl = restarted;
+    sim.step();
+    let st = sim.status();
+    assert_eq!((st.mission_id, MissionState::from_code(st.state)), (id, MissionState::Active), "{st:?}");
+    assert!(
+        st.elapsed_s >= mid.elapsed_s,
+        "it continues where the session is: {} after {}",
+        st.elapsed_s,
+        mid.elapsed_s
+    );
+    let end = sim.until_over(id, 120.0);
+    assert_eq!(MissionState::from_code(end.state), MissionState::Succeeded, "{end:?}");
+    // a record of another session is not taken up
+    let mut other = sim.ctl.take_mission_record(0).unwrap_or_default();
+    other.session_start_ns = 12345;
+    let mut fresh =
+        Controller::new(&s.controller, &TrajectoryConfig::default(), Path::new(".")).unwrap().without_mission();
+    fresh.restore_mission(other);
+    let now = sim.k * PERIOD_NS;
+    fresh.step(now, &sim.plant.measure(now));
+    assert_eq!(MissionState::from_code(fresh.mission_status(now).state), MissionState::Idle);
+}
