@@ -17,7 +17,6 @@ const PERIOD_NS: u64 = 100_000_000;
 /// One sample of the closed loop.
 #[derive(Debug, Clone, Copy)]
 struct Row {
-    t: f64,
     h: [f64; 2],
     h_d: [f64; 2],
     psi: f64,
@@ -62,7 +61,6 @@ impl Sim {
         let tel = *self.ctl.telemetry();
         let s = self.plant.true_state();
         self.rows.push(Row {
-            t: tel.t,
             h: tel.h,
             h_d: tel.h_d,
             psi: s[2],

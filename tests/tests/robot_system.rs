@@ -190,3 +190,39 @@ fn the_systemd_units_verify_and_bind_the_controller_to_the_bridge() {
         }
     }
 }
+
+#[test]
+fn a_second_session_against_the_same_robot_starts_on_its_reference() {
+    let _g = serial();
+    let dir = TempDir::new("robot-system-again");
+    let (mut e, tty, _log) = emulator(&dir);
+    let robot = robot_id("robotagain");
+    let (mut first_errors, mut means) = (vec![], vec![]);
+    for session in 0..2 {
+        let out_dir = dir.path().join(format!("out-{session}"));
+        let out = Command::new(bin("robot-system"))
+            .args(["--robot", &robot, "--pty", &tty, "--duration-s", "8", "--no-record", "--out"])
+            .arg(&out_dir)
+            .env("RUST_LOG", "info")
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "session {session}:\n{stderr}");
+        let ctl = Csv::read(&out_dir.join("controller.csv"));
+        let (err, x, y) = (ctl.f64s("dist_error"), ctl.f64s("x"), ctl.f64s("y"));
+        eprintln!("session {session}: h at the first state ({:.2}, {:.2}), distance error {:.4} m", x[0], y[0], err[0]);
+        first_errors.push(err[0]);
+        means.push(err.iter().sum::<f64>() / err.len() as f64);
+        if session == 1 {
+            // the emulator kept the robot where the first session left it, metres from the
+            // scenario's start: the trajectory was anchored there, and the controller said so
+            assert!((x[0] - 0.2).hypot(y[0]) > 0.5, "the robot was left elsewhere: ({}, {})", x[0], y[0]);
+            assert!(stderr.contains("trajectory starts where the robot is"), "{stderr}");
+            assert!(means[1] < 1.5 * means[0] + 0.05, "and it tracks from there as the first did: {means:?}");
+        }
+        std::thread::sleep(3 * S);
+    }
+    assert!(first_errors[1] < 0.05, "the second session starts on its reference: {:.4} m", first_errors[1]);
+    e.interrupt();
+    e.wait_exit(10 * S);
+}

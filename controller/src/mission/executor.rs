@@ -209,7 +209,8 @@ impl Missions {
                 // session): the trajectory starts where the robot is, not metres away
                 c.reference = MissionReference::scenario(self.scenario_trajectory.clone().expect("the scenario's"));
                 if away > self.cfg.anchor_default_beyond_m {
-                    self.anchored = c.reference.anchor_scenario(start.h(), start.psi, 0.0).map(|_| away);
+                    c.reference.anchor_scenario(c.time.at(t).tau, start.h(), start.psi);
+                    self.anchored = Some(away);
                 }
             }
         }

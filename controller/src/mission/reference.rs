@@ -279,20 +279,14 @@ impl MissionReference {
         }
     }
 
-    /// Anchors the scenario's trajectory at the robot: its start moved onto `h`, turned by
-    /// `psi` (as a relative mission); `None` if it starts within `beyond` of `h` already.
-    pub fn anchor_scenario(&mut self, h: Vec2, psi: f64, beyond: f64) -> Option<f64> {
-        let p0 = Transform::IDENTITY.apply(match &self.main {
-            Main::Trajectory(t) => t.sample(0.0),
-            _ => return None,
-        });
-        let off = (p0.pos - h).norm();
-        if off <= beyond {
-            return None;
-        }
-        let rot = Transform::new(psi, Vec2::zeros());
-        self.transform = Transform::new(psi, h - rot.rotate(p0.pos));
-        Some(off)
+    /// Anchors the scenario's trajectory at the robot: its point at `tau` moved onto `h`, turned
+    /// so that it heads the way the robot does (`psi`).
+    pub fn anchor_scenario(&mut self, tau: f64, h: Vec2, psi: f64) {
+        let Main::Trajectory(t) = &self.main else { return };
+        let p = t.sample(tau);
+        let rot = if p.vel.norm() > 1e-9 { psi - p.vel.y.atan2(p.vel.x) } else { psi };
+        let r = Transform::new(rot, Vec2::zeros());
+        self.transform = Transform::new(rot, h - r.rotate(p.pos));
     }
 
     /// The whole mission's duration in mission time [s] (None: endless).

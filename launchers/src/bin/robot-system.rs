@@ -53,6 +53,9 @@ struct Args {
     /// Do not record the services (by default a recorder writes `<out>/recording`).
     #[arg(long)]
     no_record: bool,
+    /// Start the controller with no mission: the robot holds still until one is sent.
+    #[arg(long)]
+    idle: bool,
     /// Log JSON lines (both processes).
     #[arg(long)]
     json: bool,
@@ -107,6 +110,9 @@ fn controller(bin: &Path, args: &Args, log: &Path) -> Result<Child, String> {
     let mut cmd = Command::new(bin);
     common(&mut cmd, args, args.controller_cpu);
     cmd.arg("--log").arg(log);
+    if args.idle {
+        cmd.arg("--idle");
+    }
     launch::spawn_bound(cmd)
 }
 

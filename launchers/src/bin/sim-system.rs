@@ -38,9 +38,14 @@ struct Args {
     #[arg(long, value_parser = runtime::cli::positive_seconds, allow_negative_numbers = true)]
     duration_s: Option<f64>,
     /// Run the plant's fixed rate this many times faster than real time (1-100; 1 = real
-    /// time). The processes and their deadlines are the same, on a faster grid.
-    #[arg(long, default_value_t = 10.0)]
-    time_scale: f64,
+    /// time). The processes and their deadlines are the same, on a faster grid. Default 10; 1
+    /// with --idle.
+    #[arg(long)]
+    time_scale: Option<f64>,
+    /// Start with no mission: the robot holds still until one is sent (`mission send ...`),
+    /// in real time and until Ctrl-C unless --time-scale or --duration-s say otherwise.
+    #[arg(long)]
+    idle: bool,
     /// Busy-poll instead of event wake-ups (needs two free cores).
     #[arg(long)]
     busy_poll: bool,
@@ -70,7 +75,9 @@ fn spawn(bin: &Path, args: &Args, log: &Path, duration_s: Option<f64>) -> Result
         cmd.arg("--busy-poll");
     }
     if bin.file_name().is_some_and(|n| n == "plant-sim") {
-        cmd.args(["--time-scale", &args.time_scale.to_string()]);
+        cmd.args(["--time-scale", &time_scale(args).to_string()]);
+    } else if args.idle {
+        cmd.arg("--idle");
     }
     if let Some(d) = duration_s {
         cmd.args(["--duration-s", &d.to_string()]);
@@ -94,18 +101,25 @@ fn summarize(bin: &Path, args: &Args, ctl_log: &Path, duration_s: f64) {
     }
 }
 
+/// The time scale: as given, else 10 (1 with --idle).
+fn time_scale(args: &Args) -> f64 {
+    args.time_scale.unwrap_or(if args.idle { 1.0 } else { 10.0 })
+}
+
 fn run(args: Args) -> Result<ExitCode, String> {
     // everything that can be checked before a robot moves is checked first
     runtime::bus::ServiceNames::for_robot(&args.robot).map_err(|e| e.to_string())?;
     let common =
         runtime::cli::CommonArgs { robot: args.robot.clone(), config: args.config.clone(), run: None, json: false };
     let loaded = common.load().map_err(|e| e.to_string())?;
-    if !(args.time_scale.is_finite() && (1.0..=100.0).contains(&args.time_scale)) {
-        return Err(format!("--time-scale {}: must be within [1, 100]", args.time_scale));
+    let scale = time_scale(&args);
+    if !(scale.is_finite() && (1.0..=100.0).contains(&scale)) {
+        return Err(format!("--time-scale {scale}: must be within [1, 100]"));
     }
-    let duration_s = args.duration_s.unwrap_or(loaded.scenario.duration_s);
+    // idle: until Ctrl-C, unless a duration is given
+    let duration_s = args.duration_s.or((!args.idle).then_some(loaded.scenario.duration_s));
     // one period more, so that the scenario's last window is reached
-    let wall_s = (duration_s + loaded.scenario.process_period_s()) / args.time_scale;
+    let wall_s = duration_s.map_or(f64::INFINITY, |d| (d + loaded.scenario.process_period_s()) / scale);
     let bins = launch::sibling_binaries(&[
         ("controller", "controller"),
         ("plant-sim", "plant-sim"),
@@ -116,16 +130,23 @@ fn run(args: Args) -> Result<ExitCode, String> {
     std::fs::create_dir_all(&args.out).map_err(|e| format!("cannot create {}: {e}", args.out.display()))?;
     let stop = runtime::shutdown::Stop::on_signals().map_err(|e| format!("cannot install signal handler: {e}"))?;
     let (plant_log, ctl_log) = (args.out.join("plant.csv"), args.out.join("controller.csv"));
-    eprintln!(
-        "sim-system: robot `{}`, {} s of `{}` at {}x ({:.1} s); logs in {} and {}",
-        args.robot,
-        duration_s,
-        loaded.scenario.name,
-        args.time_scale,
-        wall_s,
-        plant_log.display(),
-        ctl_log.display()
-    );
+    // a new run's logs replace the last run's (the controller appends across its own restarts)
+    for f in [&plant_log, &ctl_log] {
+        match std::fs::remove_file(f) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                return Err(format!("cannot replace {}: {e}", f.display()))
+            }
+            _ => {}
+        }
+    }
+    let what = match duration_s {
+        Some(d) => format!("{d} s of `{}` at {scale}x ({wall_s:.1} s)", loaded.scenario.name),
+        None => format!(
+            "`{}` idle at {scale}x until Ctrl-C: send it missions (`mission --robot {} send ...`)",
+            loaded.scenario.name, args.robot
+        ),
+    };
+    eprintln!("sim-system: robot `{}`, {what}; logs in {} and {}", args.robot, plant_log.display(), ctl_log.display());
     let rec = if args.no_record {
         None
     } else {
@@ -144,15 +165,16 @@ fn run(args: Args) -> Result<ExitCode, String> {
         }
     };
     std::thread::sleep(Duration::from_millis(300));
-    let mut plant = match spawn(plant_bin, &args, &plant_log, Some(duration_s + loaded.scenario.process_period_s())) {
-        Ok(p) => p,
-        Err(e) => {
-            interrupt(&ctl);
-            reap(&mut ctl, Duration::from_secs(5));
-            let _ = rec.map(launch::Recorder::stop);
-            return Err(e);
-        }
-    };
+    let mut plant =
+        match spawn(plant_bin, &args, &plant_log, duration_s.map(|d| d + loaded.scenario.process_period_s())) {
+            Ok(p) => p,
+            Err(e) => {
+                interrupt(&ctl);
+                reap(&mut ctl, Duration::from_secs(5));
+                let _ = rec.map(launch::Recorder::stop);
+                return Err(e);
+            }
+        };
     // the plant ends the run on its simulated time (a stall of the machine pauses it, so the
     // wall time is at least `wall_s`); past twice that it is stopped
     let started = Instant::now();
@@ -197,6 +219,9 @@ fn run(args: Args) -> Result<ExitCode, String> {
     if let Some(e) = early {
         return Err(e);
     }
-    summarize(lab_bin, &args, &ctl_log, duration_s);
+    match duration_s {
+        Some(d) if !args.idle => summarize(lab_bin, &args, &ctl_log, d),
+        _ => {}
+    }
     Ok(if ctl_code == Some(0) && plant_code == Some(0) { ExitCode::SUCCESS } else { ExitCode::FAILURE })
 }

@@ -85,14 +85,15 @@ pub struct MissionKeeper {
 }
 
 impl MissionKeeper {
-    /// Republishes the newest record the controller sent, if any came; whether one did.
+    /// Republishes the newest record the controller sent, if any came, and hands the kept one
+    /// to a controller that just subscribed (its history); whether a new one came.
     pub fn pump(&self) -> Result<bool, BusError> {
-        let mut kept = false;
-        while let Some(r) = self.records.receive()? {
+        let (newest, _) = self.records.latest()?;
+        if let Some(r) = newest {
             self.kept.send(r)?;
-            kept = true;
         }
-        Ok(kept)
+        self.kept.update_connections()?;
+        Ok(newest.is_some())
     }
 }
 

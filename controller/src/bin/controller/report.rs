@@ -5,6 +5,7 @@
 use controller::node::{Answer, ControlNode};
 use runtime::monitor::{Every, Latency, RateLimit};
 use runtime::summary::Summary;
+use shared_types::mission::MissionState;
 use tracing::{debug, info, warn};
 
 /// The controller's reporting.
@@ -83,7 +84,13 @@ impl Report {
             let l = &mut self.line;
             l.latency("compute", "compute", &self.compute).latency("state age at wake", "age", &self.age);
             l.counts(&[("states", c.handled), ("lost", c.lost), ("clamped", clamped - self.clamped_before)]);
-            l.metres("mean distance error", "mean_dist_error_m", c.mean_dist_error()).emit();
+            l.metres("mean distance error", "mean_dist_error_m", c.mean_dist_error());
+            let st = node.mission_status(now);
+            let state = MissionState::from_code(st.state).name();
+            let done = if st.fraction.is_finite() { format!(" {:.0}%", 100.0 * st.fraction) } else { String::new() };
+            let mission =
+                if st.mission_id == 0 { "none".to_string() } else { format!("{} {state}{done}", st.mission_id) };
+            l.text("mission", "mission", &mission).emit();
         }
         self.clamped_before = clamped;
         self.compute.reset();
