@@ -391,7 +391,8 @@ impl Missions {
                 }
                 self.record_due = true;
                 let c = self.current.as_ref().expect("checked");
-                reply(id, c.id, true, c.state, "")
+                let note = if c.stopping.is_some() { "coming to rest along the limits" } else { "" };
+                reply(id, c.id, true, c.state, note)
             }
             op::STATUS => {
                 let mid = self.current.as_ref().map_or(self.ended.id, |c| c.id);
