@@ -309,6 +309,19 @@ impl Decoder {
         }
     }
 
+    /// The offset of the first complete packet with a valid checksum at or after `from`.
+    fn next_valid(&self, from: usize) -> Option<usize> {
+        let b = &self.buf[..self.len];
+        (from..self.len.saturating_sub(2)).find(|&j| {
+            if b[j] != HEADER[0] || b[j + 1] != HEADER[1] || !(MIN_COUNT..=self.max_count).contains(&b[j + 2]) {
+                return false;
+            }
+            let total = 3 + b[j + 2] as usize;
+            j + total <= self.len
+                && checksum(&b[j + 3..j + total - 2]) == u16::from_be_bytes([b[j + total - 2], b[j + total - 1]])
+        })
+    }
+
     /// Decodes what the buffer holds. `salvage` (after a timeout): the buffered bytes are old,
     /// so an incomplete candidate followed by another header is a corrupted COUNT too, and is
     /// skipped rather than waited for; only the last header may still be a packet in progress.
@@ -337,6 +350,14 @@ impl Decoder {
             }
             let total = 3 + count as usize;
             if self.len < total {
+                // a complete, valid packet behind an incomplete candidate: the candidate was a
+                // corrupted COUNT (garbage that looked like a header), whatever it claimed;
+                // resynchronise on the packet at once rather than wait for the COUNT's bytes
+                if let Some(j) = self.next_valid(2) {
+                    self.stats.garbage_bytes += j as u64;
+                    self.drop_front(j);
+                    continue;
+                }
                 if salvage && self.buf[2..self.len].windows(2).any(|w| w == HEADER) {
                     self.stats.timed_out += 1;
                     self.drop_front(1);
@@ -370,9 +391,10 @@ mod tests {
     const MS: u64 = 1_000_000;
 
     #[test]
-    fn a_corrupted_count_costs_at_most_the_partial_timeout() {
-        // `fa fb f9` (COUNT 249) then SYNC0 every 100 ms: without a clock the decoder would
-        // wait for 252 bytes (42 SYNC0s); with one it gives up after 500 ms
+    fn a_corrupted_count_costs_no_clean_packet() {
+        // `fa fb f9` (COUNT 249) then SYNC0 every 100 ms: the first SYNC0 is complete and valid
+        // behind the candidate, which is taken for the garbage it is at once (it used to wait
+        // 500 ms, and a nested header restarted the wait)
         let sync0 = Packet::new(0, &[]).unwrap();
         let mut d = Decoder::new();
         let mut got = vec![];
@@ -382,8 +404,18 @@ mod tests {
             t += 100 * MS;
             d.feed_at(t, sync0.bytes(), |p| got.push(*p));
         }
-        assert!(t <= 700 * MS, "recovered after {} ms", t / MS);
+        assert_eq!(t, 100 * MS, "recovered after {} ms", t / MS);
         assert_eq!(got[0], sync0);
+        assert_eq!(d.stats().garbage_bytes, 3);
+    }
+
+    #[test]
+    fn a_partial_packet_with_nothing_valid_behind_it_is_abandoned_after_the_timeout() {
+        // a header with COUNT 249 and then bytes that never make a packet: after 500 ms the
+        // candidate goes and the bytes behind it are rescanned
+        let mut d = Decoder::new();
+        d.feed_at(0, &[0xFA, 0xFB, 0xF9, 1, 2, 3], |_| {});
+        d.feed_at(600 * MS, &[4, 5], |_| {});
         assert_eq!(d.stats().timed_out, 1);
     }
 

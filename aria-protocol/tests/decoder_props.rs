@@ -33,6 +33,34 @@ proptest! {
         prop_assert_eq!(d.stats().bad_checksum + d.stats().bad_length + d.stats().garbage_bytes, 0);
     }
 
+    /// Whatever the garbage (a header with any COUNT, nested headers, bit noise), the clean
+    /// packets after it all come out the moment each is complete, or all but the one the
+    /// garbage overlaps, fed in any chunks (issue 18: a burst used to cost a second of them).
+    #[test]
+    fn after_any_garbage_every_clean_packet_comes_out_at_once(
+        junk in prop::collection::vec(prop_oneof![any::<u8>(), Just(0xFAu8), Just(0xFBu8)], 0..300),
+        ps in prop::collection::vec(packet(), 1..12),
+        chunk in 1usize..64,
+    ) {
+        let mut d = Decoder::new();
+        let mut out = vec![];
+        let mut t = 0;
+        d.feed_at(t, &junk, |p| out.push(*p));
+        let before = out.len();
+        let mut late = 0;
+        for p in &ps {
+            for c in p.bytes().chunks(chunk) {
+                t += 1_000_000;
+                d.feed_at(t, c, |q| out.push(*q));
+            }
+            // each clean packet is out by the time its last byte is in (or it overlaps the junk)
+            late += (!out[before..].contains(p)) as usize;
+        }
+        let got: Vec<&Packet> = out[before..].iter().filter(|x| ps.contains(x)).collect();
+        prop_assert!(got.len() + 1 >= ps.len(), "{} of {} clean packets after {} junk bytes", got.len(), ps.len(), junk.len());
+        prop_assert!(late <= 1, "{late} packets came out late");
+    }
+
     #[test]
     fn byte_by_byte_feeding_gives_the_same_packets(ps in prop::collection::vec(packet(), 1..5)) {
         let bytes: Vec<u8> = ps.iter().flat_map(|p| p.bytes().to_vec()).collect();
@@ -144,4 +172,22 @@ fn impossible_lengths_are_counted_not_trusted() {
     assert_eq!(d.stats().bad_length, 2);
     let (_, d) = decode_all(&[&[0xFA, 0xFB, 0x03, 0x00, 0x12, 0x34]]);
     assert_eq!(d.stats().bad_checksum, 1);
+}
+
+/// The burst that used to cost a second of clean packets (issue 18): nested headers with
+/// COUNTs of 41, 85 and 249 restarted the partial-packet timer one after another.
+#[test]
+fn the_nested_header_burst_costs_no_clean_packet() {
+    let hex = "fafb291bfafb550c06151b1400291bfafbf9060c3b5a00663b";
+    let burst: Vec<u8> = (0..hex.len()).step_by(2).map(|i| u8::from_str_radix(&hex[i..i + 2], 16).unwrap()).collect();
+    for max in [None, Some(aria_protocol::packet::MAX_SEND_COUNT)] {
+        let mut d = max.map_or_else(Decoder::new, Decoder::with_max_count);
+        d.feed_at(0, &burst, |_| {});
+        let good = Packet::new(0x32, &[1, 2, 3]).unwrap();
+        let mut got = vec![];
+        for k in 1..=10u64 {
+            d.feed_at(k * 100_000_000, good.bytes(), |p| got.push((k, *p == good)));
+        }
+        assert_eq!(got, (1..=10).map(|k| (k, true)).collect::<Vec<_>>(), "max COUNT {max:?}");
+    }
 }
