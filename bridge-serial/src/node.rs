@@ -16,7 +16,30 @@ use aria_protocol::units::{Odometry, Units};
 use shared_types::messages::{DIAG_BUMPED, DIAG_ESTOP, DIAG_MOTORS_ENABLED, DIAG_STALLED, DIAG_WATCHDOG_STOP};
 use shared_types::{Diagnostics, RobotState, VelocityCommand};
 
+use shared_types::command_check::{CommandRules, Judgement};
+use shared_types::messages::DIAG_COMMAND_FAULT;
+
 use crate::watchdog::{CommandGuard, Limits, Verdict};
+
+/// What became of a command from the controller.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Taken {
+    /// The guard's verdict (a setpoint sent, or stale).
+    Guard(Verdict),
+    /// Beyond the plausibility bound: a fault, the robot brought to rest along its limits
+    /// (`sent` is the ramped setpoint) until a plausible command comes.
+    Implausible {
+        /// What it asked for.
+        u: f64,
+        /// What it asked for.
+        w: f64,
+    },
+    /// Dropped: stamped before the state it answers or ahead of the clock by over a period.
+    Misstamped {
+        /// Its stamp [ns].
+        stamp_ns: u64,
+    },
+}
 
 /// What the shell must do or say, in order.
 // Outputs pass one at a time; boxing the large variant would allocate per connect.
@@ -51,12 +74,17 @@ pub struct BridgeNode {
     diag: Diagnostics,
     sips: u64,
     timed_out: Option<u64>,
+    rules: CommandRules,
+    prev_sip_ns: u64,
+    implausible: u64,
+    misstamped: u64,
+    fault: bool,
 }
 
 impl BridgeNode {
     /// A link with `cfg`, commands guarded by `limits` and `command_timeout_ns`; the session
     /// starts at `now`.
-    pub fn new(cfg: LinkConfig, limits: Limits, command_timeout_ns: u64, now: u64) -> Self {
+    pub fn new(cfg: LinkConfig, limits: Limits, command_timeout_ns: u64, rules: CommandRules, now: u64) -> Self {
         let link = Link::new(cfg);
         let units = link.units();
         Self {
@@ -73,6 +101,11 @@ impl BridgeNode {
             diag: Diagnostics::default(),
             sips: 0,
             timed_out: None,
+            rules,
+            prev_sip_ns: 0,
+            implausible: 0,
+            misstamped: 0,
+            fault: false,
         }
     }
 
@@ -127,8 +160,31 @@ impl BridgeNode {
 
     /// A command from the controller, received at `at`: the guard's verdict; a setpoint to
     /// send is queued on the link.
-    pub fn handle_command(&mut self, at: u64, cmd: &VelocityCommand) -> Verdict {
-        let verdict = self.guard.command(at, cmd.u_ref, cmd.w_ref, cmd.state_seq, self.seq);
+    pub fn handle_command(&mut self, at: u64, cmd: &VelocityCommand) -> Taken {
+        let published = if cmd.state_seq == self.seq && self.seq > 0 {
+            Some(self.last_sip_ns)
+        } else if cmd.state_seq + 1 == self.seq {
+            Some(self.prev_sip_ns)
+        } else {
+            None
+        };
+        let implausible = match self.rules.judge(cmd, published, at) {
+            Judgement::StampedAhead | Judgement::StampedBeforeState => {
+                self.misstamped += 1;
+                return Taken::Misstamped { stamp_ns: cmd.timestamp_ns };
+            }
+            Judgement::Implausible => true,
+            Judgement::Plausible | Judgement::NonFinite => false,
+        };
+        // a fault is a stop (ramped at the limits); only a plausible motion clears it
+        let (u, w) = if implausible { (0.0, 0.0) } else { (cmd.u_ref, cmd.w_ref) };
+        if implausible {
+            self.implausible += 1;
+            self.fault = true;
+        } else if u != 0.0 || w != 0.0 {
+            self.fault = false;
+        }
+        let verdict = self.guard.command(at, u, w, cmd.state_seq, self.seq);
         if let Verdict::Send(u, w) = verdict {
             if self.link.state() == LinkState::Connected {
                 self.link.set_keepalive(true);
@@ -139,7 +195,10 @@ impl BridgeNode {
                 self.answered_seq = self.seq;
             }
         }
-        verdict
+        if implausible && matches!(verdict, Verdict::Send(..)) {
+            return Taken::Implausible { u: cmd.u_ref, w: cmd.w_ref };
+        }
+        Taken::Guard(verdict)
     }
 
     /// Whether a state is out and not yet answered (within 20 ms of its SIP): the shell then
@@ -184,6 +243,7 @@ impl BridgeNode {
                         }
                     };
                     self.seq += 1;
+                    self.prev_sip_ns = self.last_sip_ns;
                     self.last_sip_ns = now;
                     self.sips += 1;
                     let d = &mut self.diag;
@@ -194,7 +254,8 @@ impl BridgeNode {
                         | flag(sip.estop(), DIAG_ESTOP)
                         | flag(sip.stalled(), DIAG_STALLED)
                         | flag(sip.bumped(), DIAG_BUMPED)
-                        | flag(self.guard.stopped(), DIAG_WATCHDOG_STOP);
+                        | flag(self.guard.stopped(), DIAG_WATCHDOG_STOP)
+                        | flag(self.fault, DIAG_COMMAND_FAULT);
                     Output::State(RobotState {
                         timestamp_ns: now,
                         seq: self.seq,
@@ -235,6 +296,8 @@ impl BridgeNode {
             garbage_bytes: d.garbage_bytes,
             link_losses: l.losses,
             stale_commands: self.guard.stale_count(),
+            implausible_commands: self.implausible,
+            misstamped_commands: self.misstamped,
             ..self.diag
         };
         (self.diag, std::mem::take(&mut self.sips))
@@ -277,7 +340,8 @@ mod tests {
     impl World {
         fn new() -> World {
             let limits = Limits { u_max: 0.75, w_max: 1.745, du_max: 0.3, dw_max: 1.745 };
-            let mut node = BridgeNode::new(LinkConfig::default(), limits, 250 * MS, 0);
+            let rules = CommandRules::new(&shared_types::config::Limits::default(), 2.0, 100 * MS);
+            let mut node = BridgeNode::new(LinkConfig::default(), limits, 250 * MS, rules, 0);
             node.start(0);
             let robot = Server::new(ServerConfig::p3dx("emu", "p3dx-sh"));
             World { node, robot, now: 0, states: vec![], outputs: vec![] }
@@ -329,7 +393,7 @@ mod tests {
         w.run(1000, |node, now, state| {
             if let Some(s) = state {
                 let cmd = VelocityCommand { timestamp_ns: now, seq: s.seq, state_seq: s.seq, u_ref: 0.2, w_ref: 0.0 };
-                assert!(matches!(node.handle_command(now, &cmd), Verdict::Send(..)));
+                assert!(matches!(node.handle_command(now, &cmd), Taken::Guard(Verdict::Send(..))));
             }
         });
         assert!((w.robot.commanded().0 - 0.2).abs() < 1e-9, "the firmware got VEL 200");
@@ -343,12 +407,55 @@ mod tests {
     }
 
     #[test]
+    fn an_absurd_command_ramps_the_robot_to_rest_and_is_counted() {
+        let mut w = World::new();
+        w.run(1500, |_, _, _| {});
+        let answer = |u: f64| {
+            move |node: &mut BridgeNode, now: u64, state: Option<&RobotState>| {
+                if let Some(s) = state {
+                    let cmd = VelocityCommand { timestamp_ns: now, seq: s.seq, state_seq: s.seq, u_ref: u, w_ref: 0.0 };
+                    node.handle_command(now, &cmd);
+                }
+            }
+        };
+        w.run(3000, answer(0.4));
+        assert!((w.robot.commanded().0 - 0.4).abs() < 1e-9);
+        let mut taken = vec![];
+        w.run(3000, |node, now, state| {
+            if let Some(s) = state {
+                let cmd = VelocityCommand { timestamp_ns: now, seq: s.seq, state_seq: s.seq, u_ref: 1e308, w_ref: 0.0 };
+                taken.push(node.handle_command(now, &cmd));
+            }
+        });
+        assert!(matches!(taken[0], Taken::Implausible { u: 1e308, .. }), "{:?}", taken[0]);
+        assert_eq!(w.robot.commanded().0, 0.0, "brought to rest, not driven at the limit");
+        let (d, _) = w.node.diagnostics(w.now);
+        assert_eq!(d.implausible_commands, taken.len() as u64);
+        assert_ne!(d.flags & DIAG_COMMAND_FAULT, 0);
+        // a command stamped an hour ahead is dropped and counted
+        let s = *w.states.last().unwrap();
+        let ahead =
+            VelocityCommand { timestamp_ns: w.now + 3_600_000 * MS, seq: 1, state_seq: s.seq, u_ref: 0.2, w_ref: 0.0 };
+        assert!(matches!(w.node.handle_command(w.now, &ahead), Taken::Misstamped { .. }));
+        w.run(500, answer(0.2));
+        let (d, _) = w.node.diagnostics(w.now);
+        assert_eq!(
+            (d.misstamped_commands, d.flags & DIAG_COMMAND_FAULT),
+            (1, 0),
+            "a plausible command clears the fault"
+        );
+    }
+
+    #[test]
     fn a_command_for_a_state_never_published_is_dropped() {
         let mut w = World::new();
         w.run(1500, |_, _, _| {});
         let newest = w.states.last().unwrap().seq;
-        let cmd = VelocityCommand { state_seq: newest + 5, u_ref: 0.3, ..Default::default() };
-        assert_eq!(w.node.handle_command(w.now, &cmd), Verdict::Stale { answers: newest + 5, current: newest });
+        let cmd = VelocityCommand { timestamp_ns: w.now, state_seq: newest + 5, u_ref: 0.3, ..Default::default() };
+        assert_eq!(
+            w.node.handle_command(w.now, &cmd),
+            Taken::Guard(Verdict::Stale { answers: newest + 5, current: newest })
+        );
         assert_eq!(w.node.guard().stale_count(), 1);
     }
 }

@@ -95,8 +95,9 @@ impl CommandGuard {
         if let Some(t) = self.last_sent_ns {
             let dt = now.saturating_sub(t) as f64 * 1e-9;
             let (pu, pw) = self.last_sent;
-            u = pu + (u - pu).clamp(-l.du_max * dt, l.du_max * dt);
-            w = pw + (w - pw).clamp(-l.dw_max * dt, l.dw_max * dt);
+            // the ramp's sum can round one ulp past the limit it approaches: clamp it again
+            u = (pu + (u - pu).clamp(-l.du_max * dt, l.du_max * dt)).clamp(-l.u_max, l.u_max);
+            w = (pw + (w - pw).clamp(-l.dw_max * dt, l.dw_max * dt)).clamp(-l.w_max, l.w_max);
         }
         self.last_sent = (u, w);
         self.last_sent_ns = Some(now);
@@ -129,6 +130,30 @@ impl CommandGuard {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig { failure_persistence: None, cases: 2000, ..ProptestConfig::default() })]
+
+        /// The setpoint never exceeds a limit, in any float rounding, whatever the commands
+        /// and their timing (issue 18: 0.7500000000000001 > 0.75 came out of the ramp).
+        #[test]
+        fn the_setpoint_never_exceeds_a_limit(
+            steps in prop::collection::vec((prop_oneof![-2.0f64..2.0, Just(0.75), Just(-0.75), Just(1.745), Just(f64::MAX)],
+                prop_oneof![-4.0f64..4.0, Just(1.745), Just(-1.745)], 0u64..400_000_000), 1..60),
+            u_max in prop_oneof![Just(0.75), 0.01f64..3.0], w_max in prop_oneof![Just(1.745), 0.01f64..5.0],
+        ) {
+            let lim = Limits { u_max, w_max, du_max: 0.3, dw_max: 1.745 };
+            let mut g = CommandGuard::new(lim, 300 * MS);
+            let mut t = 0;
+            for (k, (u, w, dt)) in steps.into_iter().enumerate() {
+                t += dt;
+                if let Verdict::Send(su, sw) = g.command(t, u, w, k as u64, k as u64) {
+                    prop_assert!(su.abs() <= u_max && sw.abs() <= w_max, "{su} {sw} beyond {u_max} {w_max}");
+                }
+            }
+        }
+    }
 
     const MS: u64 = 1_000_000;
 

@@ -13,6 +13,7 @@
 //! [`RealTimePlant::handle_command`] and [`RealTimePlant::handle_timeout`] with the time.
 //! Nothing here allocates or does I/O; the log rows come back as values.
 
+use shared_types::command_check::{CommandRules, Judgement};
 use shared_types::{RobotState, VelocityCommand};
 
 use crate::{ModelState, Plant};
@@ -28,6 +29,8 @@ pub struct Timing {
     pub command_timeout_ns: u64,
     /// The monotonic time the run started [ns]: the session start.
     pub start_ns: u64,
+    /// What a command must be to be taken (plausibility, stamps).
+    pub rules: CommandRules,
 }
 
 /// A row of the plant's log: the true state at the start of a stretch and the command that
@@ -65,6 +68,21 @@ pub enum Received {
     },
     /// It answers an earlier state (or is a stop): it acts, late.
     Late,
+    /// Beyond the plausibility bound: a fault, taken as a stop (the robot comes to rest along
+    /// its limits; only a plausible command moves it again).
+    Implausible {
+        /// What it asked for.
+        u: f64,
+        /// What it asked for.
+        w: f64,
+    },
+    /// Dropped: stamped before the state it answers, or ahead of the clock by over a period.
+    Misstamped {
+        /// Its stamp [ns].
+        stamp_ns: u64,
+        /// The clock when it came [ns].
+        now_ns: u64,
+    },
     /// Dropped: it answers state `answers` while `current` is the newest published.
     Dropped {
         /// The state it answers.
@@ -91,6 +109,10 @@ pub struct Counts {
     pub dropped: u64,
     /// Ticks missed (late wake-ups).
     pub missed_ticks: u64,
+    /// Commands beyond the plausibility bound.
+    pub implausible: u64,
+    /// Commands dropped for their stamp.
+    pub misstamped: u64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -123,8 +145,13 @@ pub struct RealTimePlant {
     last_applied_seq: u64,
     answered: bool,
     prev: Option<Published>,
+    /// The state published before `prev`: (seq, monotonic publication) for the stamp check.
+    before_prev: Option<(u64, u64)>,
     stopping_since: Option<u64>,
     counts: Counts,
+    totals: Counts,
+    /// The last command taken was implausible: held stopped until a plausible one comes.
+    fault: bool,
 }
 
 impl RealTimePlant {
@@ -141,8 +168,11 @@ impl RealTimePlant {
             last_applied_seq: 0,
             answered: true,
             prev: None,
+            before_prev: None,
             stopping_since: None,
             counts: Counts::default(),
+            totals: Counts::default(),
+            fault: false,
         }
     }
 
@@ -249,6 +279,7 @@ impl RealTimePlant {
         state.epoch = self.epoch;
         self.counts.states += 1;
         self.answered = false;
+        self.before_prev = self.prev.map(|p| (p.seq, p.at_ns));
         self.prev = Some(Published {
             seq: state.seq,
             true_state: *self.plant.true_state(),
@@ -266,8 +297,26 @@ impl RealTimePlant {
 
     /// A command received at `arrival` [ns]. Returns what became of it, and whether it
     /// (re-)established the command stream.
-    pub fn handle_command(&mut self, arrival: u64, c: VelocityCommand) -> (Received, bool) {
+    pub fn handle_command(&mut self, arrival: u64, mut c: VelocityCommand) -> (Received, bool) {
         let current = self.prev.map_or(0, |p| p.seq);
+        let published = match (self.prev, self.before_prev) {
+            (Some(p), _) if p.seq == c.state_seq => Some(p.at_ns),
+            (_, Some((seq, at))) if seq == c.state_seq => Some(at),
+            _ => None,
+        };
+        let mut implausible = None;
+        match self.timing.rules.judge(&c, published, arrival) {
+            Judgement::StampedAhead | Judgement::StampedBeforeState => {
+                self.counts.misstamped += 1;
+                return (Received::Misstamped { stamp_ns: c.timestamp_ns, now_ns: arrival }, false);
+            }
+            Judgement::Implausible => {
+                self.counts.implausible += 1;
+                implausible = Some((c.u_ref, c.w_ref));
+                (c.u_ref, c.w_ref) = (0.0, 0.0);
+            }
+            Judgement::Plausible | Judgement::NonFinite => {}
+        }
         let is_stop = c.u_ref == 0.0 && c.w_ref == 0.0;
         let unknown = c.state_seq == 0 || c.state_seq > current;
         let old = c.state_seq < self.last_applied_seq || c.state_seq.saturating_add(1) < current;
@@ -290,29 +339,67 @@ impl RealTimePlant {
         self.latest = Some(Acting { cmd: c, arrival_ns: arrival });
         self.fresh = true;
         self.stale_at = None;
-        (received, established)
+        if !is_stop {
+            self.fault = false;
+        }
+        match implausible {
+            Some((u, w)) => {
+                self.fault = true;
+                (Received::Implausible { u, w }, established)
+            }
+            None => (received, established),
+        }
+    }
+
+    /// Whether an implausible command holds the robot stopped.
+    pub fn fault(&self) -> bool {
+        self.fault
     }
 
     /// The counts since the last call.
     pub fn take_counts(&mut self) -> Counts {
-        std::mem::take(&mut self.counts)
+        let c = std::mem::take(&mut self.counts);
+        let t = &mut self.totals;
+        (t.states, t.answered, t.unanswered, t.late) =
+            (t.states + c.states, t.answered + c.answered, t.unanswered + c.unanswered, t.late + c.late);
+        (t.dropped, t.missed_ticks, t.implausible, t.misstamped) = (
+            t.dropped + c.dropped,
+            t.missed_ticks + c.missed_ticks,
+            t.implausible + c.implausible,
+            t.misstamped + c.misstamped,
+        );
+        c
+    }
+
+    /// The counts since the start (up to the last [`Self::take_counts`]).
+    pub fn totals(&self) -> Counts {
+        self.totals
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shared_types::config::PlantConfig;
+    use shared_types::config::{Limits, PlantConfig};
 
     const MS: u64 = 1_000_000;
 
     fn core() -> RealTimePlant {
         let plant = Plant::new(&PlantConfig::default(), 0.15).unwrap();
-        RealTimePlant::new(plant, Timing { period_s: 0.1, time_scale: 1.0, command_timeout_ns: 250 * MS, start_ns: 0 })
+        let rules = CommandRules::new(&Limits::default(), 2.0, 100 * MS);
+        RealTimePlant::new(
+            plant,
+            Timing { period_s: 0.1, time_scale: 1.0, command_timeout_ns: 250 * MS, start_ns: 0, rules },
+        )
     }
 
     fn cmd(state_seq: u64, u: f64) -> VelocityCommand {
         VelocityCommand { timestamp_ns: 0, seq: state_seq, state_seq, u_ref: u, w_ref: 0.0 }
+    }
+
+    /// `c` as a controller stamps it: when it sends it.
+    fn at(t: u64, c: VelocityCommand) -> VelocityCommand {
+        VelocityCommand { timestamp_ns: t, ..c }
     }
 
     #[test]
@@ -321,7 +408,7 @@ mod tests {
         assert_eq!(c.handle_tick(0, 0), [None, None], "nothing to apply before the first state");
         let s = c.publish(0);
         assert!(!c.answered());
-        let (r, established) = c.handle_command(2 * MS, cmd(s.seq, 0.3));
+        let (r, established) = c.handle_command(2 * MS, at(2 * MS, cmd(s.seq, 0.3)));
         assert_eq!(r, Received::Answered { latency_ns: 2 * MS });
         assert!(established && c.answered());
         let rows = c.handle_tick(100 * MS, 0);
@@ -337,7 +424,7 @@ mod tests {
         let mut c = core();
         c.handle_tick(0, 0);
         let s = c.publish(0);
-        c.handle_command(0, cmd(s.seq, 0.3));
+        c.handle_command(0, at(0, cmd(s.seq, 0.3)));
         assert_eq!(c.poll_timeout(), Some(250 * MS));
         assert_eq!(c.deadline(100 * MS), 100 * MS);
         assert_eq!(c.deadline(300 * MS), 250 * MS, "wake when the command goes stale");
@@ -366,11 +453,15 @@ mod tests {
         }
         // states 1..3 published; 3 is current
         let drop = |r: (Received, bool)| matches!(r.0, Received::Dropped { .. });
-        assert!(drop(c.handle_command(0, cmd(4, 0.3))), "never published");
-        assert!(drop(c.handle_command(0, cmd(0, 0.3))), "answers no state");
-        assert!(drop(c.handle_command(0, cmd(1, 0.3))), "older than the previous state");
-        assert_eq!(c.handle_command(0, cmd(2, 0.3)).0, Received::Late);
-        assert_eq!(c.handle_command(0, cmd(1, 0.0)).0, Received::Late, "a stop for an old state is obeyed");
+        assert!(drop(c.handle_command(300 * MS, at(300 * MS, cmd(4, 0.3)))), "never published");
+        assert!(drop(c.handle_command(300 * MS, at(300 * MS, cmd(0, 0.3)))), "answers no state");
+        assert!(drop(c.handle_command(300 * MS, at(300 * MS, cmd(1, 0.3)))), "older than the previous state");
+        assert_eq!(c.handle_command(300 * MS, at(300 * MS, cmd(2, 0.3))).0, Received::Late);
+        assert_eq!(
+            c.handle_command(300 * MS, at(300 * MS, cmd(1, 0.0))).0,
+            Received::Late,
+            "a stop for an old state is obeyed"
+        );
         let n = c.take_counts();
         assert_eq!((n.dropped, n.late), (3, 1));
     }
@@ -380,13 +471,13 @@ mod tests {
         let mut c = core();
         c.handle_tick(0, 0);
         let s = c.publish(0);
-        c.handle_command(0, cmd(s.seq, 0.5));
+        c.handle_command(0, at(0, cmd(s.seq, 0.5)));
         let mut t = 0;
         for _ in 0..20 {
             t += 100 * MS;
             c.handle_tick(t, 0);
             let s = c.publish(t);
-            c.handle_command(t, cmd(s.seq, 0.5));
+            c.handle_command(t, at(t, cmd(s.seq, 0.5)));
         }
         assert!(!c.at_rest());
         c.request_stop(t);
@@ -395,8 +486,69 @@ mod tests {
             let rows = c.handle_tick(t, 0);
             assert_eq!(rows[0].unwrap().command.u_ref, 0.0, "stopping: zero acts, whatever was sent");
             let s = c.publish(t);
-            c.handle_command(t, cmd(s.seq, 0.5));
+            c.handle_command(t, at(t, cmd(s.seq, 0.5)));
         }
         assert!(c.at_rest(), "at rest within 5 s");
+    }
+}
+
+#[cfg(test)]
+mod fault_tests {
+    use super::*;
+    use shared_types::config::{Limits, PlantConfig};
+
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn an_absurd_command_stops_the_robot_and_only_a_plausible_one_moves_it_again() {
+        let plant = Plant::new(&PlantConfig::default(), 0.15).unwrap();
+        let rules = CommandRules::new(&Limits::default(), 2.0, 100 * MS);
+        let timing = Timing { period_s: 0.1, time_scale: 1.0, command_timeout_ns: 250 * MS, start_ns: 0, rules };
+        let mut c = RealTimePlant::new(plant, timing);
+        let mut t = 0;
+        let drive = |c: &mut RealTimePlant, u: f64, t: &mut u64| {
+            *t += 100 * MS;
+            c.handle_tick(*t, 0);
+            let s = c.publish(*t);
+            c.handle_command(
+                *t + MS,
+                VelocityCommand { timestamp_ns: *t + MS, seq: s.seq, state_seq: s.seq, u_ref: u, w_ref: 0.0 },
+            )
+        };
+        for _ in 0..30 {
+            drive(&mut c, 0.5, &mut t);
+        }
+        assert!(c.plant().true_state()[3] > 0.4);
+        let (r, _) = drive(&mut c, 1e308, &mut t);
+        assert_eq!(r, Received::Implausible { u: 1e308, w: 0.0 });
+        assert!(c.fault());
+        let mut speeds = vec![];
+        for _ in 0..40 {
+            drive(&mut c, -f64::MAX, &mut t);
+            speeds.push(c.plant().true_state()[3]);
+        }
+        assert!(speeds.windows(2).all(|w| w[1] <= w[0] + 1e-12), "it decelerates: {speeds:?}");
+        assert!(c.at_rest(), "and comes to rest: {}", speeds.last().unwrap());
+        drive(&mut c, 0.3, &mut t);
+        assert!(!c.fault(), "a plausible command clears the fault");
+        assert_eq!(c.take_counts().implausible, 41);
+    }
+
+    #[test]
+    fn commands_stamped_before_their_state_or_ahead_of_the_clock_are_dropped() {
+        let plant = Plant::new(&PlantConfig::default(), 0.15).unwrap();
+        let rules = CommandRules::new(&Limits::default(), 2.0, 100 * MS);
+        let timing = Timing { period_s: 0.1, time_scale: 1.0, command_timeout_ns: 250 * MS, start_ns: 0, rules };
+        let mut c = RealTimePlant::new(plant, timing);
+        c.handle_tick(1000 * MS, 0);
+        let s = c.publish(1000 * MS);
+        let cmd =
+            |stamp: u64| VelocityCommand { timestamp_ns: stamp, seq: 1, state_seq: s.seq, u_ref: 0.3, w_ref: 0.0 };
+        for stamp in [0, 999 * MS, u64::MAX, 1200 * MS] {
+            assert!(matches!(c.handle_command(1001 * MS, cmd(stamp)).0, Received::Misstamped { .. }), "{stamp}");
+        }
+        assert!(matches!(c.handle_command(1001 * MS, cmd(1001 * MS)).0, Received::Answered { .. }));
+        let n = c.take_counts();
+        assert_eq!((n.misstamped, n.answered), (4, 1));
     }
 }

@@ -65,7 +65,7 @@ pub fn telemetry(m: &Telemetry) -> [Field<'_>; 12] {
 }
 
 /// The fields of the robot link's diagnostics.
-pub fn diagnostics(m: &Diagnostics) -> [Field<'_>; 11] {
+pub fn diagnostics(m: &Diagnostics) -> [Field<'_>; 13] {
     [
         ("timestamp_ns", U(m.timestamp_ns)),
         ("battery_v", F(m.battery_v)),
@@ -78,6 +78,8 @@ pub fn diagnostics(m: &Diagnostics) -> [Field<'_>; 11] {
         ("garbage_bytes", U(m.garbage_bytes)),
         ("link_losses", U(m.link_losses)),
         ("stale_commands", U(m.stale_commands)),
+        ("implausible_commands", U(m.implausible_commands)),
+        ("misstamped_commands", U(m.misstamped_commands)),
     ]
 }
 

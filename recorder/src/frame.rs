@@ -57,13 +57,40 @@ pub fn decode(frame: &mut [u8]) -> Result<Record, FrameError> {
     if crc32fast::hash(body) != want {
         return Err(FrameError::Crc);
     }
-    postcard::from_bytes(body).map_err(|_| FrameError::Decode)
+    // a format 1 record that the current format no longer reads (diagnostics without the
+    // fault counters) is read as format 1 wrote it
+    postcard::from_bytes(body)
+        .or_else(|_| postcard::from_bytes::<crate::record::v1::RecordV1>(body).map(Record::from))
+        .map_err(|_| FrameError::Decode)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use shared_types::RobotState;
+
+    #[test]
+    fn a_format_1_diagnostics_record_still_reads() {
+        // format 1's encoding of Record::Diagnostics: variant 4, rx_ns, then 12 fields
+        #[derive(serde::Serialize)]
+        enum Old {
+            _H,
+            _S,
+            _C,
+            _T,
+            Diagnostics { rx_ns: u64, msg: (u64, f64, u32, u32, u32, u32, u64, u64, u64, u64, u64, u64) },
+        }
+        let old = Old::Diagnostics { rx_ns: 9, msg: (1, 12.5, 0, 1, 4, 0, 10, 1, 2, 3, 4, 5) };
+        let mut body = postcard::to_allocvec(&old).unwrap();
+        body.extend_from_slice(&crc32fast::hash(&body).to_le_bytes());
+        let mut frame = cobs::encode_vec(&body);
+        match decode(&mut frame).unwrap() {
+            Record::Diagnostics { rx_ns, msg } => {
+                assert_eq!((rx_ns, msg.packets, msg.stale_commands, msg.implausible_commands), (9, 10, 5, 0));
+            }
+            other => panic!("{other:?}"),
+        }
+    }
 
     #[test]
     fn a_frame_round_trips_and_any_flipped_bit_is_caught() {

@@ -4,8 +4,9 @@
 use serde::{Deserialize, Serialize};
 use shared_types::{Diagnostics, RobotState, Telemetry, VelocityCommand};
 
-/// The recording format's version: readers refuse a newer major version.
-pub const FORMAT_VERSION: u32 = 1;
+/// The recording format's version: readers refuse a newer major version. 2: `Diagnostics` has
+/// the command fault counters (format 1 files read as before, the counters zero).
+pub const FORMAT_VERSION: u32 = 2;
 
 /// The first record of every file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -74,6 +75,71 @@ impl Record {
             Record::Command { .. } => "cmd",
             Record::Telemetry { .. } => "telemetry",
             Record::Diagnostics { .. } => "diagnostics",
+        }
+    }
+}
+
+/// Format 1's records, as files written before format 2 hold them.
+pub(crate) mod v1 {
+    use serde::Deserialize;
+    use shared_types::{Diagnostics, RobotState, Telemetry, VelocityCommand};
+
+    use super::{Header, Record};
+
+    /// Format 1's diagnostics: without the command fault counters.
+    #[derive(Deserialize)]
+    pub struct DiagnosticsV1 {
+        timestamp_ns: u64,
+        battery_v: f64,
+        stall_bumpers: u32,
+        flags: u32,
+        link_state: u32,
+        _pad: u32,
+        packets: u64,
+        bad_checksum: u64,
+        bad_length: u64,
+        garbage_bytes: u64,
+        link_losses: u64,
+        stale_commands: u64,
+    }
+
+    /// Format 1's record (the variants in the same order).
+    #[derive(Deserialize)]
+    pub enum RecordV1 {
+        Header(Header),
+        State { rx_ns: u64, msg: RobotState },
+        Command { rx_ns: u64, msg: VelocityCommand },
+        Telemetry { rx_ns: u64, msg: Telemetry },
+        Diagnostics { rx_ns: u64, msg: DiagnosticsV1 },
+    }
+
+    impl From<RecordV1> for Record {
+        fn from(r: RecordV1) -> Record {
+            match r {
+                RecordV1::Header(h) => Record::Header(h),
+                RecordV1::State { rx_ns, msg } => Record::State { rx_ns, msg },
+                RecordV1::Command { rx_ns, msg } => Record::Command { rx_ns, msg },
+                RecordV1::Telemetry { rx_ns, msg } => Record::Telemetry { rx_ns, msg },
+                RecordV1::Diagnostics { rx_ns, msg: d } => Record::Diagnostics {
+                    rx_ns,
+                    msg: Diagnostics {
+                        timestamp_ns: d.timestamp_ns,
+                        battery_v: d.battery_v,
+                        stall_bumpers: d.stall_bumpers,
+                        flags: d.flags,
+                        link_state: d.link_state,
+                        _pad: d._pad,
+                        packets: d.packets,
+                        bad_checksum: d.bad_checksum,
+                        bad_length: d.bad_length,
+                        garbage_bytes: d.garbage_bytes,
+                        link_losses: d.link_losses,
+                        stale_commands: d.stale_commands,
+                        implausible_commands: 0,
+                        misstamped_commands: 0,
+                    },
+                },
+            }
         }
     }
 }

@@ -4,6 +4,7 @@
 //! This crate owns no behaviour: no control law, no model, no I/O beyond reading a config file.
 //! Units are SI throughout (m, rad, s, m/s, rad/s); timestamps are monotonic nanoseconds.
 
+pub mod command_check;
 pub mod config;
 pub mod error;
 pub mod messages;

@@ -126,8 +126,11 @@ pub const DIAG_STALLED: u32 = 1 << 2;
 pub const DIAG_BUMPED: u32 = 1 << 3;
 /// Diagnostics flag: the bridge's command watchdog has stopped the robot.
 pub const DIAG_WATCHDOG_STOP: u32 = 1 << 4;
+/// Diagnostics flag: the last command was implausible: the robot is held stopped until a
+/// plausible one comes.
+pub const DIAG_COMMAND_FAULT: u32 = 1 << 5;
 
-/// The robot link's health, published by the bridge with every SIP and on link changes.
+/// The robot side's health, published by the bridge (and the simulator) every summary interval.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 #[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("pioneer::Diagnostics"))]
@@ -156,4 +159,8 @@ pub struct Diagnostics {
     pub link_losses: u64,
     /// Commands dropped because they answered a stale state.
     pub stale_commands: u64,
+    /// Commands beyond the plausibility bound: faults, the robot was stopped.
+    pub implausible_commands: u64,
+    /// Commands dropped for a timestamp before their state or ahead of the clock.
+    pub misstamped_commands: u64,
 }

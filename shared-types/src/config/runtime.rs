@@ -23,15 +23,18 @@ pub struct RuntimeConfig {
     /// The robot's state period [s]; default: the scenario's `control_period_s`.
     pub period_s: Option<f64>,
     /// The robot is stopped when no fresh command arrived within this time [s];
-    /// default: 3 periods.
+    /// default: 2.5 periods.
     pub command_timeout_s: Option<f64>,
     /// The controller reports loss and publishes a zero command when no state arrived within
-    /// this time [s]; default: 3 periods.
+    /// this time [s]; default: 2.5 periods.
     pub state_timeout_s: Option<f64>,
     /// How the processes wait.
     pub wait: WaitMode,
     /// Interval of the info-level latency summaries [s].
     pub summary_every_s: f64,
+    /// The process that talks to the wheels takes a command beyond this many times a velocity
+    /// limit for a fault (the robot stops along its limits) rather than clamping it.
+    pub command_bound_factor: f64,
 }
 
 impl Default for RuntimeConfig {
@@ -42,6 +45,7 @@ impl Default for RuntimeConfig {
             state_timeout_s: None,
             wait: WaitMode::Event,
             summary_every_s: 5.0,
+            command_bound_factor: 2.0,
         }
     }
 }
@@ -58,6 +62,7 @@ impl RuntimeConfig {
             check::within(&format!("{key}.state_timeout_s"), t, 0.001, 60.0)?;
         }
         check::within(&format!("{key}.summary_every_s"), self.summary_every_s, 0.1, 3600.0)?;
+        check::within(&format!("{key}.command_bound_factor"), self.command_bound_factor, 1.0, 100.0)?;
         Ok(())
     }
 }

@@ -7,11 +7,12 @@ use std::time::Duration;
 
 use aria_protocol::link::LinkEvent;
 use bridge_serial::node::{BridgeNode, Output};
-use bridge_serial::watchdog::{Limits, Verdict};
+use bridge_serial::watchdog::Limits;
 use runtime::clock::monotonic_ns;
 use runtime::loop_watch::{self, LoopWatch};
 use runtime::monitor::{Every, Latency, RateLimit};
 use runtime::summary::Summary;
+use shared_types::command_check::CommandRules;
 use tracing::{debug, info, warn};
 
 use crate::transport::{Spec, Transport};
@@ -39,7 +40,9 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
         loaded.scenario.runtime.command_timeout_s,
         loaded.scenario.process_period_s(),
     )?;
-    let mut node = BridgeNode::new(cfg, limits, (timeout_s * 1e9) as u64, monotonic_ns());
+    let period_ns = (loaded.scenario.process_period_s() * 1e9) as u64;
+    let rules = CommandRules::new(&lim, loaded.scenario.runtime.command_bound_factor, period_ns);
+    let mut node = BridgeNode::new(cfg, limits, (timeout_s * 1e9) as u64, rules, monotonic_ns());
 
     let stop = runtime::shutdown::Stop::on_signals()?;
     let bus = runtime::Bus::open(&args.common.robot, "bridge-serial")?;
@@ -110,14 +113,8 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
 
         watch.enter(RECEIVE);
         while let Some(cmd) = cmd_sub.receive()? {
-            if let Verdict::Stale { answers, current } = node.handle_command(monotonic_ns(), &cmd) {
-                if let Some(held_back) = stale_warn.allow(monotonic_ns()) {
-                    warn!(
-                        answers,
-                        current, held_back, "dropped a command answering state {answers}: state {current} is current"
-                    );
-                }
-            }
+            let taken = node.handle_command(monotonic_ns(), &cmd);
+            crate::report::command(&taken, &mut stale_warn, monotonic_ns());
         }
         node.check_commands(monotonic_ns());
 
@@ -175,7 +172,8 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
                 ("bad length", diag.bad_length),
                 ("garbage", diag.garbage_bytes),
             ]);
-            line.counts(&[("losses", diag.link_losses), ("stale commands", diag.stale_commands)]).emit();
+            line.counts(&[("losses", diag.link_losses), ("stale commands", diag.stale_commands)]);
+            line.counts(&[("implausible", diag.implausible_commands), ("misstamped", diag.misstamped_commands)]).emit();
             latency.reset();
             janitor.report();
         }

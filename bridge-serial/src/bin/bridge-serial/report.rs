@@ -1,7 +1,10 @@
 //! What the bridge says about its link: one place for the log lines of the link's outputs.
 
 use aria_protocol::link::LinkEvent;
+use bridge_serial::node::Taken;
+use bridge_serial::watchdog::Verdict;
 use runtime::monitor::RateLimit;
+use shared_types::Shown;
 use tracing::{debug, info, warn};
 
 /// The link went down (lost, or sync failed); repeated sync failures are rate-limited.
@@ -47,5 +50,29 @@ pub fn link_up(ev: &LinkEvent) {
         }
         LinkEvent::WasOpen => info!("the robot was still open from an earlier session: closing and resyncing"),
         _ => {}
+    }
+}
+
+/// A command that was not simply taken (rate-limited).
+pub fn command(taken: &Taken, warn_limit: &mut RateLimit, now: u64) {
+    let Some(held_back) = (!matches!(taken, Taken::Guard(Verdict::Send(..)))).then(|| warn_limit.allow(now)).flatten()
+    else {
+        return;
+    };
+    match *taken {
+        Taken::Guard(Verdict::Stale { answers, current }) => {
+            warn!(
+                answers,
+                current, held_back, "dropped a command answering state {answers}: state {current} is current"
+            )
+        }
+        Taken::Implausible { u, w } => {
+            let (u, w) = (u.shown(), w.shown());
+            warn!(u, w, held_back, "an implausible command (u = {u} m/s, w = {w} rad/s, beyond the plausibility bound): a fault, stopping the robot along its limits until a plausible one comes")
+        }
+        Taken::Misstamped { stamp_ns } => {
+            warn!(stamp_ns, now, held_back, "dropped a command stamped {stamp_ns} ns: before the state it answers or ahead of this clock by more than a period")
+        }
+        Taken::Guard(Verdict::Send(..)) => {}
     }
 }

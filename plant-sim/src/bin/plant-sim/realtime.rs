@@ -11,7 +11,10 @@ use runtime::clock::{monotonic_ns, Ticker};
 use runtime::loop_watch::{Limits, LoopWatch};
 use runtime::monitor::Every;
 use runtime::Bus;
+use shared_types::command_check::CommandRules;
 use shared_types::config::WaitMode;
+use shared_types::messages::{DIAG_COMMAND_FAULT, DIAG_MOTORS_ENABLED};
+use shared_types::Diagnostics;
 use tracing::{info, warn};
 
 use crate::report::Report;
@@ -40,6 +43,8 @@ pub fn run(
     let janitor = runtime::bus::Janitor::start(bus.robot(), "plant-sim", Duration::from_secs(5))?;
     // the robot side keeps the controller's mission record for a restarted controller
     let keeper = bus.mission_keeper()?;
+    // what the simulated robot reports as the real one's bridge does: the command faults
+    let diag_pub = bus.diagnostics_publisher()?;
     let period_wall = Duration::from_secs_f64(s.period_s / s.time_scale);
     let (warn_after, exit_after) =
         ((10 * period_wall).max(Duration::from_secs(1)), (20 * period_wall).max(Duration::from_secs(3)));
@@ -53,6 +58,7 @@ pub fn run(
         time_scale: s.time_scale,
         command_timeout_ns: (s.command_timeout_s * 1e9).round() as u64,
         start_ns: start,
+        rules: CommandRules::new(&s.loaded.run.plant.limits, s.loaded.scenario.runtime.command_bound_factor, period_ns),
     };
     let mut core = RealTimePlant::new(plant, timing);
     let end = s.duration_s.map(|d| start + (d * 1e9) as u64);
@@ -124,6 +130,17 @@ pub fn run(
             log.as_mut().map(|l| l.flush()).transpose()?;
         }
         if report.summary(monotonic_ns(), || core.take_counts()) {
+            let t = core.totals();
+            let fault = if core.fault() { DIAG_COMMAND_FAULT } else { 0 };
+            diag_pub.send(Diagnostics {
+                timestamp_ns: monotonic_ns(),
+                flags: DIAG_MOTORS_ENABLED | fault,
+                link_state: 4,
+                stale_commands: t.dropped,
+                implausible_commands: t.implausible,
+                misstamped_commands: t.misstamped,
+                ..Diagnostics::default()
+            })?;
             janitor.report();
         }
     }
@@ -131,7 +148,7 @@ pub fn run(
     watch.enter(CLOSE);
     log.map(|l| l.close()).transpose()?;
     // the ports and the janitor go while the watch still looks
-    drop((state_pub, state_ready, cmd_sub, cmd_ready, keeper, janitor));
+    drop((state_pub, state_ready, cmd_sub, cmd_ready, keeper, diag_pub, janitor));
     drop(watch);
     let st = core.plant().true_state();
     if core.at_rest() {

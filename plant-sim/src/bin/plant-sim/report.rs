@@ -6,7 +6,7 @@ use plant_sim::node::{Counts, Received, Stale};
 use runtime::clock::Tick;
 use runtime::monitor::{Every, Latency, RateLimit};
 use runtime::summary::Summary;
-use shared_types::VelocityCommand;
+use shared_types::{Shown, VelocityCommand};
 use tracing::{debug, info, warn};
 
 /// The plant's reporting.
@@ -17,6 +17,7 @@ pub struct Report {
     every: Every,
     miss_warn: RateLimit,
     drop_warn: RateLimit,
+    fault_warn: RateLimit,
     timeout_ms: f64,
     scaled: bool,
 }
@@ -31,6 +32,7 @@ impl Report {
             every: Every::new(now, (every_s * 1e9) as u64),
             miss_warn: RateLimit::new(1_000_000_000),
             drop_warn: RateLimit::new(1_000_000_000),
+            fault_warn: RateLimit::new(1_000_000_000),
             timeout_ms,
             scaled,
         }
@@ -89,6 +91,17 @@ impl Report {
                 );
             }
             Received::Late => {}
+            Received::Implausible { u, w } => {
+                if let Some(held_back) = self.fault_warn.allow(arrival) {
+                    let (u, w) = (u.shown(), w.shown());
+                    warn!(u, w, held_back, "an implausible command (u = {u} m/s, w = {w} rad/s, beyond the plausibility bound): a fault, stopping the robot along its limits until a plausible one comes");
+                }
+            }
+            Received::Misstamped { stamp_ns, now_ns } => {
+                if let Some(held_back) = self.drop_warn.allow(arrival) {
+                    warn!(stamp_ns, now_ns, held_back, "dropped a command stamped {stamp_ns} ns: before the state it answers or ahead of this clock ({now_ns} ns) by more than a period");
+                }
+            }
         }
         if established {
             info!("command stream established");
@@ -105,7 +118,8 @@ impl Report {
         l.latency("state->command latency", "latency", &self.latency).latency("period jitter", "jitter", &self.jitter);
         let (states, answered, unanswered, late) = (c.states, c.answered, c.unanswered, c.late);
         let n = [("states", states), ("answered", answered), ("unanswered", unanswered), ("late", late)];
-        l.counts(&[n[0], n[1], n[2], n[3], ("dropped", c.dropped), ("missed ticks", c.missed_ticks)]).emit();
+        l.counts(&[n[0], n[1], n[2], n[3], ("dropped", c.dropped), ("missed ticks", c.missed_ticks)]);
+        l.counts(&[("implausible", c.implausible), ("misstamped", c.misstamped)]).emit();
         self.latency.reset();
         self.jitter.reset();
         true
