@@ -16,11 +16,26 @@ pub fn scenario_path(name: &str) -> PathBuf {
     workspace_root().join("scenarios").join(format!("{name}.toml"))
 }
 
-/// Path of a workspace binary, built (once per test process) with the same profile as the tests.
+/// Where [`bin`] finds the binaries when set (a tool's `--bin-dir`).
+static BIN_DIR: OnceLock<PathBuf> = OnceLock::new();
+
+/// Takes the binaries from `dir` (an installed copy) instead of looking for them.
+pub fn set_bin_dir(dir: PathBuf) {
+    let _ = BIN_DIR.set(dir);
+}
+
+/// Path of a workspace binary.
 ///
-/// Cargo only builds the binaries of a test's own package; these tests drive the binaries of
-/// the other packages, so they ask cargo for them (a no-op when they are up to date).
+/// - With [`set_bin_dir`]: there.
+/// - Under cargo (a test, or `cargo run` of a bench tool): built once per process with the same
+///   profile, then taken from the profile's folder. Cargo only builds the binaries of a test's
+///   own package; these tests drive the binaries of the other packages, so they ask cargo for
+///   them (a no-op when they are up to date).
+/// - Otherwise (an installed tool, no cargo): next to the running executable.
 pub fn bin(name: &str) -> PathBuf {
+    if let Some(dir) = BIN_DIR.get() {
+        return dir.join(name);
+    }
     static BUILT: OnceLock<PathBuf> = OnceLock::new();
     let dir = BUILT.get_or_init(|| {
         // target/<profile>/deps/<test-exe> (a test) or target/<profile>/<bin> (a bench binary)
@@ -29,8 +44,11 @@ pub fn bin(name: &str) -> PathBuf {
         if profile_dir.file_name().is_some_and(|n| n == "deps") {
             profile_dir.pop();
         }
+        let Ok(cargo) = std::env::var("CARGO") else {
+            // an installed copy: the siblings are where it is
+            return profile_dir;
+        };
         let profile = profile_dir.file_name().and_then(|n| n.to_str()).unwrap_or("debug").to_string();
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let mut cmd = Command::new(cargo);
         cmd.current_dir(workspace_root()).args(["build", "--workspace", "--bins", "--quiet"]);
         if profile != "debug" {

@@ -1,16 +1,19 @@
 //! `fuzz`: fuzzing on the stable toolchain. A seeded mutation loop (PCG) over every parser and
 //! state machine that takes input from outside: the packet decoder, the client link and the
-//! firmware server state machines, the bridge's command guard, the scenario parser and the CSV
-//! path parser. Each input runs under `catch_unwind`; a panic is reported with the input
-//! (written to `target/fuzz-crashes/`), and the run exits non-zero. Invariants checked besides
-//! "no panic":
-//! - decoder: after any corruption, 1 s of clean packets (at 100 ms spacing) comes out;
-//! - guard: every setpoint is finite and within the limits;
+//! firmware server state machines, the bridge's command guard, the scenario parser, the CSV path
+//! parser and the mission requests. Each input runs under `catch_unwind`; a panic is reported
+//! with the input (written to `--out`, default `./fuzz-crashes/`), and the run exits non-zero.
+//! Invariants checked besides "no panic":
+//! - decoder: after any corruption, every clean packet of the next second (100 ms apart) comes
+//!   out, but at most the one the corruption overlaps;
+//! - guard: every setpoint is finite and within the limits (compared with `<=`);
 //! - config: an accepted scenario keeps 20 closed-loop steps finite;
-//! - csv: an accepted path samples finitely at any time.
+//! - csv: an accepted path samples finitely at any time;
+//! - mission: whatever a client sends, the controller answers and keeps its commands finite.
 //!
-//! `cargo run --release -p system-tests --bin fuzz -- --iterations 1000000` for a long run;
-//! CI runs each target for 20,000 inputs in the overflow-checked `ci-checked` profile.
+//! `fuzz --iterations 1000000` for a long run; CI runs each target for 300,000 inputs in the
+//! overflow-checked `ci-checked` profile, with a seed that changes every day. It needs nothing
+//! from the source tree: the scenario seeds are built in (`--scenarios DIR` adds more).
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::PathBuf;
@@ -29,7 +32,7 @@ use shared_types::config::Scenario;
 #[derive(Parser, Debug)]
 #[command(about = "Seeded mutation fuzzing of the decoders, state machines and parsers (stable toolchain)")]
 struct Cli {
-    /// Targets (default: all): decoder, link, server, guard, config, csv.
+    /// Targets (default: all): decoder, link, server, guard, config, csv, mission.
     targets: Vec<String>,
     /// Inputs per target.
     #[arg(long, default_value_t = 20_000)]
@@ -37,10 +40,19 @@ struct Cli {
     /// Seed of the generator (the same seed replays the same inputs).
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// At most this long per target [s] (the iterations are the other bound).
+    #[arg(long)]
+    seconds: Option<f64>,
+    /// Where failing inputs are written.
+    #[arg(long, default_value = "fuzz-crashes")]
+    out: PathBuf,
+    /// A folder of scenario files to seed the config target with (besides the built-in ones).
+    #[arg(long)]
+    scenarios: Option<PathBuf>,
 }
 
 const MS: u64 = 1_000_000;
-const TARGETS: [&str; 6] = ["decoder", "link", "server", "guard", "config", "csv"];
+const TARGETS: [&str; 7] = ["decoder", "link", "server", "guard", "config", "csv", "mission"];
 
 /// Bytes a robot or a client could send: the seeds the mutations start from.
 fn packet_seeds() -> Vec<Vec<u8>> {
@@ -78,13 +90,34 @@ fn packet_seeds() -> Vec<Vec<u8>> {
     v
 }
 
-fn text_seeds(kind: &str) -> Vec<Vec<u8>> {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+/// The shipped scenarios, built into the binary: an installed `fuzz` needs no source tree.
+const SCENARIOS: [&str; 4] = [
+    include_str!("../../../scenarios/author-eight.toml"),
+    include_str!("../../../scenarios/paper-circle.toml"),
+    include_str!("../../../scenarios/paper-eight-load.toml"),
+    include_str!("../../../scenarios/robustness.toml"),
+];
+
+fn text_seeds(kind: &str, extra: Option<&std::path::Path>) -> Vec<Vec<u8>> {
     match kind {
-        "config" => ["author-eight", "paper-circle", "paper-eight-load", "robustness"]
-            .iter()
-            .filter_map(|n| std::fs::read(root.join("scenarios").join(format!("{n}.toml"))).ok())
-            .collect(),
+        "config" => {
+            let mut v: Vec<Vec<u8>> = SCENARIOS.iter().map(|s| s.as_bytes().to_vec()).collect();
+            if let Some(dir) = extra {
+                for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+                    if e.path().extension().is_some_and(|x| x == "toml") {
+                        v.extend(std::fs::read(e.path()).ok());
+                    }
+                }
+            }
+            v
+        }
+        "mission" => vec![
+            b"name = \"sq\"\n[path]\nwaypoints = [[1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]\n".to_vec(),
+            b"frame = \"absolute\"\n[goto]\nx = 2.0\ny = -1.0\nheading = 1.5\n".to_vec(),
+            b"[trajectory]\nkind = \"eight\"\nradius = 1.0\nomega = 0.25\n".to_vec(),
+            b"[timed]\npoints = [[0.0, 0.0, 0.0], [2.0, 0.5, 0.2], [4.0, 1.0, 0.1]]\n".to_vec(),
+            b"queue = true\n[hold]\nduration_s = 3.0\n".to_vec(),
+        ],
         _ => vec![
             b"t,x,y\n0,0,0\n1,0.5,0.2\n2,1.0,0.8\n4,2.0,1.0\n".to_vec(),
             b"# comment\n0,0,0\n0.5,1e-3,2\n10,3,-4\n".to_vec(),
@@ -174,8 +207,8 @@ fn decoder(input: &[u8], rng: &mut Pcg64Mcg) -> Result<(), String> {
             t += 100 * MS;
             d.feed_at(t, good.bytes(), |p| got += (*p == good) as u32);
         }
-        if got == 0 {
-            return Err(format!("no packet recovered from 1 s of clean bytes (max COUNT {max:?})"));
+        if got < 9 {
+            return Err(format!("{got} of 10 clean packets recovered from 1 s after the input (max COUNT {max:?})"));
         }
     }
     Ok(())
@@ -303,7 +336,7 @@ fn guard_input(rng: &mut Pcg64Mcg) -> Vec<u8> {
 fn config(input: &[u8], _rng: &mut Pcg64Mcg) -> Result<(), String> {
     let text = String::from_utf8_lossy(input);
     let Ok(s) = Scenario::from_toml_str(&text, "fuzz.toml") else { return Ok(()) };
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+    let dir = PathBuf::from(".");
     for run in s.resolved_runs() {
         let Ok(mut ctl) = controller::Controller::new(&run.controller, &s.trajectory, &dir) else { continue };
         let mut plant = plant_sim::Plant::new(&run.plant, run.controller.a).map_err(|e| e.to_string())?;
@@ -332,18 +365,62 @@ fn csv(input: &[u8], rng: &mut Pcg64Mcg) -> Result<(), String> {
     Ok(())
 }
 
+/// A mission request from the input: a TOML mission (when it parses), or the raw bytes as the
+/// request's payload; the controller answers it while tracking, and its commands stay finite.
+fn mission(input: &[u8], rng: &mut Pcg64Mcg) -> Result<(), String> {
+    use shared_types::mission::{op, MissionRequest, MissionSpec, MISSION_BYTES};
+    let s = Scenario::default();
+    let mut ctl = controller::Controller::new(&s.controller, &s.trajectory, std::path::Path::new("."))
+        .map_err(|e| e.to_string())?;
+    let mut plant = plant_sim::Plant::new(&s.plant, s.controller.a).map_err(|e| e.to_string())?;
+    let mut req = MissionRequest::simple(1, op::SEND);
+    match toml::from_str::<MissionSpec>(&String::from_utf8_lossy(input)) {
+        Ok(spec) if rng.random_bool(0.7) => match MissionRequest::send(1, &spec) {
+            Ok(r) => req = r,
+            Err(_) => return Ok(()),
+        },
+        _ => {
+            let n = input.len().min(MISSION_BYTES);
+            req.bytes[..n].copy_from_slice(&input[..n]);
+            req.len = if rng.random_bool(0.1) { rng.random() } else { n as u32 };
+        }
+    }
+    for k in 0..24u64 {
+        let now = k * 100 * MS;
+        let st = plant.measure(now);
+        if k == 3 || (k > 3 && rng.random_bool(0.05)) {
+            let mut r = req;
+            if k > 3 {
+                r.op = [op::PAUSE, op::RESUME, op::CANCEL, op::STATUS, op::SEND, rng.random()][rng.random_range(0..6)];
+            }
+            let reply = ctl.handle_request(&r);
+            if reply.reason.as_str().len() > shared_types::mission::TEXT_BYTES {
+                return Err("an overlong reason".into());
+            }
+        }
+        let c = ctl.step(now, &st);
+        if !(c.u_ref.is_finite() && c.w_ref.is_finite()) {
+            return Err(format!("step {k}: command {c:?}"));
+        }
+        let _ = ctl.mission_status(now);
+        let _ = ctl.take_mission_record(now);
+        plant.step(0.1, &c);
+    }
+    Ok(())
+}
+
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let targets: Vec<String> =
         if cli.targets.is_empty() { TARGETS.iter().map(|s| s.to_string()).collect() } else { cli.targets.clone() };
     std::panic::set_hook(Box::new(|info| eprintln!("  panic: {info}")));
-    let crashes = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../target/fuzz-crashes");
+    let crashes = cli.out.clone();
     let mut failures = 0u64;
     for target in &targets {
         let mut rng = Pcg64Mcg::seed_from_u64(cli.seed);
         let seeds = match target.as_str() {
             "decoder" | "link" | "server" => packet_seeds(),
-            "config" | "csv" => text_seeds(target),
+            "config" | "csv" | "mission" => text_seeds(target, cli.scenarios.as_deref()),
             "guard" => vec![],
             other => {
                 eprintln!("fuzz: error: unknown target `{other}`: use {}", TARGETS.join(", "));
@@ -356,14 +433,20 @@ fn main() -> std::process::ExitCode {
             "server" => server,
             "guard" => guard,
             "config" => config,
+            "mission" => mission,
             _ => csv,
         };
         let started = std::time::Instant::now();
         let mut bad = 0u64;
+        let mut done = 0u64;
         for i in 0..cli.iterations {
+            if cli.seconds.is_some_and(|s| i % 256 == 0 && started.elapsed().as_secs_f64() > s) {
+                break;
+            }
+            done += 1;
             let input = match target.as_str() {
                 "guard" => guard_input(&mut rng),
-                "config" | "csv" => mutate(&mut rng, &seeds, true),
+                "config" | "csv" | "mission" => mutate(&mut rng, &seeds, true),
                 _ => mutate(&mut rng, &seeds, false),
             };
             let mut local = Pcg64Mcg::seed_from_u64(cli.seed ^ i);
@@ -382,7 +465,11 @@ fn main() -> std::process::ExitCode {
                 break;
             }
         }
-        println!("fuzz {target}: {} inputs, {bad} failed, {:.1} s", cli.iterations, started.elapsed().as_secs_f64());
+        println!(
+            "fuzz {target}: {done} inputs (seed {}), {bad} failed, {:.1} s",
+            cli.seed,
+            started.elapsed().as_secs_f64()
+        );
         failures += bad;
     }
     if failures > 0 {

@@ -44,6 +44,9 @@ struct Cli {
     /// Run the harness and both peers under SCHED_FIFO at this priority (their `--rt-priority`).
     #[arg(long, value_parser = clap::value_parser!(u8).range(1..=99))]
     rt_priority: Option<u8>,
+    /// Where the binaries are (default: next to this one, or built by cargo under cargo).
+    #[arg(long)]
+    bin_dir: Option<PathBuf>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -199,8 +202,10 @@ fn signal(c: &Child, sig: i32) {
     unsafe { libc::kill(c.id() as libc::pid_t, sig) };
 }
 
+/// A sibling binary: next to this one when installed, built by cargo under cargo, or in
+/// `--bin-dir`.
 fn sibling(name: &str) -> PathBuf {
-    std::env::current_exe().expect("exe").parent().expect("dir").join(name)
+    system_tests::bin(name)
 }
 
 fn stop_child(mut c: Child) {
@@ -237,6 +242,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         rt.apply("loop-bench echo");
         return echo(robot, *busy_poll);
+    }
+    if let Some(d) = &cli.bin_dir {
+        system_tests::set_bin_dir(d.clone());
     }
     if cores() >= 2 {
         pin_self(0);
@@ -332,7 +340,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
 
     if !cli.no_lockstep {
-        let scenario = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/paper-longterm.toml");
+        // the scenario is built in: an installed loop-bench needs no source tree
+        let scenario = std::env::temp_dir().join(format!("loop-bench-{}-longterm.toml", std::process::id()));
+        std::fs::write(&scenario, include_str!("../../../scenarios/paper-longterm.toml"))?;
         let s = shared_types::config::Scenario::load(&scenario)?;
         // busy-poll on both sides: the event wake-up (~90 us across cores) would dominate
         let robot = format!("bench{}-lockstep", std::process::id());
@@ -349,6 +359,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         if !st.success() {
             return Err(format!("lock-step plant-sim failed: {st}").into());
         }
+        let _ = std::fs::remove_file(&scenario);
         println!(
             "lock-step paper-longterm ({} s simulated, busy-poll): {wall:.2} s wall, real-time factor {:.0}x (target > 5000x)",
             s.duration_s,

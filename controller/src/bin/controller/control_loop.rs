@@ -68,7 +68,13 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     while !stop.requested() {
         watch.enter(WAIT);
         match wait {
-            WaitMode::Event => _ = state_ready.wait(wait_slice)?,
+            // until the next state, or the state timeout's deadline (it fires on time, not at the
+            // next 100 ms slice)
+            WaitMode::Event => {
+                let now = monotonic_ns();
+                let until = node.poll_timeout().map_or(wait_slice, |d| Duration::from_nanos(d.saturating_sub(now) + 1));
+                _ = state_ready.wait(until.min(wait_slice))?
+            }
             WaitMode::BusyPoll => std::hint::spin_loop(),
         }
         watch.enter(RECEIVE);
