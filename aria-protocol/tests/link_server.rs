@@ -315,3 +315,72 @@ fn hostbaud_switch_when_the_robot_offers_autobaud_and_revert_when_it_goes_silent
     w.run(500);
     assert!(!w.events.iter().any(|e| matches!(e, LinkEvent::SetBaud { .. })));
 }
+
+/// Issue 18: a client at 300 mm/s dies; a new ARIA client that never CLOSEs (it only resyncs
+/// on a "stopped" SIP) sends SYNC0 every 100 ms into the dead client's open session. Each one
+/// is a PULSE to the firmware: without the pulse watchdog the robot drove on for good.
+#[test]
+fn a_new_clients_sync0s_in_a_moving_dead_session_halt_it_and_the_new_client_syncs() {
+    let mut w = World::new(LinkConfig::default());
+    w.link.start(0);
+    w.run(300);
+    w.link.set_velocity(w.now, 300, 0);
+    w.run(1500);
+    assert!((w.server.wheel_setpoint().0 - 0.3).abs() < 1e-9, "cruising at 300 mm/s");
+    let died = w.now;
+    // the client dies (its link is dropped); 700 ms later the new one starts syncing
+    w.now += 700 * MS;
+    let mut echoed_at = None;
+    for k in 0..51u64 {
+        w.now += 100 * MS;
+        w.server.handle_timeout(w.now);
+        let v = w.server.wheel_setpoint();
+        w.server.servo(w.now, (0.0, 0.0, 0.0), v);
+        w.server.handle_input(w.now, command::bare(0).bytes());
+        while let Some(p) = w.server.poll_transmit() {
+            if p.id() == 0 && p.payload().is_empty() {
+                echoed_at.get_or_insert((k, w.now));
+            }
+        }
+        if echoed_at.is_some() {
+            break;
+        }
+    }
+    let (tries, at) = echoed_at.expect("the new client's SYNC0 is echoed within its 51 tries");
+    let after = (at - died) as f64 / 1e9;
+    assert!(after <= 2.0 + 0.25, "the dead session ended {after:.2} s after the death ({tries} tries)");
+    assert!(matches!(w.server.mode(), Mode::Wait { next: 1 }), "{:?}", w.server.mode());
+    // the old session's velocity is gone: the new one starts at rest
+    w.server.handle_input(w.now, command::bare(1).bytes());
+    w.server.handle_input(w.now, command::bare(2).bytes());
+    w.server.handle_input(w.now, command::int(id::OPEN, 1).bytes());
+    assert_eq!(w.server.mode(), Mode::Open);
+    assert_eq!(w.server.commanded(), (0.0, 0.0), "the dead client's velocity never comes back");
+}
+
+#[test]
+fn a_session_that_only_pulses_at_rest_is_kept_and_with_the_pulse_watchdog_off_a_moving_one_too() {
+    for pulse_ms in [2000u16, 0] {
+        let mut w = World::new(LinkConfig::default());
+        w.server = Server::new(ServerConfig { pulse_watchdog_ms: pulse_ms, ..ServerConfig::p3dx("emu", "p3dx-sh") });
+        w.link.start(0);
+        w.run(300);
+        // at rest, pulses alone keep the session: no halt however long
+        for _ in 0..50 {
+            w.now += 100 * MS;
+            w.server.handle_timeout(w.now);
+            w.server.handle_input(w.now, command::bare(0).bytes());
+        }
+        assert!(!w.server.halted(), "pulse watchdog {pulse_ms}: at rest");
+        // moving on VEL once and then pulses (Soar's way): halted only with the pulse watchdog on
+        w.server.handle_input(w.now, command::int(id::VEL, 200).bytes());
+        for _ in 0..30 {
+            w.now += 100 * MS;
+            w.server.handle_timeout(w.now);
+            let v = w.server.wheel_setpoint();
+            w.server.servo(w.now, (0.0, 0.0, 0.0), v);
+            w.server.handle_input(w.now, command::bare(0).bytes());
+        }
+        assert_eq!(w.server.halted() || w.server.mode() != Mode::Open, pulse_ms > 0, "pulse watchdog {pulse_ms} ms");
+    }
+}

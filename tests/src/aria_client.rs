@@ -220,3 +220,60 @@ impl AriaClient {
         drop(self.port);
     }
 }
+
+/// How an ARIA program syncs (issue 18's finding): SYNC0 every 100 ms, up to 51 tries, never a
+/// CLOSE (ARIA closes a stale session only on a "stopped" SIP), then SYNC1, SYNC2 and a bare
+/// OPEN. Returns the SYNC0 tries it took and the time of the first SIP after OPEN [s since the
+/// start], or why it gave up ("Could not connect").
+pub fn aria_style_connect(path: &Path) -> Result<(u32, Instant, File), String> {
+    use aria_protocol::packet::Decoder;
+    let port = OpenOptions::new()
+        .read(true)
+        .write(true)
+        .custom_flags(libc::O_NOCTTY | libc::O_NONBLOCK)
+        .open(path)
+        .map_err(|e| format!("open {}: {e}", path.display()))?;
+    raw(&port).map_err(|e| format!("termios: {e}"))?;
+    let mut port = port;
+    let mut decoder = Decoder::new();
+    let t0 = Instant::now();
+    // waits up to `d` for a packet with `id` (and an empty payload for the sync echoes)
+    let mut wait_for = |port: &mut File, id: &[u8], d: Duration| -> bool {
+        let end = Instant::now() + d;
+        let mut buf = [0u8; 512];
+        while Instant::now() < end {
+            let mut fds = libc::pollfd { fd: port.as_raw_fd(), events: libc::POLLIN, revents: 0 };
+            // SAFETY: poll on one descriptor we own.
+            unsafe { libc::poll(&mut fds, 1, 10) };
+            let Ok(n) = port.read(&mut buf) else { continue };
+            let mut found = false;
+            let now = t0.elapsed().as_nanos() as u64;
+            decoder
+                .feed_at(now, &buf[..n], |p| found |= id.contains(&p.id()) && (p.id() > 1 || p.payload().is_empty()));
+            if found {
+                return true;
+            }
+        }
+        false
+    };
+    for tries in 1..=51u32 {
+        let _ = port.write_all(command::bare(0).bytes());
+        if !wait_for(&mut port, &[0], Duration::from_millis(100)) {
+            continue;
+        }
+        let _ = port.write_all(command::bare(1).bytes());
+        if !wait_for(&mut port, &[1], Duration::from_millis(500)) {
+            continue;
+        }
+        let _ = port.write_all(command::bare(2).bytes());
+        if !wait_for(&mut port, &[2], Duration::from_millis(500)) {
+            continue;
+        }
+        let _ = port.write_all(command::bare(1).bytes()); // bare OPEN
+        if !wait_for(&mut port, &[0x32, 0x33], Duration::from_millis(1500)) {
+            return Err("no SIP after OPEN".into());
+        }
+        return Ok((tries, Instant::now(), port));
+    }
+    Err("Could not connect: no SYNC0 echo in 51 tries".into())
+}

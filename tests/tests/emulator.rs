@@ -298,3 +298,35 @@ fn bad_maps_are_refused_with_the_line() {
     assert!(err.contains("bad.map") && err.contains("line 2"), "{err}");
     assert!(!Path::new(&tty).exists(), "nothing was started");
 }
+
+/// Issue 18: an ARIA program driving at 300 mm/s is killed and started again 0.7 s later,
+/// while the robot still moves. Its SYNC0s landed in the dead session as PULSEs and fed its
+/// watchdog: "Could not connect", and the robot drove on. Now the pulse watchdog halts it, the
+/// next SYNC0 starts the new session, and the dead client's velocity never comes back.
+#[test]
+fn an_aria_program_restarted_while_the_robot_moves_connects_and_the_robot_stops() {
+    let e = emulator("emu-aria-restart", &[], None);
+    let mut a = connect(&e, LinkConfig::default());
+    a.velocity(300, 0);
+    assert!(a.run_until(5 * S, |c| vel(&c.last()) >= 299.0));
+    let died = runtime::clock::monotonic_ns();
+    a.die();
+    std::thread::sleep(Duration::from_millis(700));
+    let (tries, connected_at, port) =
+        system_tests::aria_client::aria_style_connect(&e.tty).unwrap_or_else(|why| panic!("{why}"));
+    let after = connected_at.elapsed();
+    eprintln!("the restarted ARIA-style client connected after {tries} SYNC0 tries");
+    // listen to the new session's SIPs for 2 s: the robot is stopped, and stays so
+    std::thread::sleep(2 * S - after.min(2 * S));
+    drop(port);
+    let mut p = e.proc;
+    p.interrupt();
+    assert!(p.wait_exit(10 * S).is_some());
+    let log = Csv::read(&e.log);
+    let (mono, u, u_ref) = (log.f64s("mono_ns"), log.f64s("u"), log.f64s("u_ref"));
+    let rest = (0..mono.len()).find(|&i| mono[i] > died as f64 && u[i] == 0.0).expect("came to rest");
+    let rest_ms = (mono[rest] - died as f64) / 1e6;
+    // the pulse watchdog (2 s) and then the deceleration from 300 mm/s at 300 mm/s^2 (1 s)
+    assert!(rest_ms < 2000.0 + 1000.0 + 300.0, "at rest {rest_ms:.0} ms after the death");
+    assert!((rest..mono.len()).all(|i| u_ref[i] == 0.0 && u[i] == 0.0), "the dead client's velocity never came back");
+}

@@ -15,7 +15,8 @@ fn the_soar_arcos_client_drives_our_emulator_over_a_pty() {
     let dir = TempDir::new("soar");
     let tty = dir.path().join("robot-tty");
     let tty_s = tty.to_str().unwrap();
-    let e = Proc::spawn("emulator", &bin("arcos"), &["--pty", tty_s], dir.path());
+    // soar sends VEL once and then only pulses for 2.5 s: the pulse watchdog (2 s) would halt it
+    let e = Proc::spawn("emulator", &bin("arcos"), &["--pty", tty_s, "--pulse-watchdog-ms", "0"], dir.path());
     e.wait_for("firmware emulator", Duration::from_secs(20));
     let script = workspace_root().join("tests").join("interop").join("soar_client.py");
     let out = Command::new(&python).arg(&script).arg(tty_s).output().expect("run the soar client");

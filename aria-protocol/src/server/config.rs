@@ -15,6 +15,12 @@ pub struct ServerConfig {
     pub units: Units,
     /// Implement the watchdog halt (the real firmware does; AMRISim does not).
     pub watchdog: bool,
+    /// Halt a robot driven on a velocity setpoint whose session has sent nothing but PULSE/SYNC0
+    /// for this long [ms]
+    /// (0: off, as the real firmware, which takes any packet as a sign of life). A client that
+    /// died with its keep-alive alive, or a new client's SYNC0s landing in a dead client's
+    /// session, then cannot keep the robot moving past it.
+    pub pulse_watchdog_ms: u16,
 }
 
 impl ServerConfig {
@@ -67,6 +73,7 @@ impl ServerConfig {
             config,
             units: Units::for_subclass(subclass).expect("known subclass"),
             watchdog: true,
+            pulse_watchdog_ms: 2000,
         }
     }
 

@@ -13,7 +13,7 @@
 use std::collections::VecDeque;
 
 use crate::command::{self, decode_arg, id};
-use crate::motion::{AxisLimits, Motion};
+use crate::motion::{AxisLimits, AxisMode, Motion};
 use crate::packet::{DecodeStats, Decoder, Packet};
 use crate::sip;
 
@@ -48,6 +48,9 @@ pub enum ServerEvent {
     Closed,
     /// No packet for the watchdog time: the robot halts.
     WatchdogHalt,
+    /// A moving robot's session sent nothing but PULSE/SYNC0 for the pulse watchdog's time:
+    /// the robot halts.
+    PulseOnlyHalt,
     /// Packets are back after a watchdog halt: motion resumes.
     WatchdogResume,
     /// A CLOSE before sync, ignored.
@@ -80,6 +83,8 @@ pub struct Server {
     out: VecDeque<Packet>,
     events: VecDeque<ServerEvent>,
     last_rx: u64,
+    /// The last packet that was not PULSE/SYNC0 [ns].
+    last_command_rx: u64,
     halted: bool,
     motors: bool,
     estop: bool,
@@ -117,6 +122,7 @@ impl Server {
             out: VecDeque::with_capacity(64),
             events: VecDeque::with_capacity(32),
             last_rx: 0,
+            last_command_rx: 0,
             halted: false,
             motors: false,
             estop: false,
@@ -211,6 +217,9 @@ impl Server {
 
     fn on_packet(&mut self, now: u64, p: &Packet) {
         self.last_rx = now;
+        if p.id() != 0 {
+            self.last_command_rx = now;
+        }
         if self.halted {
             self.halted = false;
             if self.mode == Mode::Open && p.id() == 0 {
@@ -288,15 +297,25 @@ impl Server {
 
     /// Checks the watchdog at `now`.
     pub fn handle_timeout(&mut self, now: u64) {
+        if !(self.cfg.watchdog && self.mode == Mode::Open && !self.halted) {
+            return;
+        }
         let wd = self.cfg.config.watchdog_ms as u64 * MS;
-        if self.cfg.watchdog
-            && self.mode == Mode::Open
-            && !self.halted
-            && wd > 0
-            && now.saturating_sub(self.last_rx) >= wd
-        {
+        if wd > 0 && now.saturating_sub(self.last_rx) >= wd {
             self.halted = true;
             self.event(ServerEvent::WatchdogHalt);
+            return;
+        }
+        // driven on a velocity setpoint, on nothing but PULSE/SYNC0 since: a dead client's
+        // keep-alive, or a new client's handshake in a dead client's session (the same bytes);
+        // halt, and the next SYNC0 starts the new session. Position commands (MOVE, HEAD) end
+        // by themselves and are left to finish.
+        let pw = self.cfg.pulse_watchdog_ms as u64 * MS;
+        let velocity = |axis: usize| matches!(self.motion.mode(axis), AxisMode::Velocity(v) if v != 0.0);
+        let moving = velocity(0) || velocity(1);
+        if pw > 0 && moving && now.saturating_sub(self.last_command_rx) >= pw {
+            self.halted = true;
+            self.event(ServerEvent::PulseOnlyHalt);
         }
     }
 

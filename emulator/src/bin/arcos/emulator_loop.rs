@@ -59,6 +59,7 @@ pub fn run(
                     ServerEvent::WatchdogHalt => {
                         warn!("firmware watchdog: no command for {watchdog_ms} ms, robot halted")
                     }
+                    ServerEvent::PulseOnlyHalt => warn!("pulse watchdog: only PULSE/SYNC0 while moving for {} ms (a dead client's keep-alive, or a new client's sync): robot halted; the next SYNC0 starts a new session", watchdog_ms),
                     ServerEvent::WatchdogResume => info!("firmware watchdog: commands are back, motion resumes"),
                     ServerEvent::Opened => info!("session open: streaming SIPs"),
                     ServerEvent::Closed => info!("session closed: back to wait mode, robot stopped"),

@@ -69,6 +69,11 @@ pub struct ArcosArgs {
     /// Do not halt when the client goes silent (AMRISim's behaviour; the real firmware halts).
     #[arg(long)]
     no_watchdog: bool,
+    /// Halt a moving robot whose client has sent only PULSE/SYNC0 for this long [ms] (0: off,
+    /// as the real firmware; clients that send VEL once and then only pulse, as Soar does,
+    /// need 0).
+    #[arg(long, default_value_t = 2000)]
+    pulse_watchdog_ms: u16,
     /// Offer AUTOBAUD = 2 in CONFIG, so that clients switch the rate with HOSTBAUD (a pty
     /// ignores rates; the request is logged).
     #[arg(long)]
@@ -155,6 +160,7 @@ fn run(args: ArcosArgs) -> Result<(), Box<dyn std::error::Error>> {
     let mut cfg =
         ServerConfig::p3dx(&args.name, subclass).with_robot_limits(lim.u_max, lim.w_max, lim.du_max, lim.dw_max);
     cfg.watchdog = !args.no_watchdog;
+    cfg.pulse_watchdog_ms = args.pulse_watchdog_ms;
     if args.autobaud {
         cfg.config.autobaud = 2;
     }
