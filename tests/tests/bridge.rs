@@ -221,3 +221,29 @@ fn a_killed_controller_stops_the_robot_within_the_watchdog_time() {
     stop(&mut b);
     stop(&mut e);
 }
+
+/// Issue 18: a bridge stopped for 6 s (SIGSTOP) on a TCP link, then continued, read the SIPs
+/// waiting in its socket only after it had declared the link lost, and reconnected. It reads
+/// them first now: no loss, no reconnection.
+#[test]
+fn a_bridge_back_from_a_stall_reads_what_waits_before_judging_the_link() {
+    let _g = serial();
+    let dir = TempDir::new("bridge-stall");
+    let robot = robot_id("bridge-stall");
+    let addr = format!("127.0.0.1:{}", free_port());
+    let mut e = emulator("emulator", dir.path(), &["--tcp", &addr], &[]);
+    e.wait_for("firmware emulator", Duration::from_secs(20));
+    let mut b = bridge("bridge", &robot, dir.path(), &["--tcp", &addr], &[]);
+    b.wait_for("robot connected", Duration::from_secs(20));
+    std::thread::sleep(Duration::from_secs(1));
+    b.signal(libc::SIGSTOP);
+    std::thread::sleep(Duration::from_secs(6));
+    b.signal(libc::SIGCONT);
+    std::thread::sleep(Duration::from_secs(2));
+    stop(&mut b);
+    stop(&mut e);
+    let err = b.stderr();
+    assert!(!err.contains("link lost") && !err.contains("reconnecting"), "the link was judged by its silence:\n{err}");
+    assert!(err.contains("back from a stall"), "{err}");
+    assert_eq!(err.matches("robot connected").count(), 1, "no reconnection:\n{err}");
+}

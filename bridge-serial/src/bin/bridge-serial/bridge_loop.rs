@@ -65,9 +65,25 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     // watchdog then stops the wheels)
     let limits = loop_watch::Limits { warn_after: Duration::from_secs(1), exit_after: Duration::from_secs(3) };
     let watch = LoopWatch::start("bridge-serial", STAGES, limits, stop.clone());
+    let mut last_turn = monotonic_ns();
     while !stop.requested() {
         watch.enter(EVENTS);
         let now = monotonic_ns();
+        // back from a stall of our own (SIGSTOP, a VM pause): what waits in the transport came
+        // while we were away; read it before judging the link by its silence
+        if now.saturating_sub(last_turn) > 50_000_000 {
+            if let Some(t) = transport.as_mut() {
+                let drained = crate::transport::drain(t, &mut buf, |bytes| node.handle_input(monotonic_ns(), bytes));
+                if drained > 0 {
+                    info!(
+                        stall_ms = (now - last_turn) as f64 / 1e6,
+                        drained, "back from a stall of this process: read the {drained} bytes waiting first"
+                    );
+                }
+            }
+        }
+        last_turn = monotonic_ns();
+        let now = last_turn;
         node.handle_timeout(now);
         while let Some(out) = node.poll_output(monotonic_ns()) {
             match out {

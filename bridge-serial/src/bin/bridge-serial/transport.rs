@@ -179,3 +179,20 @@ impl Transport {
         }
     }
 }
+
+/// Reads everything waiting in `t` without waiting (a stall of ours left it there), handing
+/// each read to `feed`; the bytes read. A read error leaves the rest to the loop's own read.
+pub fn drain(t: &mut Transport, buf: &mut [u8], mut feed: impl FnMut(&[u8])) -> usize {
+    let mut total = 0;
+    // bounded: a link that streams faster than we read cannot keep us here
+    for _ in 0..1024 {
+        match t.read_timeout(buf, Duration::from_micros(100)) {
+            Ok(n) if n > 0 => {
+                feed(&buf[..n]);
+                total += n;
+            }
+            _ => break,
+        }
+    }
+    total
+}
