@@ -171,3 +171,76 @@ fn a_wait_of_under_a_microsecond_returns_when_no_peer_is_left() {
         assert!(took < Duration::from_secs(1), "a wait of {ns} ns took {took:?}");
     }
 }
+
+/// Issue 18: a stray publisher's absurd commands (1e308, -f64::MAX), answering the current
+/// state, drove the robot at full speed (clamped to the limits). Now they are a fault: the
+/// plant brings the robot to rest along its limits, counts them in its diagnostics, and only
+/// a plausible command moves it again; commands stamped from another clock are dropped.
+#[test]
+fn absurd_or_misstamped_commands_from_a_stray_publisher_stop_the_robot() {
+    let _g = serial();
+    let dir = TempDir::new("bus-absurd");
+    let robot = robot_id("absurd");
+    let log = dir.path().join("plant.csv");
+    let mut p = Proc::spawn(
+        "plant",
+        &bin("plant-sim"),
+        &["run", "--robot", &robot, "--log", log.to_str().unwrap()],
+        dir.path(),
+    );
+    p.wait_for("plant-sim running", Duration::from_secs(30));
+    let bus = Bus::open(&robot, "stray").unwrap();
+    let (cmd_pub, cmd_ready) = (bus.command_publisher().unwrap(), bus.command_ready_notifier().unwrap());
+    let states = bus.state_subscriber(1).unwrap();
+    let diag = bus.diagnostics_subscriber().unwrap();
+    // answer every state with (u, w) stamped by `stamp` for `secs`
+    let drive = |u: f64, stamp: &dyn Fn() -> u64, secs: f64| {
+        let t = std::time::Instant::now();
+        let mut last = 0;
+        while t.elapsed().as_secs_f64() < secs {
+            if let (Some(s), _) = states.latest().unwrap() {
+                if s.seq != last {
+                    last = s.seq;
+                    let c =
+                        VelocityCommand { timestamp_ns: stamp(), seq: s.seq, state_seq: s.seq, u_ref: u, w_ref: 0.0 };
+                    cmd_pub.send(c).unwrap();
+                    cmd_ready.notify().unwrap();
+                }
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    };
+    drive(0.5, &monotonic_ns, 3.0);
+    let mark = monotonic_ns();
+    drive(1e308, &monotonic_ns, 1.5);
+    drive(-f64::MAX, &monotonic_ns, 1.5);
+    let resumed = monotonic_ns();
+    drive(0.3, &monotonic_ns, 2.0);
+    let stamped = monotonic_ns();
+    drive(0.6, &|| u64::MAX, 1.0);
+    drive(0.6, &|| 0, 1.0);
+    std::thread::sleep(Duration::from_secs(5));
+    let (d, _) = diag.latest().unwrap();
+    p.interrupt();
+    p.wait_exit(Duration::from_secs(15)).expect("plant stops");
+    let rows = Csv::read(&log);
+    let (mono, u, u_ref) = (rows.f64s("mono_ns"), rows.f64s("u"), rows.f64s("u_ref"));
+    let mono = &mono;
+    let during = |from: u64, to: u64| (0..mono.len()).filter(move |&i| mono[i] >= from as f64 && mono[i] < to as f64);
+    let peak_before = during(0, mark).map(|i| u[i]).fold(0.0, f64::max);
+    assert!(peak_before > 0.45, "driven at 0.5 m/s first: {peak_before}");
+    // the absurd commands (from the first state they answer on): zero at the wheels,
+    // decelerating, never faster
+    let first = mark + 150_000_000;
+    assert!(during(first, resumed).all(|i| u_ref[i] == 0.0 && u[i] <= peak_before + 1e-9), "{}", p.stderr());
+    let rest = during(mark, resumed).find(|&i| u[i].abs() < 1e-3).expect("brought to rest");
+    // 0.3 m/s^2 down to eq. (1)'s own decay (tau = theta_1 / theta_4, about 0.26 s), then that decay
+    let at = (mono[rest] - mark as f64) / 1e9;
+    assert!(at < 3.0, "at rest along the deceleration: {at:.2} s");
+    assert!(during(resumed, stamped).any(|i| u_ref[i] == 0.3), "a plausible command moves it again");
+    // the misstamped ones never acted
+    assert!(during(stamped + 200_000_000, u64::MAX).all(|i| u_ref[i] != 0.6), "a misstamped command acted");
+    let d = d.expect("the plant publishes its diagnostics");
+    assert!(d.implausible_commands >= 20 && d.misstamped_commands >= 15, "{d:?}");
+    assert!(p.stderr().contains("implausible command"), "{}", p.stderr());
+}
