@@ -75,7 +75,7 @@ fn last_command_ns(log: &Csv, killed_at: u64) -> Option<f64> {
     (0..mono.len())
         .filter(|&i| mono[i] < killed_at as f64 && (u_ref[i] != 0.0 || w_ref[i] != 0.0))
         .map(|i| mono[i])
-        .last()
+        .next_back()
 }
 
 fn trial(mode: &str, k: u32, extra: &[String]) -> Result<Trial, String> {
