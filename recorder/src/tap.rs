@@ -4,7 +4,9 @@
 
 use std::time::Duration;
 
-use runtime::bus::{CommandSubscriber, DiagnosticsSubscriber, StateSubscriber, TelemetrySubscriber, WakeupListener};
+use runtime::bus::{
+    CommandSubscriber, DiagnosticsSubscriber, StateSubscriber, TelemetrySubscriber, WakeupListener, TAP_BUFFER,
+};
 use runtime::{Bus, BusError};
 
 use crate::record::Record;
@@ -22,10 +24,10 @@ impl Tap {
     /// Subscribes to every service of the bus's robot.
     pub fn open(bus: &Bus) -> Result<Tap, BusError> {
         Ok(Tap {
-            states: bus.state_subscriber(64)?,
-            cmds: bus.command_subscriber()?,
-            tel: bus.telemetry_subscriber()?,
-            diag: bus.diagnostics_subscriber()?,
+            states: bus.state_subscriber(TAP_BUFFER)?,
+            cmds: bus.command_subscriber(TAP_BUFFER)?,
+            tel: bus.telemetry_subscriber(TAP_BUFFER)?,
+            diag: bus.diagnostics_subscriber(TAP_BUFFER)?,
             wake: bus.state_ready_listener()?,
         })
     }

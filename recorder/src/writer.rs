@@ -3,8 +3,11 @@
 //! [`Rotation::max_file_bytes`] or older than [`Rotation::max_file_s`]; then the next file
 //! begins. When the folder's files together exceed [`Rotation::max_total_bytes`], the oldest go.
 //!
-//! Every frame is one `write(2)` on an unbuffered file: what returned is in the kernel's page
-//! cache and survives the recorder's death; only a frame being written can be torn.
+//! The frames that are waiting are written with one `write(2)` on an unbuffered file (a batch:
+//! what the recorder took from the bus in one drain, a millisecond's worth): what returned is in
+//! the kernel's page cache and survives the recorder's death; only the frame being written when
+//! it died can be torn, and the reader skips it. A batch costs one system call however many
+//! frames it holds, which is how the recorder keeps up with a lock-step burst.
 
 use std::collections::VecDeque;
 use std::fs::{File, OpenOptions};
@@ -57,6 +60,8 @@ pub struct Writer {
     rotation: Rotation,
     header: Header,
     encoder: Encoder,
+    /// The frames of the batch being written (reused).
+    batch: Vec<u8>,
     file: File,
     file_bytes: u64,
     file_started_ns: u64,
@@ -91,6 +96,7 @@ impl Writer {
             rotation,
             header,
             encoder: Encoder::default(),
+            batch: Vec::with_capacity(1 << 16),
             file,
             file_bytes: 0,
             file_started_ns: now_ns,
@@ -127,11 +133,38 @@ impl Writer {
 
     /// Writes one record at `now_ns`, rotating first when the file is full or old.
     pub fn write(&mut self, now_ns: u64, r: &Record) -> std::io::Result<()> {
+        self.write_batch(now_ns, std::slice::from_ref(r))
+    }
+
+    /// Writes `records` at `now_ns` with one `write(2)`, rotating first when the file is full
+    /// or old. A record that cannot be encoded is skipped and counted as an error.
+    pub fn write_batch(&mut self, now_ns: u64, records: &[Record]) -> std::io::Result<()> {
+        if records.is_empty() {
+            return Ok(());
+        }
         let age_s = now_ns.saturating_sub(self.file_started_ns) as f64 * 1e-9;
         if self.file_bytes >= self.rotation.max_file_bytes || age_s >= self.rotation.max_file_s {
             self.rotate(now_ns)?;
         }
-        self.put(r)
+        self.batch.clear();
+        let mut bad = None;
+        let mut n = 0;
+        for r in records {
+            match self.encoder.frame(r) {
+                Ok(f) => {
+                    self.batch.extend_from_slice(f);
+                    n += 1;
+                }
+                Err(e) => bad = Some(e),
+            }
+        }
+        self.file.write_all(&self.batch)?;
+        self.file_bytes += self.batch.len() as u64;
+        self.frames += n;
+        match bad {
+            Some(e) => Err(std::io::Error::other(e)),
+            None => Ok(()),
+        }
     }
 
     fn rotate(&mut self, now_ns: u64) -> std::io::Result<()> {

@@ -151,6 +151,11 @@ impl Proc {
         unsafe { libc::kill(self.child.id() as libc::pid_t, sig) };
     }
 
+    /// The process id.
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
     /// Ctrl-C.
     pub fn interrupt(&self) {
         self.signal(libc::SIGINT);

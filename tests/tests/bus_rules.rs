@@ -44,7 +44,7 @@ fn the_controller_publishes_a_zero_command_when_states_stop() {
     let robot = robot_id("statetimeout");
     let bus = Bus::open(&robot, "harness").unwrap();
     let (state_pub, ready) = (bus.state_publisher().unwrap(), bus.state_ready_notifier().unwrap());
-    let cmd_sub = bus.command_subscriber().unwrap();
+    let cmd_sub = bus.command_subscriber(8).unwrap();
     let c = Proc::spawn("controller", &bin("controller"), &["run", "--robot", &robot], dir.path());
     // play the robot at 10 Hz until the controller answers, then go silent
     let mut seq = 0;
@@ -79,7 +79,7 @@ fn a_late_controller_gets_the_current_state_at_once() {
     let robot = robot_id("latectl");
     let bus = Bus::open(&robot, "harness").unwrap();
     let (state_pub, ready) = (bus.state_publisher().unwrap(), bus.state_ready_notifier().unwrap());
-    let cmd_sub = bus.command_subscriber().unwrap();
+    let cmd_sub = bus.command_subscriber(8).unwrap();
     // one state, published before any controller exists, and never again
     state_pub.send(state(7)).unwrap();
     ready.notify().unwrap();
@@ -192,7 +192,7 @@ fn absurd_or_misstamped_commands_from_a_stray_publisher_stop_the_robot() {
     let bus = Bus::open(&robot, "stray").unwrap();
     let (cmd_pub, cmd_ready) = (bus.command_publisher().unwrap(), bus.command_ready_notifier().unwrap());
     let states = bus.state_subscriber(1).unwrap();
-    let diag = bus.diagnostics_subscriber().unwrap();
+    let diag = bus.diagnostics_subscriber(64).unwrap();
     // answer every state with (u, w) stamped by `stamp` for `secs`
     let drive = |u: f64, stamp: &dyn Fn() -> u64, secs: f64| {
         let t = std::time::Instant::now();

@@ -268,3 +268,104 @@ fn sim_system_records_by_default_and_not_with_no_record() {
     assert!(!dir2.path().join("recording").exists());
     eprintln!("{:.1} s", t.elapsed().as_secs_f64());
 }
+
+/// The recorder's last summary: (states, states missed, commands, commands missed).
+fn recorded(r: &Proc) -> (u64, u64, u64, u64) {
+    let err = r.stderr();
+    let line = err.lines().rev().find(|l| l.contains("recorder stopped")).unwrap_or_else(|| panic!("{err}"));
+    // the structured fields: `states=2001 states_missed=0 ...`
+    let num = |key: &str| -> u64 {
+        let k = format!(" {key}=");
+        let i = line.find(&k).unwrap_or_else(|| panic!("no `{key}` in {line}")) + k.len();
+        line[i..].split(|c: char| !c.is_ascii_digit()).next().unwrap().parse().unwrap()
+    };
+    (num("states"), num("states_missed"), num("commands"), num("commands_missed"))
+}
+
+/// Issue 19: a lock-step run goes in bursts as fast as the two processes go, and the recorder,
+/// a bystander on a shared core, fell behind (355 states and 902 commands of 2000 lost with
+/// busy-polling). It loses nothing now, in either wait mode, and the run replays bit for bit.
+#[test]
+fn a_lockstep_run_is_recorded_without_a_miss_and_replays_bit_identically() {
+    let _g = serial();
+    for mode in ["event", "busy-poll"] {
+        let dir = TempDir::new("rec-lockstep");
+        let robot = robot_id("reclock");
+        let out = dir.path().join("recording");
+        let mut r = Proc::spawn("recorder", &bin("recorder"), &["--robot", &robot, "--out", s(&out)], dir.path());
+        r.wait_for("recording", 20 * S);
+        let busy: &[&str] = if mode == "busy-poll" { &["--busy-poll"] } else { &[] };
+        let mut args = vec!["run", "--robot", &robot];
+        args.extend_from_slice(busy);
+        let mut c = Proc::spawn("controller", &bin("controller"), &args, dir.path());
+        c.wait_for("waiting for the first state", 20 * S);
+        let mut pargs = vec!["run", "--robot", &robot, "--lockstep"];
+        pargs.extend_from_slice(busy);
+        let t = Instant::now();
+        let mut p = Proc::spawn("plant", &bin("plant-sim"), &pargs, dir.path());
+        let done = p.wait_exit(120 * S).expect("the lock-step run ends");
+        eprintln!("{mode}: the lock-step run took {:.1} s", t.elapsed().as_secs_f64());
+        assert!(done.success(), "{}", p.stderr());
+        stop(&mut c);
+        std::thread::sleep(S / 2);
+        stop(&mut r);
+        let (states, states_missed, cmds, cmds_missed) = recorded(&r);
+        eprintln!("{mode}: states {states} (missed {states_missed}), commands {cmds} (missed {cmds_missed})");
+        assert_eq!((states_missed, cmds_missed), (0, 0), "{mode}: {}", r.stderr());
+        assert!(states >= 2000 && cmds >= 2000, "{mode}: the whole 200 s: {states} states, {cmds} commands");
+        let o = Command::new(bin("replay")).arg(&out).output().unwrap();
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        assert_eq!(o.status.code(), Some(0), "{mode}: {stdout}");
+        assert!(stdout.contains("all bit-identical") && !stdout.contains("gaps"), "{mode}: {stdout}");
+    }
+}
+
+/// Issue 19: a recording with a gap (the recorder paused with SIGSTOP longer than its buffers
+/// hold at 1 kHz) gets the gap named by replay, which replays up to it and says so (exit 5).
+#[test]
+fn a_recorder_paused_too_long_leaves_a_gap_that_replay_names() {
+    let _g = serial();
+    let dir = TempDir::new("rec-gap");
+    let robot = robot_id("recgap");
+    let out = dir.path().join("recording");
+    let mut r = Proc::spawn("recorder", &bin("recorder"), &["--robot", &robot, "--out", s(&out)], dir.path());
+    r.wait_for("recording", 20 * S);
+    let (mut plant, mut ctl) = system(&robot, dir.path(), "1");
+    std::thread::sleep(S);
+    r.signal(libc::SIGSTOP);
+    std::thread::sleep(3 * S);
+    r.signal(libc::SIGCONT);
+    std::thread::sleep(S);
+    stop(&mut ctl);
+    stop(&mut plant);
+    std::thread::sleep(S / 2);
+    stop(&mut r);
+    let (_, states_missed, _, cmds_missed) = recorded(&r);
+    assert!(states_missed > 500 && cmds_missed > 500, "3 s at 1 kHz overflow 2048-deep buffers: {}", r.stderr());
+    let o = Command::new(bin("replay")).arg(&out).output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(5), "{stdout}");
+    assert!(stdout.contains("the recording has gaps") && stdout.contains("states missing"), "{stdout}");
+    assert!(stdout.contains("up to the first gap: all bit-identical"), "{stdout}");
+}
+
+/// A recorder started after the others records everything from its start at 1 kHz.
+#[test]
+fn a_recorder_started_late_misses_nothing_from_its_start() {
+    let _g = serial();
+    let dir = TempDir::new("rec-late");
+    let robot = robot_id("reclate");
+    let (mut plant, mut ctl) = system(&robot, dir.path(), "1");
+    std::thread::sleep(S);
+    let out = dir.path().join("recording");
+    let mut r = Proc::spawn("recorder", &bin("recorder"), &["--robot", &robot, "--out", s(&out)], dir.path());
+    r.wait_for("recording", 20 * S);
+    std::thread::sleep(3 * S);
+    stop(&mut ctl);
+    stop(&mut plant);
+    std::thread::sleep(S / 2);
+    stop(&mut r);
+    let (states, states_missed, cmds, cmds_missed) = recorded(&r);
+    assert!(states > 2500 && cmds > 2500, "{states} {cmds}");
+    assert_eq!((states_missed, cmds_missed), (0, 0), "{}", r.stderr());
+}

@@ -81,13 +81,21 @@ struct Sink {
 }
 
 impl Sink {
-    fn put(&mut self, w: &mut Writer, r: &Record) {
-        if let Err(e) = w.write(monotonic_ns(), r) {
-            self.errors += 1;
+    /// Writes the batch with one system call; a failure loses it (counted, warned).
+    fn put(&mut self, w: &mut Writer, batch: &mut Vec<Record>) {
+        if let Err(e) = w.write_batch(monotonic_ns(), batch) {
+            self.errors += batch.len() as u64;
             if let Some(held) = self.warn.allow(monotonic_ns()) {
-                warn!(held_back = held, "cannot write {}: {e}; the record is lost", w.path().display());
+                warn!(
+                    held_back = held,
+                    lost = batch.len(),
+                    "cannot write {}: {e}; {} records are lost",
+                    w.path().display(),
+                    batch.len()
+                );
             }
         }
+        batch.clear();
     }
 }
 
@@ -149,13 +157,16 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     let (mut s_st, mut s_cmd, mut s_tel, mut s_diag) =
         (Stream::default(), Stream::default(), Stream::default(), Stream::default());
     let mut sink = Sink { errors: 0, warn: RateLimit::new(5_000_000_000) };
+    let mut batch: Vec<Record> = Vec::with_capacity(4 * runtime::bus::TAP_BUFFER);
     let mut summary = Every::new(started, 5_000_000_000);
     loop {
         let stopping = stop.requested();
         if !stopping {
             tap.wait(Duration::from_millis(1))?;
         }
-        // drain everything buffered, stopping or not: a clean stop loses nothing
+        // drain everything buffered, stopping or not: a clean stop loses nothing; the drain is
+        // written as one batch (one system call), so a burst costs what it holds, not a call
+        // per message
         tap.drain(monotonic_ns, |r| {
             match &r {
                 Record::State { msg, .. } => s_st.seen(msg.seq),
@@ -164,8 +175,9 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
                 Record::Diagnostics { .. } => s_diag.n += 1,
                 Record::Header(_) => {}
             }
-            sink.put(&mut w, &r);
+            batch.push(r);
         })?;
+        sink.put(&mut w, &mut batch);
         if summary.due(monotonic_ns()) {
             report(&[&s_st, &s_cmd, &s_tel, &s_diag], &w, sink.errors, "recorded");
         }

@@ -7,6 +7,13 @@
 //! compares every command bit for bit. A complete recording of a deterministic run (lock-step,
 //! or real time with nothing lost) replays bit-identically, and replay says so.
 //!
+//! It checks the recording's continuity first: a gap in the states' or the commands' sequence
+//! numbers (a recorder that could not keep up, or was paused) is named, and the replay stops at
+//! the first one: the commands before it are compared, those after it cannot be (the
+//! controller's state is unknown there). Exit codes: 0 complete and bit-identical; 1 a command
+//! differs where nothing is missing; 5 gaps: bit-identical up to the first, the rest not
+//! replayed; 2 bad input.
+//!
 //! With `--config` (and `--run`) it is a what-if: the same states through another scenario or
 //! other gains. It prints both runs' metrics side by side. With `--out DIR` it writes the CSV
 //! of both, row by row. The what-if is open loop: the states are the recorded robot's, not the
@@ -71,8 +78,54 @@ fn mean(v: impl Iterator<Item = f64>) -> f64 {
     }
 }
 
+/// Exit code: gaps in the recording; replayed (bit-identical) up to the first.
+const EXIT_GAPS: u8 = 5;
+
+/// The gaps in one stream's sequence numbers: (last seen, next seen) pairs. A sequence that
+/// starts over (a restarted process) is a new run of it, not a gap.
+fn gaps(seqs: impl Iterator<Item = u64>) -> Vec<(u64, u64)> {
+    let mut out = vec![];
+    let mut last: Option<u64> = None;
+    for s in seqs {
+        if let Some(l) = last {
+            if s > l + 1 {
+                out.push((l, s));
+            }
+        }
+        last = Some(s);
+    }
+    out
+}
+
+fn describe_gaps(what: &str, g: &[(u64, u64)]) -> String {
+    let missing: u64 = g.iter().map(|(a, b)| b - a - 1).sum();
+    let first = g.iter().take(3).map(|(a, b)| format!("{}-{}", a + 1, b - 1)).collect::<Vec<_>>().join(", ");
+    format!("{missing} {what} missing in {} gaps ({first}{})", g.len(), if g.len() > 3 { ", ..." } else { "" })
+}
+
 fn run(args: Args) -> Result<ExitCode, String> {
     let rec = recorder::reader::read(&args.recording)?;
+    // continuity first: where the recording has gaps, the replay stops at the first
+    let state_gaps = gaps(rec.records.iter().filter_map(|r| match r {
+        Record::State { msg, .. } => Some(msg.seq),
+        _ => None,
+    }));
+    let cmd_gaps = gaps(rec.records.iter().filter_map(|r| match r {
+        Record::Command { msg, .. } => Some(msg.seq),
+        _ => None,
+    }));
+    // the first command that follows a gap in either stream: replay stops before it
+    let cut = {
+        let first_missing_state = state_gaps.first().map(|g| g.0 + 1);
+        let first_missing_cmd = cmd_gaps.first().map(|g| g.0 + 1);
+        rec.records.iter().position(|r| match r {
+            Record::Command { msg, .. } => {
+                first_missing_cmd.is_some_and(|c| msg.seq >= c)
+                    || first_missing_state.is_some_and(|s| msg.state_seq >= s)
+            }
+            _ => false,
+        })
+    };
     let header = rec.header_of(&args.recording)?.clone();
     let what_if = args.config.is_some() || args.run.is_some();
     let (scenario, base_dir) = match &args.config {
@@ -100,7 +153,7 @@ fn run(args: Args) -> Result<ExitCode, String> {
     let mut answered: Option<u64> = None;
     let (mut steps, mut stops, mut missing, mut differ) = (vec![], 0u64, 0u64, 0u64);
     let mut first_diff: Option<String> = None;
-    for r in &rec.records {
+    for r in &rec.records[..cut.unwrap_or(rec.records.len())] {
         match r {
             Record::State { msg, .. } => {
                 states.insert(msg.seq, *msg);
@@ -147,6 +200,17 @@ fn run(args: Args) -> Result<ExitCode, String> {
         return Err(format!("{}: no command answers a recorded state: nothing to replay", args.recording.display()));
     }
     println!("replay: {}", rec.describe(&args.recording));
+    let gapped = !state_gaps.is_empty() || !cmd_gaps.is_empty();
+    if gapped {
+        let mut what = vec![];
+        if !state_gaps.is_empty() {
+            what.push(describe_gaps("states", &state_gaps));
+        }
+        if !cmd_gaps.is_empty() {
+            what.push(describe_gaps("commands", &cmd_gaps));
+        }
+        println!("  the recording has gaps: {}; replayed up to the first", what.join("; "));
+    }
     if missing > 0 {
         println!("  {missing} commands answer states the recording lacks: those steps cannot be replayed");
     }
@@ -175,6 +239,11 @@ fn run(args: Args) -> Result<ExitCode, String> {
             mean(steps.iter().map(|s| s.replayed.u_ref.abs()))
         );
         println!("  commands that differ: {differ} of {n}");
+    } else if differ == 0 && missing == 0 && gapped {
+        println!(
+            "  {n} commands ({} steps, {stops} stops) up to the first gap: all bit-identical to the recording",
+            steps.len()
+        );
     } else if differ == 0 && missing == 0 {
         println!("  {n} commands ({} steps, {stops} stops): all bit-identical to the recording", steps.len());
     } else {
@@ -217,5 +286,10 @@ fn run(args: Args) -> Result<ExitCode, String> {
         w.flush().map_err(|e| format!("cannot write {}: {e}", path.display()))?;
         println!("  wrote {}", path.display());
     }
-    Ok(if what_if || (differ == 0 && missing == 0) { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+    Ok(match () {
+        _ if what_if => ExitCode::SUCCESS,
+        _ if differ == 0 && missing == 0 && gapped => ExitCode::from(EXIT_GAPS),
+        _ if differ == 0 && missing == 0 => ExitCode::SUCCESS,
+        _ => ExitCode::FAILURE,
+    })
 }

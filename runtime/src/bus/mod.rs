@@ -47,6 +47,13 @@ pub use ports::*;
 
 type Svc = ipc::Service;
 
+/// The deepest buffer a subscriber of the robot's streams may ask for: a bystander (the
+/// recorder, the live view, the gateway) that cannot run for a while, as in a lock-step burst
+/// on a shared core, catches up without losing a message as long as the burst is shorter
+/// (2048 periods: the whole 200 s of the built-in scenario). Each publisher's shared memory
+/// holds that many samples per subscriber it may have.
+pub const TAP_BUFFER: usize = 2048;
+
 /// Why a bus operation failed.
 #[derive(Debug, thiserror::Error)]
 pub enum BusError {
@@ -273,55 +280,70 @@ impl Bus {
 
     /// The robot-state publisher (the simulator or the bridge).
     pub fn state_publisher(&self) -> Result<StatePublisher, BusError> {
-        let f = self.pubsub::<RobotState>(&self.names.state, 1, 64)?;
+        let f = self.pubsub::<RobotState>(&self.names.state, 1, TAP_BUFFER)?;
         Ok(StatePublisher(self.publisher(&f, "state", "simulator or bridge")?))
     }
 
     /// A robot-state subscriber keeping at most `buffer` unread states (1: only the newest).
     pub fn state_subscriber(&self, buffer: usize) -> Result<StateSubscriber, BusError> {
-        let f = self.pubsub::<RobotState>(&self.names.state, 1, 64)?;
+        let f = self.pubsub::<RobotState>(&self.names.state, 1, TAP_BUFFER)?;
         Ok(StateSubscriber(
-            f.subscriber_builder().buffer_size(buffer).create().map_err(iox("create state subscriber"))?,
+            f.subscriber_builder()
+                .buffer_size(buffer.clamp(1, TAP_BUFFER))
+                .create()
+                .map_err(iox("create state subscriber"))?,
         ))
     }
 
     /// The command publisher: refused when another controller holds it.
     pub fn command_publisher(&self) -> Result<CommandPublisher, BusError> {
-        let f = self.pubsub::<VelocityCommand>(&self.names.command, 0, 8)?;
+        let f = self.pubsub::<VelocityCommand>(&self.names.command, 0, TAP_BUFFER)?;
         Ok(CommandPublisher(self.publisher(&f, "command", "controller")?))
     }
 
-    /// A command subscriber.
-    pub fn command_subscriber(&self) -> Result<CommandSubscriber, BusError> {
-        let f = self.pubsub::<VelocityCommand>(&self.names.command, 0, 8)?;
-        Ok(CommandSubscriber(f.subscriber_builder().buffer_size(8).create().map_err(iox("create command subscriber"))?))
+    /// A command subscriber keeping at most `buffer` unread commands (the robot side: 8; a
+    /// recorder: up to [`TAP_BUFFER`]).
+    pub fn command_subscriber(&self, buffer: usize) -> Result<CommandSubscriber, BusError> {
+        let f = self.pubsub::<VelocityCommand>(&self.names.command, 0, TAP_BUFFER)?;
+        Ok(CommandSubscriber(
+            f.subscriber_builder()
+                .buffer_size(buffer.clamp(1, TAP_BUFFER))
+                .create()
+                .map_err(iox("create command subscriber"))?,
+        ))
     }
 
     /// The telemetry publisher.
     pub fn telemetry_publisher(&self) -> Result<TelemetryPublisher, BusError> {
-        let f = self.pubsub::<Telemetry>(&self.names.telemetry, 0, 256)?;
+        let f = self.pubsub::<Telemetry>(&self.names.telemetry, 0, TAP_BUFFER)?;
         Ok(TelemetryPublisher(self.publisher(&f, "telemetry", "controller")?))
     }
 
-    /// A telemetry subscriber buffering up to 256 samples.
-    pub fn telemetry_subscriber(&self) -> Result<TelemetrySubscriber, BusError> {
-        let f = self.pubsub::<Telemetry>(&self.names.telemetry, 0, 256)?;
+    /// A telemetry subscriber buffering up to `buffer` samples.
+    pub fn telemetry_subscriber(&self, buffer: usize) -> Result<TelemetrySubscriber, BusError> {
+        let f = self.pubsub::<Telemetry>(&self.names.telemetry, 0, TAP_BUFFER)?;
         Ok(TelemetrySubscriber(
-            f.subscriber_builder().buffer_size(256).create().map_err(iox("create telemetry subscriber"))?,
+            f.subscriber_builder()
+                .buffer_size(buffer.clamp(1, TAP_BUFFER))
+                .create()
+                .map_err(iox("create telemetry subscriber"))?,
         ))
     }
 
     /// The diagnostics publisher (the bridge).
     pub fn diagnostics_publisher(&self) -> Result<DiagnosticsPublisher, BusError> {
-        let f = self.pubsub::<Diagnostics>(&self.names.diagnostics, 1, 64)?;
+        let f = self.pubsub::<Diagnostics>(&self.names.diagnostics, 1, TAP_BUFFER)?;
         Ok(DiagnosticsPublisher(self.publisher(&f, "diagnostics", "bridge")?))
     }
 
-    /// A diagnostics subscriber.
-    pub fn diagnostics_subscriber(&self) -> Result<DiagnosticsSubscriber, BusError> {
-        let f = self.pubsub::<Diagnostics>(&self.names.diagnostics, 1, 64)?;
+    /// A diagnostics subscriber buffering up to `buffer` samples.
+    pub fn diagnostics_subscriber(&self, buffer: usize) -> Result<DiagnosticsSubscriber, BusError> {
+        let f = self.pubsub::<Diagnostics>(&self.names.diagnostics, 1, TAP_BUFFER)?;
         Ok(DiagnosticsSubscriber(
-            f.subscriber_builder().buffer_size(64).create().map_err(iox("create diagnostics subscriber"))?,
+            f.subscriber_builder()
+                .buffer_size(buffer.clamp(1, TAP_BUFFER))
+                .create()
+                .map_err(iox("create diagnostics subscriber"))?,
         ))
     }
 
@@ -351,13 +373,13 @@ impl Bus {
 
     /// How many subscribers the state service has (the plant waits for one in lock-step).
     pub fn state_subscriber_count(&self) -> Result<usize, BusError> {
-        let f = self.pubsub::<RobotState>(&self.names.state, 1, 64)?;
+        let f = self.pubsub::<RobotState>(&self.names.state, 1, TAP_BUFFER)?;
         Ok(f.dynamic_config().number_of_subscribers())
     }
 
     /// How many publishers the command service has (0: no controller connected).
     pub fn command_publisher_count(&self) -> Result<usize, BusError> {
-        let f = self.pubsub::<VelocityCommand>(&self.names.command, 0, 8)?;
+        let f = self.pubsub::<VelocityCommand>(&self.names.command, 0, TAP_BUFFER)?;
         Ok(f.dynamic_config().number_of_publishers())
     }
 }

@@ -148,7 +148,7 @@ fn state_timeout(k: u32, extra: &[String]) -> Result<Trial, String> {
     c.wait_for("tracking started", Duration::from_secs(30));
     let bus = runtime::Bus::open(&robot, "fault-bench").map_err(|e| e.to_string())?;
     let states = bus.state_subscriber(64).map_err(|e| e.to_string())?;
-    let cmds = bus.command_subscriber().map_err(|e| e.to_string())?;
+    let cmds = bus.command_subscriber(64).map_err(|e| e.to_string())?;
     std::thread::sleep(Duration::from_millis(1000 + monotonic_ns() % 1000));
     let mut last_state = 0u64;
     while let Ok((Some(s), _)) = states.latest() {

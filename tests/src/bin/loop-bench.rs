@@ -135,7 +135,7 @@ impl Harness {
         let h = Harness {
             state_pub: bus.state_publisher()?,
             state_ready: bus.state_ready_notifier()?,
-            cmd_sub: bus.command_subscriber()?,
+            cmd_sub: bus.command_subscriber(8)?,
             cmd_ready: bus.command_ready_listener()?,
             bus,
             seq: 0,

@@ -49,7 +49,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     let janitor = runtime::bus::Janitor::start(&args.common.robot, "bridge-serial", Duration::from_secs(5))?;
     let (state_pub, state_ready, diag_pub) =
         (bus.state_publisher()?, bus.state_ready_notifier()?, bus.diagnostics_publisher()?);
-    let (cmd_sub, cmd_ready) = (bus.command_subscriber()?, bus.command_ready_listener()?);
+    let (cmd_sub, cmd_ready) = (bus.command_subscriber(8)?, bus.command_ready_listener()?);
     // the robot side keeps the controller's mission record for a restarted controller
     let keeper = bus.mission_keeper()?;
     info!(robot = bus.robot(), link = %spec, "bridge-serial starting");

@@ -104,7 +104,7 @@ impl Parts {
             plant: plant_sim::Plant::new(&run.plant, run.controller.a)?,
             state_pub: bus.state_publisher()?,
             state_ready: bus.state_ready_notifier()?,
-            cmd_sub: bus.command_subscriber()?,
+            cmd_sub: bus.command_subscriber(8)?,
             cmd_ready: bus.command_ready_listener()?,
             log: s.log.as_deref().map(|p| plant_sim::state_log::StateLog::create(p, run.controller.a)).transpose()?,
         })
