@@ -95,22 +95,21 @@ pub struct Recorder {
 }
 
 impl Recorder {
-    /// Starts `bin` recording `robot` into `out`, with the scenario `config` in its header.
+    /// Starts `bin` recording `robot` into `out`, with the scenario `config` (and the flags'
+    /// run and overrides) in its header.
     pub fn start(
         bin: &std::path::Path,
         robot: &str,
         out: PathBuf,
         config: Option<&std::path::Path>,
-        json: bool,
+        flags: &ScenarioFlags,
     ) -> Result<Recorder, String> {
         let mut cmd = Command::new(bin);
         cmd.args(["--robot", robot]).arg("--out").arg(&out);
         if let Some(c) = config {
             cmd.arg("--config").arg(c);
         }
-        if json {
-            cmd.arg("--json");
-        }
+        flags.pass(&mut cmd);
         let child = spawn_bound(cmd)?;
         // it subscribes before the others publish
         std::thread::sleep(Duration::from_millis(200));
@@ -122,5 +121,45 @@ impl Recorder {
         std::thread::sleep(Duration::from_millis(100));
         interrupt(&self.child);
         reap(&mut self.child, Duration::from_secs(5))
+    }
+}
+
+/// Refuses, before anything starts, a robot id whose roles are taken: each of `roles` must be
+/// free, or the error names the process that holds it.
+pub fn check_roles(robot: &str, launcher: &str, roles: &[runtime::bus::Role]) -> Result<(), String> {
+    let bus = runtime::Bus::open(robot, &format!("{launcher}-check")).map_err(|e| e.to_string())?;
+    for &r in roles {
+        bus.claim(r).map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// Flags a launcher passes on to every child that reads the scenario.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct ScenarioFlags {
+    /// Which run of the scenario (default: the first).
+    #[arg(long)]
+    pub run: Option<String>,
+    /// Set a scenario key, as the file would: `--set controller.adaptation.law=robust`
+    /// (repeatable; validated like the file, passed to every process).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// JSON-lines logs from every process.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl ScenarioFlags {
+    /// Adds them to a child's command line.
+    pub fn pass(&self, cmd: &mut Command) {
+        if let Some(r) = &self.run {
+            cmd.args(["--run", r]);
+        }
+        for s in &self.set {
+            cmd.args(["--set", s]);
+        }
+        if self.json {
+            cmd.arg("--json");
+        }
     }
 }

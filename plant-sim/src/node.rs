@@ -25,7 +25,9 @@ pub struct Timing {
     pub period_s: f64,
     /// Simulated seconds per wall second (1: real time).
     pub time_scale: f64,
-    /// A command older than this stops the robot [ns of wall time].
+    /// A command older than this stops the robot [ns]: wall time in real time; simulated time
+    /// when time-scaled (a time-scaled run counts its timeouts in the time it simulates, so a
+    /// busy host that delays the answers does not turn them into stops).
     pub command_timeout_ns: u64,
     /// The monotonic time the run started [ns]: the session start.
     pub start_ns: u64,
@@ -120,6 +122,8 @@ struct Acting {
     cmd: VelocityCommand,
     /// Monotonic arrival [ns].
     arrival_ns: u64,
+    /// The plant's simulated time at the arrival [s].
+    arrival_sim: f64,
 }
 
 /// The published state the next period starts from.
@@ -216,15 +220,25 @@ impl RealTimePlant {
         self.answered
     }
 
-    /// When the command in force goes stale [ns], while it is fresh.
+    /// When the command in force goes stale [ns], while it is fresh (real time; time-scaled,
+    /// it goes stale at a tick, in simulated time).
     pub fn poll_timeout(&self) -> Option<u64> {
+        if self.scaled() {
+            return None;
+        }
         self.latest.filter(|_| self.fresh).map(|a| a.arrival_ns + self.timing.command_timeout_ns)
     }
 
-    /// Marks the command stale at `now` if its age passed the timeout; says so once.
+    /// Marks the command stale at `now` if its age passed the timeout (simulated age when
+    /// time-scaled); says so once.
     pub fn handle_timeout(&mut self, now: u64) -> Option<Stale> {
         let a = self.latest?;
-        if !(self.fresh && now >= a.arrival_ns + self.timing.command_timeout_ns) {
+        let due = if self.scaled() {
+            self.plant.time() - a.arrival_sim >= self.timing.command_timeout_ns as f64 * 1e-9 - 1e-9
+        } else {
+            now >= a.arrival_ns + self.timing.command_timeout_ns
+        };
+        if !(self.fresh && due) {
             return None;
         }
         self.fresh = false;
@@ -336,7 +350,7 @@ impl RealTimePlant {
         };
         let established = !self.fresh;
         self.last_applied_seq = self.last_applied_seq.max(c.state_seq);
-        self.latest = Some(Acting { cmd: c, arrival_ns: arrival });
+        self.latest = Some(Acting { cmd: c, arrival_ns: arrival, arrival_sim: self.plant.time() });
         self.fresh = true;
         self.stale_at = None;
         if !is_stop {

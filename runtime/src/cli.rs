@@ -21,6 +21,10 @@ pub struct CommonArgs {
     /// Log JSON lines instead of human-readable text.
     #[arg(long)]
     pub json: bool,
+    /// Set a scenario key, as the file would: `--set controller.adaptation.law=robust`
+    /// (repeatable; validated like the file).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
 }
 
 /// A loaded scenario with the chosen run.
@@ -38,7 +42,17 @@ impl CommonArgs {
     /// Loads and validates the scenario and picks the run.
     pub fn load(&self) -> Result<Loaded, ConfigError> {
         let (scenario, base_dir) = match &self.config {
+            Some(p) if !self.set.is_empty() => {
+                let text = std::fs::read_to_string(p).map_err(|source| ConfigError::Io { path: p.clone(), source })?;
+                let origin = p.display().to_string();
+                let s = shared_types::config::overrides::scenario_with(Some(&text), &self.set, &origin)?;
+                (s, p.parent().unwrap_or(Path::new(".")).to_path_buf())
+            }
             Some(p) => (Scenario::load(p)?, p.parent().unwrap_or(Path::new(".")).to_path_buf()),
+            None if !self.set.is_empty() => (
+                shared_types::config::overrides::scenario_with(None, &self.set, "the built-in scenario")?,
+                PathBuf::from("."),
+            ),
             None => (Scenario::default(), PathBuf::from(".")),
         };
         let run = scenario.run_named(self.run.as_deref())?;
@@ -66,8 +80,19 @@ pub fn positive_ms(s: &str) -> Result<f64, String> {
     }
 }
 
-/// The exit code of every binary for bad input or a failed run (clap uses it for bad flags too).
+/// The exit codes every binary uses (the README's table).
+///
+/// 0: done. 1 ([`EXIT_PEER`]): a child or a peer died (a launcher's child, the robot side under
+/// a supervisor). 2 ([`EXIT_ERROR`]): bad input, or refused at start (a flag, a file, a robot id
+/// whose role is taken). 3 ([`EXIT_UNREACHABLE`]): the robot (or the controller, for a client)
+/// did not answer in time. 70 ([`EXIT_STUCK`]): the loop was stuck after a stop request.
 pub const EXIT_ERROR: u8 = 2;
+/// A child or a peer died.
+pub const EXIT_PEER: u8 = 1;
+/// The robot (or the controller) did not answer in time.
+pub const EXIT_UNREACHABLE: u8 = 3;
+/// The loop was stuck after a stop request (`loop_watch`).
+pub const EXIT_STUCK: u8 = 70;
 
 /// Reports `e` in the one error style of every binary, `<binary>: error: <what>`, and returns
 /// the error exit code.

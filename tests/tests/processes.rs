@@ -230,7 +230,7 @@ fn a_second_controller_for_the_same_robot_is_refused() {
     a.wait_for("waiting for the first state", Duration::from_secs(20));
     let mut b = controller("second", &robot, dir.path(), &[]);
     assert_eq!(exit_code(&mut b, Duration::from_secs(20)), 2, "{}", b.stderr());
-    assert!(b.stderr().contains("already has a command publisher"), "{}", b.stderr());
+    assert!(b.stderr().contains("already has a controller"), "{}", b.stderr());
     assert!(a.alive(), "the first controller is untouched");
     a.interrupt();
     assert_eq!(exit_code(&mut a, Duration::from_secs(10)), 0, "{}", a.stderr());

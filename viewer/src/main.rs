@@ -20,7 +20,7 @@ use tracing::{info, warn};
 
 /// Serves a robot live over the Foxglove WebSocket protocol.
 #[derive(Parser, Debug)]
-#[command(version)]
+#[command(name = "viewer", version)]
 struct Args {
     #[command(flatten)]
     common: runtime::cli::CommonArgs,
@@ -33,7 +33,7 @@ struct Args {
 }
 
 fn main() -> ExitCode {
-    let args = Args::parse();
+    let args = runtime::cli::parse::<Args>("viewer");
     runtime::logging::init(args.common.json);
     match run(args) {
         Ok(()) => ExitCode::SUCCESS,

@@ -16,7 +16,7 @@ use shared_types::config::Scenario;
 /// Runs a tracking scenario (plant + controller, in process, deterministic) and writes its logs,
 /// summary and plots.
 #[derive(Parser, Debug)]
-#[command(version)]
+#[command(name = "experiment", version)]
 struct Args {
     /// Scenario file (TOML). Without one, the built-in default runs: the author's adaptive
     /// example on the eight (same as scenarios/author-eight.toml).
@@ -34,20 +34,30 @@ struct Args {
     /// With --from-log: the scenario's run the log is of (default: the first).
     #[arg(long, requires = "from_log")]
     run: Option<String>,
+    /// With --from-log: the plant's log of the same run (`plant-sim run --log`): the headline
+    /// then says whether every period was answered in time (the processes ran the in-process
+    /// runner's closed loop), or how many were disturbed, and exits 5 if any was.
+    #[arg(long, requires = "from_log")]
+    plant_log: Option<PathBuf>,
     /// With --from-log: the trajectory time [s] the run ended at (later steps answered a robot
     /// braking to rest). Default: the scenario's duration.
     #[arg(long, requires = "from_log", value_parser = runtime::cli::positive_seconds)]
     until_s: Option<f64>,
 }
 
+/// Exit code: the run was disturbed (the headline is not the in-process runner's).
+const EXIT_DISTURBED: u8 = 5;
+
 fn main() -> ExitCode {
-    match run(Args::parse()) {
-        Ok(()) => ExitCode::SUCCESS,
+    match run(runtime::cli::parse::<Args>("experiment")) {
+        Ok(true) => ExitCode::SUCCESS,
+        Ok(false) => ExitCode::from(EXIT_DISTURBED),
         Err(e) => runtime::cli::fail("experiment", e),
     }
 }
 
-fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
+/// Runs; false when the run read back was disturbed.
+fn run(args: Args) -> Result<bool, Box<dyn std::error::Error>> {
     let (scenario, base_dir) = match &args.scenario {
         Some(p) => (Scenario::load(p)?, p.parent().unwrap_or(Path::new(".")).to_path_buf()),
         None => (Scenario::default(), PathBuf::from(".")),
@@ -89,19 +99,32 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     if !args.no_plots {
         println!("  plots:   {}", out.join("*.png").display());
     }
-    Ok(())
+    Ok(true)
 }
 
-/// `--from-log`: the headline and the plots of a controller process's log.
-fn report(args: &Args, scenario: &Scenario, log: &Path, out: &Path) -> Result<(), Box<dyn std::error::Error>> {
+/// `--from-log`: the headline and the plots of a controller process's log; false when the
+/// plant's log shows disturbed periods.
+fn report(args: &Args, scenario: &Scenario, log: &Path, out: &Path) -> Result<bool, Box<dyn std::error::Error>> {
     let run = scenario.run_named(args.run.as_deref())?;
     let until = args.until_s.unwrap_or(scenario.duration_s);
     let result = from_log::controller_log(log, scenario, &run, until)?;
     println!("{}", headline::headline(scenario, &result));
+    let mut clean = true;
+    if let Some(p) = &args.plant_log {
+        let (bad, all) = from_log::disturbed_periods(p, until)?;
+        clean = bad == 0;
+        if clean {
+            println!("  all {all} periods answered in time: the in-process runner's closed loop");
+        } else {
+            println!(
+                "  {bad} of {all} periods disturbed (the robot acted on a late or stale command): not the in-process runner's figures"
+            );
+        }
+    }
     if !args.no_plots {
         for f in plot::write_all(out, scenario, std::slice::from_ref(&result))? {
             println!("  plot: {}", f.display());
         }
     }
-    Ok(())
+    Ok(clean)
 }

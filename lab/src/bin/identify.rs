@@ -13,7 +13,7 @@ use lab::identify::{identify, Identified, Options, Signals};
 /// Identifies the robot's eq. (1) parameters theta_1..theta_6 and its command-to-motion delay
 /// from a log (least squares on window-integrated equations; delay by search).
 #[derive(Parser, Debug)]
-#[command(version)]
+#[command(name = "identify", version)]
 struct Args {
     /// The CSV log: needs columns t, u_ref, w_ref and u, w (or u_meas, w_meas, preferred: what the
     /// controller measured), every control period. Or a recording (its folder, or one .rec
@@ -34,7 +34,7 @@ struct Args {
 }
 
 fn main() -> ExitCode {
-    match run(Args::parse()) {
+    match run(runtime::cli::parse::<Args>("identify")) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => runtime::cli::fail("identify", e),
     }

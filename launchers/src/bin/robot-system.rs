@@ -16,11 +16,12 @@ use std::time::{Duration, Instant};
 
 use clap::{ArgGroup, Parser};
 use launchers::launch::{self, interrupt, reap};
+use runtime::bus::Role;
 use runtime::realtime::RtArgs;
 
 /// Runs bridge-serial and controller for one robot over iceoryx2.
 #[derive(Parser, Debug)]
-#[command(version)]
+#[command(name = "robot-system", version)]
 #[command(group(ArgGroup::new("link").required(true).args(["tcp", "serial", "pty"])))]
 struct Args {
     /// Robot id (names the iceoryx2 services).
@@ -44,6 +45,10 @@ struct Args {
     /// The firmware emulator's pseudo-terminal (`arcos --pty PATH`).
     #[arg(long)]
     pty: Option<String>,
+    /// Give up (exit 3) when the robot has not answered within this long [s] (default: keep
+    /// trying).
+    #[arg(long, value_parser = runtime::cli::positive_seconds)]
+    connect_timeout_s: Option<f64>,
     /// Stop after this long [s] (default: run until Ctrl-C or SIGTERM).
     #[arg(long, value_parser = runtime::cli::positive_seconds, allow_negative_numbers = true)]
     duration_s: Option<f64>,
@@ -56,6 +61,9 @@ struct Args {
     /// Start the controller with no mission: the robot holds still until one is sent.
     #[arg(long)]
     idle: bool,
+    /// Set a scenario key, as the file would (repeatable; passed to every process).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
     /// Log JSON lines (both processes).
     #[arg(long)]
     json: bool,
@@ -74,7 +82,7 @@ struct Args {
 }
 
 fn main() -> ExitCode {
-    match run(Args::parse()) {
+    match run(runtime::cli::parse::<Args>("robot-system")) {
         Ok(code) => code,
         Err(e) => runtime::cli::fail("robot-system", e),
     }
@@ -91,6 +99,9 @@ fn common(cmd: &mut Command, args: &Args, cpu: Option<usize>) {
     if args.json {
         cmd.arg("--json");
     }
+    for s in &args.set {
+        cmd.args(["--set", s]);
+    }
     cmd.args(RtArgs { rt_priority: args.rt_priority, cpu, mlock: args.mlock }.to_args());
 }
 
@@ -103,6 +114,9 @@ fn bridge(bin: &Path, args: &Args) -> Result<Child, String> {
         (_, _, Some(p)) => cmd.args(["--pty", p]),
         _ => unreachable!("clap requires a link"),
     };
+    if let Some(t) = args.connect_timeout_s {
+        cmd.args(["--connect-timeout-s", &t.to_string()]);
+    }
     launch::spawn_bound(cmd)
 }
 
@@ -124,6 +138,7 @@ fn run(args: Args) -> Result<ExitCode, String> {
         config: args.config.clone(),
         run: args.run.clone(),
         json: false,
+        set: args.set.clone(),
     };
     common.load().map_err(|e| e.to_string())?;
     if let Some(dev) = &args.serial {
@@ -131,6 +146,12 @@ fn run(args: Args) -> Result<ExitCode, String> {
             return Err(format!("--serial `{dev}`: no such device"));
         }
     }
+    // one robot id, one system: nothing starts when a role is taken
+    let mut roles = vec![Role::RobotSide, Role::Controller];
+    if !args.no_record {
+        roles.push(Role::Recorder);
+    }
+    launch::check_roles(&args.robot, "robot-system", &roles)?;
     let bins = launch::sibling_binaries(&[
         ("bridge-serial", "bridge-serial"),
         ("controller", "controller"),
@@ -148,7 +169,7 @@ fn run(args: Args) -> Result<ExitCode, String> {
             &args.robot,
             args.out.join("recording"),
             args.config.as_deref(),
-            args.json,
+            &launch::ScenarioFlags { run: args.run.clone(), set: args.set.clone(), json: args.json },
         )?;
         eprintln!("robot-system: recording into {}", r.out.display());
         Some(r)
@@ -164,7 +185,12 @@ fn run(args: Args) -> Result<ExitCode, String> {
     std::thread::sleep(Duration::from_millis(300));
     if let Ok(Some(st)) = b.try_wait() {
         let _ = rec.map(launch::Recorder::stop);
-        return Err(format!("bridge-serial exited at start ({st})"));
+        eprintln!("robot-system: error: bridge-serial exited at start ({st})");
+        return Ok(ExitCode::from(if st.code() == Some(2) {
+            runtime::cli::EXIT_ERROR
+        } else {
+            runtime::cli::EXIT_PEER
+        }));
     }
     let mut c = match controller(&bins[1], &args, &ctl_log) {
         Ok(c) => c,
@@ -202,8 +228,14 @@ fn run(args: Args) -> Result<ExitCode, String> {
         launch::describe(b_code),
         ctl_log.display()
     );
-    if let Some(e) = early {
-        return Err(e);
+    // the exit codes' table: 3 the robot never answered, 1 a child died, 0 done
+    if b_code == Some(runtime::cli::EXIT_UNREACHABLE as i32) {
+        eprintln!("robot-system: error: the robot never answered on its link");
+        return Ok(ExitCode::from(runtime::cli::EXIT_UNREACHABLE));
     }
-    Ok(if c_code == Some(0) && b_code == Some(0) { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+    if let Some(e) = early {
+        eprintln!("robot-system: error: {e}");
+        return Ok(ExitCode::from(runtime::cli::EXIT_PEER));
+    }
+    Ok(if c_code == Some(0) && b_code == Some(0) { ExitCode::SUCCESS } else { ExitCode::from(runtime::cli::EXIT_PEER) })
 }

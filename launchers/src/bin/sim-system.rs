@@ -22,10 +22,11 @@ use std::time::{Duration, Instant};
 
 use clap::Parser;
 use launchers::launch::{self, interrupt, reap};
+use runtime::bus::Role;
 
 /// Runs plant-sim and controller as separate processes over iceoryx2.
 #[derive(Parser, Debug)]
-#[command(version)]
+#[command(name = "sim-system", version)]
 struct Args {
     /// Robot id (names the iceoryx2 services).
     #[arg(long, default_value = "pioneer")]
@@ -55,10 +56,12 @@ struct Args {
     /// Do not record the services (by default a recorder writes `<out>/recording`).
     #[arg(long)]
     no_record: bool,
+    #[command(flatten)]
+    scenario: launch::ScenarioFlags,
 }
 
 fn main() -> ExitCode {
-    match run(Args::parse()) {
+    match run(runtime::cli::parse::<Args>("sim-system")) {
         Ok(code) => code,
         Err(e) => runtime::cli::fail("sim-system", e),
     }
@@ -71,6 +74,7 @@ fn spawn(bin: &Path, args: &Args, log: &Path, duration_s: Option<f64>) -> Result
     if let Some(c) = &args.config {
         cmd.arg("--config").arg(c);
     }
+    args.scenario.pass(&mut cmd);
     if args.busy_poll {
         cmd.arg("--busy-poll");
     }
@@ -88,16 +92,28 @@ fn spawn(bin: &Path, args: &Args, log: &Path, duration_s: Option<f64>) -> Result
 /// The run's headline from the controller's log, by the lab's `experiment --from-log`: the
 /// mean distance error in the scenario's windows (before and after adaptation for the built-in
 /// default), and the plots. It prints on our stdout.
-fn summarize(bin: &Path, args: &Args, ctl_log: &Path, duration_s: f64) {
+/// Whether every period was answered in time (false: the headline says how many were not).
+fn summarize(bin: &Path, args: &Args, ctl_log: &Path, plant_log: &Path, duration_s: f64) -> bool {
     let mut cmd = Command::new(bin);
     if let Some(c) = &args.config {
         cmd.arg(c);
     }
-    cmd.arg("--from-log").arg(ctl_log).args(["--until-s", &duration_s.to_string()]).arg("--out").arg(&args.out);
+    if let Some(r) = &args.scenario.run {
+        cmd.args(["--run", r]);
+    }
+    cmd.arg("--from-log").arg(ctl_log).arg("--plant-log").arg(plant_log);
+    cmd.args(["--until-s", &duration_s.to_string()]).arg("--out").arg(&args.out);
     match cmd.status() {
-        Ok(st) if st.success() => {}
-        Ok(st) => eprintln!("sim-system: no summary: experiment --from-log exited {st}"),
-        Err(e) => eprintln!("sim-system: no summary: cannot run {}: {e}", bin.display()),
+        Ok(st) if st.success() => true,
+        Ok(st) if st.code() == Some(5) => false,
+        Ok(st) => {
+            eprintln!("sim-system: no summary: experiment --from-log exited {st}");
+            true
+        }
+        Err(e) => {
+            eprintln!("sim-system: no summary: cannot run {}: {e}", bin.display());
+            true
+        }
     }
 }
 
@@ -109,8 +125,13 @@ fn time_scale(args: &Args) -> f64 {
 fn run(args: Args) -> Result<ExitCode, String> {
     // everything that can be checked before a robot moves is checked first
     runtime::bus::ServiceNames::for_robot(&args.robot).map_err(|e| e.to_string())?;
-    let common =
-        runtime::cli::CommonArgs { robot: args.robot.clone(), config: args.config.clone(), run: None, json: false };
+    let common = runtime::cli::CommonArgs {
+        robot: args.robot.clone(),
+        config: args.config.clone(),
+        run: args.scenario.run.clone(),
+        json: args.scenario.json,
+        set: args.scenario.set.clone(),
+    };
     let loaded = common.load().map_err(|e| e.to_string())?;
     let scale = time_scale(&args);
     if !(scale.is_finite() && (1.0..=100.0).contains(&scale)) {
@@ -120,6 +141,12 @@ fn run(args: Args) -> Result<ExitCode, String> {
     let duration_s = args.duration_s.or((!args.idle).then_some(loaded.scenario.duration_s));
     // one period more, so that the scenario's last window is reached
     let wall_s = duration_s.map_or(f64::INFINITY, |d| (d + loaded.scenario.process_period_s()) / scale);
+    // one robot id, one system: nothing starts when a role is taken
+    let mut roles = vec![Role::RobotSide, Role::Controller];
+    if !args.no_record {
+        roles.push(Role::Recorder);
+    }
+    launch::check_roles(&args.robot, "sim-system", &roles)?;
     let bins = launch::sibling_binaries(&[
         ("controller", "controller"),
         ("plant-sim", "plant-sim"),
@@ -150,8 +177,13 @@ fn run(args: Args) -> Result<ExitCode, String> {
     let rec = if args.no_record {
         None
     } else {
-        let r =
-            launch::Recorder::start(rec_bin, &args.robot, args.out.join("recording"), args.config.as_deref(), false)?;
+        let r = launch::Recorder::start(
+            rec_bin,
+            &args.robot,
+            args.out.join("recording"),
+            args.config.as_deref(),
+            &args.scenario,
+        )?;
         eprintln!("sim-system: recording into {}", r.out.display());
         Some(r)
     };
@@ -216,12 +248,17 @@ fn run(args: Args) -> Result<ExitCode, String> {
         plant_log.display(),
         ctl_log.display()
     );
+    // the exit codes' table: 1 a child died, 5 the run was disturbed, 0 done
     if let Some(e) = early {
-        return Err(e);
+        eprintln!("sim-system: error: {e}");
+        return Ok(ExitCode::from(runtime::cli::EXIT_PEER));
     }
-    match duration_s {
-        Some(d) if !args.idle => summarize(lab_bin, &args, &ctl_log, d),
-        _ => {}
+    let clean = match duration_s {
+        Some(d) if !args.idle => summarize(lab_bin, &args, &ctl_log, &plant_log, d),
+        _ => true,
+    };
+    if !clean {
+        return Ok(ExitCode::from(5));
     }
     Ok(if ctl_code == Some(0) && plant_code == Some(0) { ExitCode::SUCCESS } else { ExitCode::FAILURE })
 }

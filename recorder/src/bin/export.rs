@@ -18,7 +18,7 @@ use runtime::monitor::Latency;
 
 /// Exports a recording.
 #[derive(Parser, Debug)]
-#[command(version)]
+#[command(name = "export", version)]
 struct Args {
     /// The recording: a folder of rec-NNNNN.rec files, or one file.
     recording: PathBuf,
@@ -31,7 +31,7 @@ struct Args {
 }
 
 fn main() -> ExitCode {
-    match run(Args::parse()) {
+    match run(runtime::cli::parse::<Args>("export")) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => runtime::cli::fail("export", e),
     }

@@ -19,7 +19,7 @@ use tracing::{info, warn};
 
 /// The flight recorder of one robot.
 #[derive(Parser, Debug)]
-#[command(version)]
+#[command(name = "recorder", version)]
 struct Args {
     #[command(flatten)]
     common: runtime::cli::CommonArgs,
@@ -45,7 +45,7 @@ fn positive(s: &str) -> Result<f64, String> {
 }
 
 fn main() -> ExitCode {
-    let args = Args::parse();
+    let args = runtime::cli::parse::<Args>("recorder");
     runtime::logging::init(args.common.json);
     match run(args) {
         Ok(()) => ExitCode::SUCCESS,
@@ -126,7 +126,11 @@ fn report(streams: &[&Stream; 4], w: &Writer, write_errors: u64, what: &str) {
 
 fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     let loaded = args.common.load()?;
+    // the scenario as the processes run it: with --set overrides, the resolved scenario
     let scenario_toml = match &args.common.config {
+        _ if !args.common.set.is_empty() => {
+            toml::to_string(&loaded.scenario).map_err(|e| format!("the scenario: {e}"))?
+        }
         Some(p) => std::fs::read_to_string(p).map_err(|e| format!("--config {}: {e}", p.display()))?,
         None => String::new(),
     };
@@ -150,6 +154,8 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     };
     let stop = runtime::shutdown::Stop::on_signals()?;
     let bus = runtime::Bus::open(&args.common.robot, "recorder")?;
+    // one recorder per robot: refused, naming the one that runs, before anything starts
+    bus.claim(runtime::bus::Role::Recorder)?;
     let tap = recorder::tap::Tap::open(&bus)?;
     let mut w = Writer::create(&args.out, header, rotation, started)?;
     info!(robot = bus.robot(), out = %args.out.display(), file = %w.path().display(), "recording");

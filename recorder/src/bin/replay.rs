@@ -30,7 +30,7 @@ use shared_types::{RobotState, VelocityCommand};
 
 /// Runs the controller again on a recording's states.
 #[derive(Parser, Debug)]
-#[command(version)]
+#[command(name = "replay", version)]
 struct Args {
     /// The recording: a folder of rec-NNNNN.rec files, or one file.
     recording: PathBuf,
@@ -46,7 +46,7 @@ struct Args {
 }
 
 fn main() -> ExitCode {
-    match run(Args::parse()) {
+    match run(runtime::cli::parse::<Args>("replay")) {
         Ok(code) => code,
         Err(e) => runtime::cli::fail("replay", e),
     }
@@ -77,6 +77,10 @@ fn mean(v: impl Iterator<Item = f64>) -> f64 {
         s / n as f64
     }
 }
+
+/// How far ahead of a command its state may stand in the file [records]: the recorder drains
+/// its streams in turn, up to `TAP_BUFFER` of each at a time.
+const LOOK_AHEAD: usize = 4 * 2048;
 
 /// Exit code: gaps in the recording; replayed (bit-identical) up to the first.
 const EXIT_GAPS: u8 = 5;
@@ -143,7 +147,7 @@ fn run(args: Args) -> Result<ExitCode, String> {
     let mut ctl = Controller::new(&run.controller, &scenario.trajectory, &base_dir).map_err(|e| e.to_string())?;
 
     // pair every recorded command with the state it answers, in recording order
-    let mut states: std::collections::HashMap<u64, RobotState> = Default::default();
+    let mut states: std::collections::BTreeMap<u64, RobotState> = Default::default();
     let mut tel_error: std::collections::HashMap<u64, f64> = Default::default();
     for r in &rec.records {
         if let Record::Telemetry { msg, .. } = r {
@@ -153,15 +157,28 @@ fn run(args: Args) -> Result<ExitCode, String> {
     let mut answered: Option<u64> = None;
     let (mut steps, mut stops, mut missing, mut differ) = (vec![], 0u64, 0u64, 0u64);
     let mut first_diff: Option<String> = None;
-    for r in &rec.records[..cut.unwrap_or(rec.records.len())] {
+    for (i, r) in rec.records[..cut.unwrap_or(rec.records.len())].iter().enumerate() {
         match r {
             Record::State { msg, .. } => {
+                // a sequence that starts over is a new session of the robot side: its states
+                // are not the old ones
+                if states.keys().next_back().is_some_and(|&last| msg.seq + 1 < last) {
+                    states.clear();
+                }
                 states.insert(msg.seq, *msg);
             }
             Record::Command { msg, .. } => {
                 let new_state = answered != Some(msg.state_seq);
                 let replayed = if new_state {
-                    let Some(state) = states.get(&msg.state_seq).copied() else {
+                    // the recorder drains each stream in turn, so a command can come before its
+                    // state in the file (the state taken in the next drain): look a little ahead
+                    let ahead = || {
+                        rec.records[i..].iter().take(LOOK_AHEAD).find_map(|r| match r {
+                            Record::State { msg: s, .. } if s.seq == msg.state_seq => Some(*s),
+                            _ => None,
+                        })
+                    };
+                    let Some(state) = states.get(&msg.state_seq).copied().or_else(ahead) else {
                         missing += 1;
                         answered = Some(msg.state_seq);
                         continue;

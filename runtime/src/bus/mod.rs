@@ -70,6 +70,18 @@ pub enum BusError {
         /// What kind of process would publish it.
         who: &'static str,
     },
+    /// Another live process already holds the role.
+    #[error("robot `{robot}` already has a {role}: `{holder}`{} is running for it; stop it first or use another --robot", pid.map_or(String::new(), |p| format!(" (pid {p})")))]
+    RoleTaken {
+        /// The robot id.
+        robot: String,
+        /// The role.
+        role: &'static str,
+        /// The node that holds it.
+        holder: String,
+        /// Its process id.
+        pid: Option<i32>,
+    },
     /// Any other iceoryx2 failure, with what we were doing.
     #[error("iceoryx2: {context}: {message}")]
     Iceoryx {
@@ -135,6 +147,41 @@ pub struct Peer {
     pub name: String,
     /// Alive (false: died without cleaning up).
     pub alive: bool,
+    /// The process that made it.
+    pub pid: Option<i32>,
+    /// The node's unique id.
+    pub id: u128,
+}
+
+/// The roles a robot has one process for: a second one is refused before it starts anything.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// The robot side: `plant-sim` or `bridge-serial` (one of them per robot).
+    RobotSide,
+    /// `controller`.
+    Controller,
+    /// `recorder`.
+    Recorder,
+}
+
+impl Role {
+    /// The node roles (`<robot>/<role>`) that hold it.
+    pub fn holders(self) -> &'static [&'static str] {
+        match self {
+            Role::RobotSide => &["plant-sim", "bridge-serial"],
+            Role::Controller => &["controller"],
+            Role::Recorder => &["recorder"],
+        }
+    }
+
+    /// What it is called in an error.
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::RobotSide => "robot side (plant-sim or bridge-serial)",
+            Role::Controller => "controller",
+            Role::Recorder => "recorder",
+        }
+    }
 }
 
 impl Bus {
@@ -201,18 +248,36 @@ impl Bus {
         let mut out = vec![];
         let name_of = |d: &Option<NodeDetails>| d.as_ref().map(|d| d.name().to_string());
         Node::<Svc>::list(self.node.config(), |state| {
-            let (name, alive) = match &state {
-                NodeState::Alive(v) => (name_of(v.details()), true),
-                NodeState::Dead(v) => (name_of(v.details()), false),
-                _ => (None, false),
+            let (name, alive, id) = match &state {
+                NodeState::Alive(v) => (name_of(v.details()), true, Some(*v.id())),
+                NodeState::Dead(v) => (name_of(v.details()), false, Some(*v.id())),
+                _ => (None, false, None),
             };
-            if let Some(n) = name.filter(|n| n.starts_with(&prefix)) {
-                out.push(Peer { name: n, alive });
+            if let (Some(n), Some(id)) = (name.filter(|n| n.starts_with(&prefix)), id) {
+                let pid = id.pid::<Svc>().ok().map(|p| p.value());
+                out.push(Peer { name: n, alive, pid, id: id.value() });
             }
             CallbackProgression::Continue
         })
         .map_err(iox("list nodes"))?;
         Ok(out)
+    }
+
+    /// The live process (other than this one) that holds `role` for this robot, if any.
+    pub fn holder(&self, role: Role) -> Result<Option<Peer>, BusError> {
+        let me = self.node.id().value();
+        let names: Vec<String> = role.holders().iter().map(|r| format!("{}/{r}", self.robot)).collect();
+        Ok(self.peers()?.into_iter().find(|p| p.alive && p.id != me && names.contains(&p.name)))
+    }
+
+    /// Refuses to go on when another live process holds `role` for this robot, naming it.
+    pub fn claim(&self, role: Role) -> Result<(), BusError> {
+        match self.holder(role)? {
+            Some(p) => {
+                Err(BusError::RoleTaken { robot: self.robot.clone(), role: role.name(), holder: p.name, pid: p.pid })
+            }
+            None => Ok(()),
+        }
     }
 
     fn service_name(name: &str) -> Result<ServiceName, BusError> {

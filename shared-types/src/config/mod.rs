@@ -8,6 +8,7 @@
 mod check;
 mod controller;
 mod mission;
+pub mod overrides;
 mod plant;
 mod runtime;
 mod trajectory;

@@ -30,7 +30,11 @@ use system_tests::{bin, robot_id, stop_times, Csv, Proc, TempDir};
 const TIMEOUT_MS: f64 = 250.0;
 
 #[derive(Parser, Debug)]
-#[command(about = "kill -9 trials: time to the zero at the wheels, and the timeouts' lateness, per mode")]
+#[command(
+    name = "fault-bench",
+    version,
+    about = "kill -9 trials: time to the zero at the wheels, and the timeouts' lateness, per mode"
+)]
 struct Cli {
     #[command(subcommand)]
     hog: Option<Hog>,

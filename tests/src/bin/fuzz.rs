@@ -30,7 +30,11 @@ use rand_pcg::Pcg64Mcg;
 use shared_types::config::Scenario;
 
 #[derive(Parser, Debug)]
-#[command(about = "Seeded mutation fuzzing of the decoders, state machines and parsers (stable toolchain)")]
+#[command(
+    name = "fuzz",
+    version,
+    about = "Seeded mutation fuzzing of the decoders, state machines and parsers (stable toolchain)"
+)]
 struct Cli {
     /// Targets (default: all): decoder, link, server, guard, config, csv, mission.
     targets: Vec<String>,

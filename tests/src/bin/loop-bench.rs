@@ -22,7 +22,11 @@ use runtime::Bus;
 use shared_types::{RobotState, VelocityCommand};
 
 #[derive(Parser, Debug)]
-#[command(about = "Round-trip latency of the controller process vs a bare iceoryx2 echo; lock-step real-time factor")]
+#[command(
+    name = "loop-bench",
+    version,
+    about = "Round-trip latency of the controller process vs a bare iceoryx2 echo; lock-step real-time factor"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Cmd>,

@@ -19,7 +19,11 @@ use shared_types::{RobotState, Telemetry, VelocityCommand};
 use system_tests::{bin, robot_id, Proc, TempDir};
 
 #[derive(Parser, Debug)]
-#[command(about = "The recorder's sustained rate, its CPU, and its worst burst without a miss")]
+#[command(
+    name = "recorder-bench",
+    version,
+    about = "The recorder's sustained rate, its CPU, and its worst burst without a miss"
+)]
 struct Cli {
     /// Periods per second to try, sustained.
     #[arg(long, value_delimiter = ',', default_value = "1000,10000,50000,100000")]

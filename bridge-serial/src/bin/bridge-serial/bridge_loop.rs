@@ -28,7 +28,9 @@ runtime::loop_stages! {
     CLOSE = "close the robot link",
 }
 
-pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
+/// Runs the bridge until a stop request; whether the robot ever connected (false: it never
+/// answered, or not within `--connect-timeout-s`).
+pub fn run(args: RunArgs) -> Result<bool, Box<dyn std::error::Error>> {
     let loaded = args.common.load()?;
     let spec = Spec::from_args(&args)?;
     let cfg = crate::link_config(&args, &spec, &loaded.run.plant.limits);
@@ -46,6 +48,8 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
 
     let stop = runtime::shutdown::Stop::on_signals()?;
     let bus = runtime::Bus::open(&args.common.robot, "bridge-serial")?;
+    // one bridge-serial per robot: refused, naming the one that runs, before anything starts
+    bus.claim(runtime::bus::Role::RobotSide)?;
     let janitor = runtime::bus::Janitor::start(&args.common.robot, "bridge-serial", Duration::from_secs(5))?;
     let (state_pub, state_ready, diag_pub) =
         (bus.state_publisher()?, bus.state_ready_notifier()?, bus.diagnostics_publisher()?);
@@ -66,7 +70,13 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     let limits = loop_watch::Limits { warn_after: Duration::from_secs(1), exit_after: Duration::from_secs(3) };
     let watch = LoopWatch::start("bridge-serial", STAGES, limits, stop.clone());
     let mut last_turn = monotonic_ns();
+    let (started, mut connected) = (monotonic_ns(), false);
+    let give_up = args.connect_timeout_s.map(|s| started + (s * 1e9) as u64);
     while !stop.requested() {
+        if !connected && give_up.is_some_and(|g| monotonic_ns() > g) {
+            warn!(link = %spec, "the robot did not answer within --connect-timeout-s: giving up");
+            break;
+        }
         watch.enter(EVENTS);
         let now = monotonic_ns();
         // back from a stall of our own (SIGSTOP, a VM pause): what waits in the transport came
@@ -123,7 +133,10 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
                         "no fresh command for {silent_ms:.0} ms (timeout {timeout_ms} ms): stopping the robot"
                     );
                 }
-                Output::Link(ev) => crate::report::link_up(&ev),
+                Output::Link(ev) => {
+                    connected |= matches!(ev, LinkEvent::Connected { .. });
+                    crate::report::link_up(&ev)
+                }
             }
         }
 
@@ -208,5 +221,5 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     drop((state_pub, state_ready, diag_pub, cmd_sub, cmd_ready, keeper, janitor));
     drop(watch);
     info!("bridge-serial stopped: robot link closed");
-    Ok(())
+    Ok(connected)
 }

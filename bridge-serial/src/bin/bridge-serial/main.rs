@@ -16,7 +16,7 @@ use runtime::cli::{positive_ms, CommonArgs};
 
 /// The Pioneer robot link: ARIA protocol over serial, TCP or a pseudo-terminal, on iceoryx2.
 #[derive(Parser, Debug)]
-#[command(version)]
+#[command(name = "bridge-serial", version)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -62,14 +62,23 @@ pub struct RunArgs {
     /// Declare the link lost after this long without any packet from the robot [ms].
     #[arg(long, value_parser = positive_ms, default_value = "1000")]
     link_lost_ms: f64,
+    /// Give up when the robot has not answered within this long after the start [s] (exit 3).
+    /// Default: keep trying (a supervisor's way); a bridge stopped without ever connecting
+    /// exits 3 too.
+    #[arg(long, value_parser = runtime::cli::positive_seconds)]
+    connect_timeout_s: Option<f64>,
 }
 
 fn main() -> ExitCode {
-    let Command::Run(args) = Cli::parse().command;
+    let Command::Run(args) = runtime::cli::parse::<Cli>("bridge-serial").command;
     runtime::logging::init(args.common.json);
     args.rt.apply("bridge-serial");
     match bridge_loop::run(args) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(true) => ExitCode::SUCCESS,
+        Ok(false) => {
+            eprintln!("bridge-serial: error: the robot never answered on its link");
+            ExitCode::from(runtime::cli::EXIT_UNREACHABLE)
+        }
         Err(e) => runtime::cli::fail("bridge-serial", e),
     }
 }

@@ -48,6 +48,8 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
 
     let stop = runtime::shutdown::Stop::on_signals()?;
     let bus = runtime::Bus::open(&args.common.robot, "controller")?;
+    // one controller per robot: refused, naming the one that runs, before anything starts
+    bus.claim(runtime::bus::Role::Controller)?;
     let janitor = runtime::bus::Janitor::start(&args.common.robot, "controller", Duration::from_secs(5))?;
     // the command publisher first: a second controller for this robot stops here
     let (cmd_pub, cmd_ready) = (bus.command_publisher()?, bus.command_ready_notifier()?);
@@ -65,7 +67,9 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     let mut mission_tick = Every::new(monotonic_ns(), 50_000_000);
     let limits = Limits { warn_after: Duration::from_secs(1), exit_after: Duration::from_secs(3) };
     let watch = LoopWatch::start("controller", STAGES, limits, stop.clone());
-    while !stop.requested() {
+    let mut first_at: Option<u64> = None;
+    let until = args.duration_s.map(|d| (d * 1e9) as u64);
+    while !stop.requested() && first_at.zip(until).is_none_or(|(f, d)| monotonic_ns() <= f + d) {
         watch.enter(WAIT);
         match wait {
             // until the next state, or the state timeout's deadline (it fires on time, not at the
@@ -82,6 +86,9 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
         let now = monotonic_ns();
         let answer = newest.and_then(|s| node.handle_state(now, s));
         let stepped = answer.is_some();
+        if stepped {
+            first_at.get_or_insert(now);
+        }
         if let Some(mut a) = answer {
             let sent = monotonic_ns();
             watch.enter(STEP);

@@ -16,7 +16,7 @@ use runtime::cli::{positive_ms, CommonArgs};
 
 /// The adaptive dynamic trajectory-tracking controller (Martins et al. 2008) on iceoryx2.
 #[derive(Parser, Debug)]
-#[command(version)]
+#[command(name = "controller", version)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -51,13 +51,16 @@ pub struct RunArgs {
     /// Start with no mission: the robot holds still until a mission is sent (`mission send`).
     #[arg(long)]
     idle: bool,
+    /// Stop after this long from the first state [s] (a final zero command, exit 0).
+    #[arg(long, value_parser = runtime::cli::positive_seconds)]
+    duration_s: Option<f64>,
     /// Record every step's telemetry into this CSV file.
     #[arg(long)]
     log: Option<PathBuf>,
 }
 
 fn main() -> ExitCode {
-    match Cli::parse().command {
+    match runtime::cli::parse::<Cli>("controller").command {
         Command::Run(args) => {
             runtime::logging::init(args.common.json);
             args.rt.apply("controller");

@@ -34,7 +34,7 @@ const EXIT_NOT_DONE: u8 = 5;
 
 /// Gives a running controller missions (paths, poses, trajectories) and follows their progress.
 #[derive(Parser, Debug)]
-#[command(version)]
+#[command(name = "mission", version)]
 struct Cli {
     /// Robot id.
     #[arg(long, default_value = "pioneer", global = true)]

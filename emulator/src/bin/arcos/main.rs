@@ -45,7 +45,7 @@ use tracing::info;
 /// The Pioneer firmware emulator: the ARIA server side around the robot model, on a
 /// pseudo-terminal (--pty PATH) or TCP (--tcp ADDR), for bridge-serial and other ARIA clients.
 #[derive(Parser, Debug, Clone)]
-#[command(version)]
+#[command(name = "arcos", version)]
 #[command(group(clap::ArgGroup::new("port").required(true).args(["pty", "tcp"])))]
 pub struct ArcosArgs {
     /// Scenario (robot parameters, limits, initial pose); default: the built-in author-eight.
@@ -99,6 +99,9 @@ pub struct ArcosArgs {
     /// Log JSON lines.
     #[arg(long)]
     pub json: bool,
+    /// Set a scenario key, as the file would (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
 }
 
 /// How the wheels follow the firmware's profiled setpoint.
@@ -125,7 +128,7 @@ fn sonar_range(s: &str) -> Result<f64, String> {
 }
 
 fn main() -> ExitCode {
-    let args = ArcosArgs::parse();
+    let args = runtime::cli::parse::<ArcosArgs>("arcos");
     runtime::logging::init(args.json);
     match run(args) {
         Ok(()) => ExitCode::SUCCESS,
@@ -139,6 +142,7 @@ fn run(args: ArcosArgs) -> Result<(), Box<dyn std::error::Error>> {
         config: args.config.clone(),
         run: args.run.clone(),
         json: args.json,
+        set: args.set.clone(),
     };
     let loaded = common.load()?;
     let run = &loaded.run;

@@ -17,7 +17,7 @@ use shared_types::config::WaitMode;
 
 /// The simulated Pioneer: the paper's dynamic model as a process on iceoryx2.
 #[derive(Parser, Debug)]
-#[command(version)]
+#[command(name = "plant-sim", version)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -41,7 +41,7 @@ pub struct RunArgs {
     #[arg(long, value_parser = positive_ms)]
     period_ms: Option<f64>,
     /// Stop the robot when the command in force is older than this [ms] (default: 2.5 periods;
-    /// at least 2).
+    /// at least 2; time-scaled: in simulated time).
     #[arg(long, value_parser = positive_ms)]
     command_timeout_ms: Option<f64>,
     /// Spin on the command subscriber instead of sleeping on the command event.
@@ -112,7 +112,7 @@ impl Parts {
 }
 
 fn main() -> ExitCode {
-    let result = match Cli::parse().command {
+    let result = match runtime::cli::parse::<Cli>("plant-sim").command {
         Command::Run(args) => {
             runtime::logging::init(args.common.json);
             args.rt.apply("plant-sim");
@@ -146,11 +146,12 @@ fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
         return Err("--time-scale is for real time; --lockstep already runs as fast as it can".into());
     }
     let settings = Settings {
+        // time-scaled: in simulated time, as a period is (the plant counts it so)
         command_timeout_s: runtime::cli::safety_timeout(
             "--command-timeout-ms",
             args.command_timeout_ms,
             rt.command_timeout_s,
-            wall_period_s,
+            if args.time_scale != 1.0 { period_s } else { wall_period_s },
         )?,
         wait: if args.busy_poll { WaitMode::BusyPoll } else { rt.wait },
         duration_s: args.duration_s,
@@ -162,6 +163,8 @@ fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     };
     let stop = runtime::shutdown::Stop::on_signals()?;
     let bus = runtime::Bus::open(&args.common.robot, "plant-sim")?;
+    // one plant-sim per robot: refused, naming the one that runs, before anything starts
+    bus.claim(runtime::bus::Role::RobotSide)?;
     let parts = Parts::new(&bus, &settings)?;
     if args.lockstep {
         lockstep::run(&bus, parts, &settings, &stop)

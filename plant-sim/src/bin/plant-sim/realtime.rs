@@ -64,6 +64,9 @@ pub fn run(
     let end = s.duration_s.map(|d| start + (d * 1e9) as u64);
     let mut ticker = if scaled { Ticker::new(start, period_ns).elastic() } else { Ticker::new(start, period_ns) };
     let timeout_ms = runtime::cli::ms(s.command_timeout_s);
+    // how long a time-scaled plant waits for an answer past the tick (wall time)
+    let wait_budget_ns = (s.command_timeout_s * 1e9) as u64;
+    let mut last_arrival: Option<u64> = None;
     let faster = if scaled { format!(", {}x faster", s.time_scale) } else { String::new() };
     info!(robot = bus.robot(), period_ms = runtime::cli::ms(s.period_s), command_timeout_ms = timeout_ms, mode = ?s.wait, time_scale = s.time_scale, "plant-sim running in real time{faster}");
 
@@ -92,15 +95,25 @@ pub fn run(
             break;
         }
         let state = core.publish(monotonic_ns());
+        let waiting_since = monotonic_ns();
+        // only a controller heard from lately is waited for: with none (or one that went away)
+        // the run goes on at its pace
+        let wait_past_tick = scaled && last_arrival.is_some_and(|a| waiting_since < a + 2 * wait_budget_ns);
         watch.enter(PUBLISH);
         state_pub.send(state)?;
         watch.enter(NOTIFY);
         state_ready.notify()?;
 
         // wait for the answer until the next deadline, or until the command goes stale
+        // time-scaled, the answer is waited for past the tick (simulated time pauses, the elastic
+        // grid moves), up to the command timeout in wall time: a busy host slows the run down
+        // but does not change it; an answer later than that is a disturbed period (unanswered)
         loop {
-            let (tick_at, now) = (ticker.next_deadline_ns(), monotonic_ns());
+            let (mut tick_at, now) = (ticker.next_deadline_ns(), monotonic_ns());
             report.stale(core.handle_timeout(now));
+            if wait_past_tick && !core.answered() && !core.stopping() {
+                tick_at = tick_at.max(waiting_since + wait_budget_ns);
+            }
             if now >= tick_at {
                 break;
             }
@@ -117,6 +130,7 @@ pub fn run(
             watch.enter(RECEIVE);
             while let Some(c) = cmd_sub.receive()? {
                 let arrival = monotonic_ns();
+                last_arrival = Some(arrival);
                 report.received(arrival, &c, core.handle_command(arrival, c));
             }
             if core.answered() && s.wait == WaitMode::Event {
