@@ -36,7 +36,7 @@ macro_rules! loop_stages {
 }
 
 /// The exit code of a process whose loop was stuck after a stop request.
-pub const STUCK_EXIT_CODE: i32 = 70;
+pub const STUCK_EXIT_CODE: i32 = crate::cli::EXIT_STUCK as i32;
 
 #[derive(Debug)]
 struct Shared {

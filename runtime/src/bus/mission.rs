@@ -168,11 +168,15 @@ impl Bus {
         );
         let k = self.pubsub::<MissionRecord>(&format!("{}/mission/kept", self.robot), 1, 2)?;
         let kept = MissionRecordPublisher(self.publisher(&k, "kept mission", "simulator or bridge")?);
+        // "nothing kept" (next id 0: a controller's record always has one) first: a controller starting beside a fresh robot side
+        // gets an answer at once rather than waiting out its patience for a history
+        kept.send(MissionRecord::default())?;
         Ok(MissionKeeper { records, kept })
     }
 
     /// The kept record, as a restarted controller reads it (waits up to `wait` for the keeper's
-    /// history to arrive).
+    /// history to arrive; the keeper always holds one, "nothing kept" having next id 0, so
+    /// the wait is long only when the robot side is stalled).
     pub fn kept_mission(&self, wait: Duration) -> Result<Option<Box<MissionRecord>>, BusError> {
         let k = self.pubsub::<MissionRecord>(&format!("{}/mission/kept", self.robot), 1, 2)?;
         if k.dynamic_config().number_of_publishers() == 0 {
@@ -185,7 +189,7 @@ impl Bus {
         loop {
             let (newest, _) = sub.latest()?;
             if let Some(r) = newest {
-                return Ok(Some(Box::new(r)));
+                return Ok((r.next_id != 0).then(|| Box::new(r)));
             }
             if Instant::now() >= until {
                 return Ok(None);

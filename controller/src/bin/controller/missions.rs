@@ -27,7 +27,7 @@ impl MissionPorts {
             per_step,
             last: (0, u32::MAX),
         };
-        if let Some(kept) = bus.kept_mission(std::time::Duration::from_millis(200))? {
+        if let Some(kept) = bus.kept_mission(std::time::Duration::from_secs(2))? {
             info!(
                 mission = kept.mission_id,
                 state = MissionState::from_code(kept.state).name(),
