@@ -59,6 +59,8 @@ impl Firmware {
             state: *self.body.state(),
             command: VelocityCommand { u_ref: commanded.0, w_ref: commanded.1, ..Default::default() },
             mono_ns: at,
+            // the firmware answers no states: the bridge measures its latency
+            latency_ns: None,
         }
     }
 

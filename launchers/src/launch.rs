@@ -95,17 +95,21 @@ pub struct Recorder {
 }
 
 impl Recorder {
-    /// Starts `bin` recording `robot` into `out`, with the scenario `config` (and the flags'
-    /// run and overrides) in its header.
+    /// Starts `bin` recording `robot` (or the fleet of `robots` named after it) into `out`,
+    /// with the scenario `config` (and the flags' run and overrides) in its header.
     pub fn start(
         bin: &std::path::Path,
         robot: &str,
+        robots: Option<u32>,
         out: PathBuf,
         config: Option<&std::path::Path>,
         flags: &ScenarioFlags,
     ) -> Result<Recorder, String> {
         let mut cmd = Command::new(bin);
         cmd.args(["--robot", robot]).arg("--out").arg(&out);
+        if let Some(n) = robots {
+            cmd.args(["--robots", &n.to_string()]);
+        }
         if let Some(c) = config {
             cmd.arg("--config").arg(c);
         }

@@ -49,6 +49,9 @@ pub struct LogRow {
     pub command: VelocityCommand,
     /// The monotonic time it acted from [ns].
     pub mono_ns: u64,
+    /// The state-to-command latency of the answer to this state, when it was answered within
+    /// its period [ns] (on the first row of the stretch only).
+    pub latency_ns: Option<u64>,
 }
 
 /// The command stream went stale.
@@ -148,6 +151,8 @@ pub struct RealTimePlant {
     stale_at: Option<u64>,
     last_applied_seq: u64,
     answered: bool,
+    /// The answer's latency, once the state just published was answered.
+    answer_latency_ns: Option<u64>,
     prev: Option<Published>,
     /// The state published before `prev`: (seq, monotonic publication) for the stamp check.
     before_prev: Option<(u64, u64)>,
@@ -171,6 +176,7 @@ impl RealTimePlant {
             stale_at: None,
             last_applied_seq: 0,
             answered: true,
+            answer_latency_ns: None,
             prev: None,
             before_prev: None,
             stopping_since: None,
@@ -265,13 +271,16 @@ impl RealTimePlant {
             Some(a) if !self.stopping() && (self.fresh || self.stale_at.is_some()) => a.cmd,
             _ => zero,
         };
-        let row = |t, state, command, mono_ns| Some(LogRow { t, seq: p.seq, state, command, mono_ns });
+        let latency_ns = self.answer_latency_ns;
+        let row = |t, state, command, mono_ns, latency_ns| {
+            Some(LogRow { t, seq: p.seq, state, command, mono_ns, latency_ns })
+        };
         match self.stale_at.take() {
             Some(at) if acting != zero => {
                 let head = (at.saturating_sub(p.at_ns) as f64 * 1e-9 * self.timing.time_scale).clamp(0.0, total);
-                let first = row(p.t, p.true_state, acting, p.at_ns);
+                let first = row(p.t, p.true_state, acting, p.at_ns, latency_ns);
                 self.plant.step(head, &acting);
-                let second = row(p.t + head, *self.plant.true_state(), zero, at);
+                let second = row(p.t + head, *self.plant.true_state(), zero, at, None);
                 if total > head {
                     self.plant.step(total - head, &zero);
                 }
@@ -279,7 +288,7 @@ impl RealTimePlant {
             }
             _ => {
                 self.plant.step(total, &acting);
-                [row(p.t, p.true_state, acting, p.at_ns), None]
+                [row(p.t, p.true_state, acting, p.at_ns, latency_ns), None]
             }
         }
     }
@@ -293,6 +302,7 @@ impl RealTimePlant {
         state.epoch = self.epoch;
         self.counts.states += 1;
         self.answered = false;
+        self.answer_latency_ns = None;
         self.before_prev = self.prev.map(|p| (p.seq, p.at_ns));
         self.prev = Some(Published {
             seq: state.seq,
@@ -341,7 +351,9 @@ impl RealTimePlant {
         let received = if c.state_seq == current {
             self.answered = true;
             self.counts.answered += 1;
-            Received::Answered { latency_ns: arrival.saturating_sub(self.prev.map_or(arrival, |p| p.at_ns)) }
+            let latency_ns = arrival.saturating_sub(self.prev.map_or(arrival, |p| p.at_ns));
+            self.answer_latency_ns = Some(latency_ns);
+            Received::Answered { latency_ns }
         } else {
             if !is_stop {
                 self.counts.late += 1;
@@ -427,10 +439,14 @@ mod tests {
         assert!(established && c.answered());
         let rows = c.handle_tick(100 * MS, 0);
         assert_eq!(rows[0].unwrap().command.u_ref, 0.3);
+        assert_eq!(rows[0].unwrap().latency_ns, Some(2 * MS), "the log row carries the answer's latency");
         assert!(rows[1].is_none());
         assert!(c.plant().true_state()[3] > 0.0, "the robot speeds up");
+        // the next state goes unanswered: its row has no latency
+        c.publish(100 * MS);
+        assert_eq!(c.handle_tick(200 * MS, 0)[0].unwrap().latency_ns, None);
         let n = c.take_counts();
-        assert_eq!((n.states, n.answered, n.unanswered), (1, 1, 0));
+        assert_eq!((n.states, n.answered, n.unanswered), (2, 1, 1));
     }
 
     #[test]

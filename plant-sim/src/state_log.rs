@@ -12,8 +12,10 @@ use shared_types::VelocityCommand;
 /// Header of the plant log.
 /// `mono_ns` is the CLOCK_MONOTONIC time [ns] from which the row's command acts on the wheels
 /// (the simulated time in lock-step), so that other processes can time events against it.
-pub const HEADER: [&str; 11] =
-    ["t", "state_seq", "x", "y", "psi", "u", "w", "u_ref", "w_ref", "cmd_state_seq", "mono_ns"];
+/// `latency_us` is the state-to-command latency of the state's answer [us], empty when it was
+/// not answered within its period (and on the second row of a stretch whose command went stale).
+pub const HEADER: [&str; 12] =
+    ["t", "state_seq", "x", "y", "psi", "u", "w", "u_ref", "w_ref", "cmd_state_seq", "mono_ns", "latency_us"];
 
 fn fmt<'a>(buf: &'a mut [u8; 40], args: std::fmt::Arguments) -> &'a [u8] {
     use std::io::Write;
@@ -41,7 +43,15 @@ impl StateLog {
 
     /// One row: time `t` [s], the measured state's sequence number, the true state, the command,
     /// and the monotonic time `mono_ns` from which the command acts.
-    pub fn row(&mut self, t: f64, seq: u64, s: &ModelState, cmd: &VelocityCommand, mono_ns: u64) -> Result<(), String> {
+    pub fn row(
+        &mut self,
+        t: f64,
+        seq: u64,
+        s: &ModelState,
+        cmd: &VelocityCommand,
+        mono_ns: u64,
+        latency_ns: Option<u64>,
+    ) -> Result<(), String> {
         let (x, y) = (s[0] + self.a * s[2].cos(), s[1] + self.a * s[2].sin());
         let floats = [t, f64::NAN, x, y, s[2], s[3], s[4], cmd.u_ref, cmd.w_ref];
         // formatted into a stack buffer: the loop that calls this does not allocate
@@ -54,6 +64,11 @@ impl StateLog {
         let text = fmt(&mut buf, format_args!("{}", cmd.state_seq));
         self.w.write_field(text).map_err(|e| format!("cannot write log: {e}"))?;
         let text = fmt(&mut buf, format_args!("{mono_ns}"));
+        self.w.write_field(text).map_err(|e| format!("cannot write log: {e}"))?;
+        let text = match latency_ns {
+            Some(ns) => fmt(&mut buf, format_args!("{:.1}", ns as f64 / 1e3)),
+            None => &[],
+        };
         self.w.write_field(text).map_err(|e| format!("cannot write log: {e}"))?;
         self.w.write_record(None::<&[u8]>).map_err(|e| format!("cannot write log: {e}"))
     }

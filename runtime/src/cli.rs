@@ -169,6 +169,23 @@ pub fn fmt_ms(s: f64) -> String {
     format!("{ms}")
 }
 
+/// The most robots one launcher or recorder runs (`--robots`).
+pub const MAX_ROBOTS: u32 = 256;
+
+/// The robot ids of a fleet: `<robot>-0` .. `<robot>-<n-1>` with `--robots n`, else `robot`
+/// alone. Each is checked as a service name; the error names the flag.
+pub fn fleet_ids(robot: &str, robots: Option<u32>) -> Result<Vec<String>, String> {
+    let ids = match robots {
+        None => vec![robot.to_string()],
+        Some(n) if (1..=MAX_ROBOTS).contains(&n) => (0..n).map(|i| format!("{robot}-{i}")).collect(),
+        Some(n) => return Err(format!("--robots {n}: must be within [1, {MAX_ROBOTS}]")),
+    };
+    for id in &ids {
+        crate::bus::ServiceNames::for_robot(id).map_err(|e| format!("--robot {robot}: {e}"))?;
+    }
+    Ok(ids)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -181,5 +198,14 @@ mod tests {
         let e = safety_timeout("--command-timeout-ms", Some(0.05), None, 0.1).unwrap_err();
         assert!(e.contains("--command-timeout-ms = 50 ms") && e.contains("two periods (200 ms)"), "{e}");
         assert_eq!(fmt_ms(0.30000000000000004), "300");
+    }
+
+    #[test]
+    fn a_fleet_is_named_after_its_robot_and_bounded() {
+        assert_eq!(fleet_ids("p", None).unwrap(), ["p"]);
+        assert_eq!(fleet_ids("p", Some(3)).unwrap(), ["p-0", "p-1", "p-2"]);
+        assert!(fleet_ids("p", Some(0)).unwrap_err().contains("--robots 0"));
+        assert!(fleet_ids("p", Some(MAX_ROBOTS + 1)).unwrap_err().contains("--robots"));
+        assert!(fleet_ids("a b", Some(2)).unwrap_err().contains("--robot a b"));
     }
 }

@@ -100,6 +100,18 @@ impl Ticker {
     }
 }
 
+/// The first time at or after `now_ns` that falls `phase_ns` into a period of `period_ns` (as
+/// counted from CLOCK_MONOTONIC's zero).
+pub fn next_phase_ns(now_ns: u64, period_ns: u64, phase_ns: u64) -> u64 {
+    let period = period_ns.max(1);
+    let base = now_ns - now_ns % period + phase_ns % period;
+    if base >= now_ns {
+        base
+    } else {
+        base + period
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -110,6 +122,15 @@ mod tests {
         assert_eq!(t.tick_at(1_000), Tick { index: 0, deadline_ns: 1_000, lateness_ns: 0, missed: 0 });
         assert_eq!(t.tick_at(1_105), Tick { index: 1, deadline_ns: 1_100, lateness_ns: 5, missed: 0 });
         assert_eq!(t.next_deadline_ns(), 1_200);
+    }
+
+    #[test]
+    fn a_phase_is_the_next_instant_at_that_offset_into_the_period() {
+        assert_eq!(next_phase_ns(1_050, 100, 20), 1_120);
+        assert_eq!(next_phase_ns(1_020, 100, 20), 1_020);
+        assert_eq!(next_phase_ns(1_000, 100, 0), 1_000);
+        assert_eq!(next_phase_ns(1_099, 100, 99), 1_099);
+        assert_eq!(next_phase_ns(1_001, 100, 250), 1_050, "a phase past the period wraps");
     }
 
     #[test]

@@ -37,6 +37,38 @@ pub struct Applied {
     pub warnings: Vec<String>,
 }
 
+/// The least RLIMIT_MEMLOCK under which `--mlock` locks without CAP_IPC_LOCK: every later
+/// mapping (a thread's stack, an iceoryx2 segment) counts against it, and one that does not fit
+/// fails (the process could not even start its signal thread).
+const MEMLOCK_NEEDED: u64 = 512 << 20;
+
+/// Why `--mlock` should not lock: without CAP_IPC_LOCK, a finite RLIMIT_MEMLOCK below
+/// [`MEMLOCK_NEEDED`]. None: lock.
+fn memlock_too_small() -> Option<String> {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    let cap_eff = status
+        .lines()
+        .find_map(|l| l.strip_prefix("CapEff:"))
+        .and_then(|v| u64::from_str_radix(v.trim(), 16).ok())
+        .unwrap_or(0);
+    // CAP_IPC_LOCK is capability 14 (linux/capability.h)
+    if cap_eff & (1 << 14) != 0 {
+        return None;
+    }
+    let mut lim = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
+    // SAFETY: getrlimit writes the struct we pass.
+    if unsafe { libc::getrlimit(libc::RLIMIT_MEMLOCK, &mut lim) } != 0 {
+        return None;
+    }
+    (lim.rlim_cur != libc::RLIM_INFINITY && lim.rlim_cur < MEMLOCK_NEEDED).then(|| {
+        format!(
+            "--mlock: RLIMIT_MEMLOCK is {} KiB, too small to lock this process's future memory, and no CAP_IPC_LOCK \
+             (systemd: LimitMEMLOCK=infinity); running with pageable memory",
+            lim.rlim_cur / 1024
+        )
+    })
+}
+
 fn errno() -> std::io::Error {
     std::io::Error::last_os_error()
 }
@@ -69,7 +101,9 @@ impl RtArgs {
                 ));
             }
         }
-        if self.mlock {
+        if let Some(w) = self.mlock.then(memlock_too_small).flatten() {
+            a.warnings.push(w);
+        } else if self.mlock {
             // SAFETY: mlockall has no memory-safety preconditions.
             if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0 {
                 a.mlock = true;

@@ -41,12 +41,12 @@ impl Summary {
     }
 
     /// A latency group: `label p50 .. max .. us (n=..)`; fields `<key>_p50_us`, `_p99_us`,
-    /// `_max_us` and `<key>_n`.
+    /// `_p999_us` (p99.9), `_max_us` and `<key>_n`.
     pub fn latency(&mut self, label: &str, key: &str, h: &Latency) -> &mut Self {
         self.group();
         let _ = write!(self.line, "{label} {}", h.summary_us());
         if h.count() > 0 {
-            for (q, name) in [(0.5, "p50"), (0.99, "p99")] {
+            for (q, name) in [(0.5, "p50"), (0.99, "p99"), (0.999, "p999")] {
                 self.field(&format_args!("{key}_{name}_us").to_string(), h.q_us(q));
             }
             self.field(&format_args!("{key}_max_us").to_string(), h.max_us());

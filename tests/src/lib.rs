@@ -127,10 +127,16 @@ pub struct Proc {
 impl Proc {
     /// Spawns `bin args...` with stderr into `dir/<name>.stderr` and stdout discarded.
     pub fn spawn(name: &str, bin: &Path, args: &[&str], dir: &Path) -> Proc {
+        Self::spawn_env(name, bin, args, dir, &[])
+    }
+
+    /// [`Proc::spawn`] with environment variables `env` set.
+    pub fn spawn_env(name: &str, bin: &Path, args: &[&str], dir: &Path, env: &[(String, String)]) -> Proc {
         let stderr_path = dir.join(format!("{name}.stderr"));
         let err = std::fs::File::create(&stderr_path).expect("stderr file");
         let child = Command::new(bin)
             .args(args)
+            .envs(env.iter().map(|(k, v)| (k, v)))
             .env("RUST_LOG", "info")
             .stdin(std::process::Stdio::null())
             .stdout(std::process::Stdio::null())
@@ -242,6 +248,13 @@ impl Csv {
     /// Index of a column.
     pub fn col(&self, name: &str) -> usize {
         self.header.iter().position(|h| h == name).unwrap_or_else(|| panic!("no column {name} in {:?}", self.header))
+    }
+
+    /// A column's numbers, its empty fields left out.
+    pub fn present_f64s(&self, name: &str) -> Vec<f64> {
+        let i = self.col(name);
+        let cell = |r: &Vec<String>| r[i].parse().unwrap_or_else(|_| panic!("{name}: `{}` is not a number", r[i]));
+        self.rows.iter().filter(|r| !r[i].is_empty()).map(cell).collect()
     }
 
     /// A column parsed as f64.

@@ -148,7 +148,7 @@ fn the_systemd_units_verify_and_bind_the_controller_to_the_bridge() {
     let dir = TempDir::new("units");
     let bins = bin("controller").parent().unwrap().to_path_buf();
     let mut paths = vec![];
-    for unit in ["bridge", "controller"] {
+    for unit in ["bridge", "controller", "recorder"] {
         let text = std::fs::read_to_string(deploy.join(format!("pioneer-{unit}@.service"))).unwrap();
         assert!(text.contains("/usr/local/bin/"), "units run the installed binaries");
         // an instance of the template, running the binaries just built (verify checks they exist)

@@ -167,6 +167,7 @@ fn run(args: Args) -> Result<ExitCode, String> {
         let r = launch::Recorder::start(
             &bins[2],
             &args.robot,
+            None,
             args.out.join("recording"),
             args.config.as_deref(),
             &launch::ScenarioFlags { run: args.run.clone(), set: args.set.clone(), json: args.json },

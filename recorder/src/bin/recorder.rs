@@ -5,6 +5,11 @@
 //! never blocks a publisher; what it could not take in time shows as gaps in the sequence
 //! numbers, counted in its summary. It wakes on every new state (and at least every 1 ms).
 //! kill -9 loses at most the frame being written.
+//!
+//! `--robots N` records the fleet `<robot>-0` .. `<robot>-<N-1>` (as `sim-system --robots N`
+//! names it) in one process: each robot its own recording, `<out>/<id>`, with its own header,
+//! replayable alone; the drains then follow robot 0's states and run at least every 5 ms (the
+//! buffers hold 2048 messages of each stream).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -17,7 +22,7 @@ use runtime::clock::monotonic_ns;
 use runtime::monitor::{Every, RateLimit};
 use tracing::{info, warn};
 
-/// The flight recorder of one robot.
+/// The flight recorder of one robot, or of a fleet.
 #[derive(Parser, Debug)]
 #[command(name = "recorder", version)]
 struct Args {
@@ -32,9 +37,12 @@ struct Args {
     /// Start a new file after this long [s].
     #[arg(long, default_value_t = 3600.0, value_parser = positive)]
     max_file_s: f64,
-    /// Keep the recording under this size [MB]: the oldest files are deleted.
+    /// Keep the recording under this size [MB]: the oldest files are deleted (per robot).
     #[arg(long, default_value_t = 1024.0, value_parser = positive)]
     max_total_mb: f64,
+    /// Record the fleet `<robot>-0` .. `<robot>-<N-1>`, each robot into `<out>/<robot>-<i>`.
+    #[arg(long, value_name = "N")]
+    robots: Option<u32>,
 }
 
 fn positive(s: &str) -> Result<f64, String> {
@@ -100,9 +108,10 @@ impl Sink {
 }
 
 /// The summary line: per stream, messages and sequence gaps.
-fn report(streams: &[&Stream; 4], w: &Writer, write_errors: u64, what: &str) {
+fn report(robot: &str, streams: &[&Stream; 4], w: &Writer, write_errors: u64, what: &str) {
     let [st, cmd, tel, diag] = *streams;
     info!(
+        robot,
         states = st.n,
         states_missed = st.missed,
         commands = cmd.n,
@@ -112,7 +121,7 @@ fn report(streams: &[&Stream; 4], w: &Writer, write_errors: u64, what: &str) {
         frames = w.frames,
         files = w.files_started,
         write_errors,
-        "{what}: states {} (missed {}), commands {} (missed {}), telemetry {}, diagnostics {}; {} frames in {} files",
+        "{what} `{robot}`: states {} (missed {}), commands {} (missed {}), telemetry {}, diagnostics {}; {} frames in {} files",
         st.n,
         st.missed,
         cmd.n,
@@ -122,6 +131,54 @@ fn report(streams: &[&Stream; 4], w: &Writer, write_errors: u64, what: &str) {
         w.frames,
         w.files_started
     );
+}
+
+/// One robot's recording: its tap, its writer, its streams' counts.
+struct Robot {
+    /// The node the tap and the role claim live on.
+    _bus: runtime::Bus,
+    tap: recorder::tap::Tap,
+    w: Writer,
+    streams: [Stream; 4],
+}
+
+impl Robot {
+    /// Opens the recording of `bus`'s robot (its role claimed) in `out`.
+    fn open(
+        bus: runtime::Bus,
+        out: &std::path::Path,
+        header: Header,
+        rotation: Rotation,
+        started: u64,
+    ) -> Result<Robot, Box<dyn std::error::Error>> {
+        let robot = bus.robot().to_string();
+        let tap = recorder::tap::Tap::open(&bus)?;
+        let w = Writer::create(out, header, rotation, started)?;
+        info!(robot, out = %out.display(), file = %w.path().display(), "recording");
+        Ok(Robot { _bus: bus, tap, w, streams: Default::default() })
+    }
+
+    /// Drains the tap into one batch and writes it.
+    fn drain(&mut self, sink: &mut Sink, batch: &mut Vec<Record>) -> Result<(), runtime::BusError> {
+        let [s_st, s_cmd, s_tel, s_diag] = &mut self.streams;
+        self.tap.drain(monotonic_ns, |r| {
+            match &r {
+                Record::State { msg, .. } => s_st.seen(msg.seq),
+                Record::Command { msg, .. } => s_cmd.seen(msg.seq),
+                Record::Telemetry { .. } => s_tel.n += 1,
+                Record::Diagnostics { .. } => s_diag.n += 1,
+                Record::Header(_) => {}
+            }
+            batch.push(r);
+        })?;
+        sink.put(&mut self.w, batch);
+        Ok(())
+    }
+
+    fn report(&self, robot: &str, errors: u64, what: &str) {
+        let [a, b, c, d] = &self.streams;
+        report(robot, &[a, b, c, d], &self.w, errors, what);
+    }
 }
 
 fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
@@ -153,46 +210,74 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         max_total_bytes: mb(args.max_total_mb),
     };
     let stop = runtime::shutdown::Stop::on_signals()?;
-    let bus = runtime::Bus::open(&args.common.robot, "recorder")?;
-    // one recorder per robot: refused, naming the one that runs, before anything starts
-    bus.claim(runtime::bus::Role::Recorder)?;
-    let tap = recorder::tap::Tap::open(&bus)?;
-    let mut w = Writer::create(&args.out, header, rotation, started)?;
-    info!(robot = bus.robot(), out = %args.out.display(), file = %w.path().display(), "recording");
+    let ids = runtime::cli::fleet_ids(&args.common.robot, args.robots)?;
+    // one recorder per robot: every robot's role is claimed (refused, naming the recorder that
+    // runs) before any recording is made
+    let mut buses = Vec::with_capacity(ids.len());
+    for id in &ids {
+        let bus = runtime::Bus::open(id, "recorder")?;
+        bus.claim(runtime::bus::Role::Recorder)?;
+        buses.push(bus);
+    }
+    let mut robots = Vec::with_capacity(ids.len());
+    for (bus, id) in buses.into_iter().zip(&ids) {
+        let out = if args.robots.is_some() { args.out.join(id) } else { args.out.clone() };
+        let header = Header { robot: id.clone(), ..header.clone() };
+        robots.push(Robot::open(bus, &out, header, rotation, started)?);
+    }
+    // one robot: woken by its states; a fleet: by robot 0's, and at least every 5 ms
+    let wait = Duration::from_millis(if robots.len() == 1 { 1 } else { 5 });
 
-    let (mut s_st, mut s_cmd, mut s_tel, mut s_diag) =
-        (Stream::default(), Stream::default(), Stream::default(), Stream::default());
     let mut sink = Sink { errors: 0, warn: RateLimit::new(5_000_000_000) };
     let mut batch: Vec<Record> = Vec::with_capacity(4 * runtime::bus::TAP_BUFFER);
     let mut summary = Every::new(started, 5_000_000_000);
     loop {
         let stopping = stop.requested();
         if !stopping {
-            tap.wait(Duration::from_millis(1))?;
+            robots[0].tap.wait(wait)?;
         }
         // drain everything buffered, stopping or not: a clean stop loses nothing; the drain is
         // written as one batch (one system call), so a burst costs what it holds, not a call
         // per message
-        tap.drain(monotonic_ns, |r| {
-            match &r {
-                Record::State { msg, .. } => s_st.seen(msg.seq),
-                Record::Command { msg, .. } => s_cmd.seen(msg.seq),
-                Record::Telemetry { .. } => s_tel.n += 1,
-                Record::Diagnostics { .. } => s_diag.n += 1,
-                Record::Header(_) => {}
-            }
-            batch.push(r);
-        })?;
-        sink.put(&mut w, &mut batch);
+        for r in robots.iter_mut() {
+            r.drain(&mut sink, &mut batch)?;
+        }
         if summary.due(monotonic_ns()) {
-            report(&[&s_st, &s_cmd, &s_tel, &s_diag], &w, sink.errors, "recorded");
+            if robots.len() == 1 {
+                robots[0].report(&ids[0], sink.errors, "recorded");
+            } else {
+                fleet_report(&robots, sink.errors);
+            }
         }
         if stopping {
             break;
         }
     }
-    report(&[&s_st, &s_cmd, &s_tel, &s_diag], &w, sink.errors, "recorder stopped");
-    info!(files_deleted = w.files_deleted, out = %args.out.display(), "recording closed");
-    w.finish()?;
+    for (r, id) in robots.iter().zip(&ids) {
+        r.report(id, sink.errors, "recorder stopped");
+    }
+    for (r, id) in robots.into_iter().zip(&ids) {
+        info!(robot = %id, files_deleted = r.w.files_deleted, out = %r.w.path().display(), "recording closed");
+        r.w.finish()?;
+    }
     Ok(())
+}
+
+/// A fleet's summary line: the totals, and how many robots lost messages.
+fn fleet_report(robots: &[Robot], write_errors: u64) {
+    let sum = |i: usize| robots.iter().map(|r| r.streams[i].n).sum::<u64>();
+    let missed = |i: usize| robots.iter().map(|r| r.streams[i].missed).sum::<u64>();
+    let losing = robots.iter().filter(|r| r.streams[0].missed + r.streams[1].missed > 0).count();
+    let (n, states, commands) = (robots.len(), sum(0), sum(1));
+    info!(
+        robots = n,
+        states,
+        states_missed = missed(0),
+        commands,
+        commands_missed = missed(1),
+        write_errors,
+        "recorded {n} robots: states {states} (missed {}), commands {commands} (missed {}); {losing} robots lost messages",
+        missed(0),
+        missed(1)
+    );
 }

@@ -82,6 +82,14 @@ pub enum BusError {
         /// Its process id.
         pid: Option<i32>,
     },
+    /// The iceoryx2 root directory cannot be used by this user.
+    #[error("the iceoryx2 root directory {dir}: {why}; set {ROOT_ENV} to a directory this user may write (the units use /run/pioneer/iceoryx2), or remove the stale one (`sudo rm -r {dir}`) so that it is made again with this user's permissions")]
+    Root {
+        /// The directory.
+        dir: String,
+        /// What is wrong with it.
+        why: String,
+    },
     /// Any other iceoryx2 failure, with what we were doing.
     #[error("iceoryx2: {context}: {message}")]
     Iceoryx {
@@ -94,6 +102,62 @@ pub enum BusError {
 
 fn iox<E: core::fmt::Debug>(context: impl Into<String>) -> impl FnOnce(E) -> BusError {
     move |e| BusError::Iceoryx { context: context.into(), message: format!("{e:?}") }
+}
+
+/// The environment variable that moves iceoryx2's root directory (default `/tmp/iceoryx2`).
+/// Every process of a system must see the same one.
+pub const ROOT_ENV: &str = "PIONEER_IOX2_ROOT";
+
+/// The iceoryx2 root directory the processes use: `$PIONEER_IOX2_ROOT`, else iceoryx2's
+/// default.
+pub fn root_dir() -> std::path::PathBuf {
+    match std::env::var_os(ROOT_ENV).filter(|v| !v.is_empty()) {
+        Some(v) => v.into(),
+        None => Config::default().global.root_path().to_string().into(),
+    }
+}
+
+/// The iceoryx2 configuration of `robot`'s processes: the root directory of [`root_dir`],
+/// checked (created if missing, with this user's permissions; a clear error when this user
+/// cannot write it), and a node directory of the robot's own (`nodes/<robot>`), so that the
+/// janitor and the role checks list this robot's nodes only: the cost of a scan does not grow
+/// with the number of robots on the host.
+fn config_for(robot: &str) -> Result<Config, BusError> {
+    use iceoryx2_bb_system_types::path::Path as IoxPath;
+    let root = root_dir();
+    let dir = root.display().to_string().trim_end_matches('/').to_string();
+    let root_err = |why: String| BusError::Root { dir: dir.clone(), why };
+    if !root.is_absolute() {
+        return Err(root_err("not an absolute path".into()));
+    }
+    // each level: used if this user may write it, made (with this user's permissions) if missing
+    for d in [root.clone(), root.join("nodes"), root.join("nodes").join(robot)] {
+        match std::fs::metadata(&d) {
+            Ok(m) => {
+                let c = std::ffi::CString::new(d.as_os_str().as_encoded_bytes())
+                    .map_err(|_| root_err("contains a NUL".into()))?;
+                // SAFETY: access reads a NUL-terminated path.
+                if unsafe { libc::access(c.as_ptr(), libc::W_OK | libc::X_OK) } != 0 {
+                    use std::os::unix::fs::MetadataExt;
+                    // SAFETY: geteuid has no preconditions.
+                    let me = unsafe { libc::geteuid() };
+                    let (owner, mode) = (m.uid(), m.mode() & 0o7777);
+                    let what = d.display();
+                    return Err(root_err(format!(
+                        "{what} is not writable by uid {me} (owner uid {owner}, mode {mode:o})"
+                    )));
+                }
+            }
+            Err(_) => std::fs::create_dir(&d)
+                .or_else(|e| if d.is_dir() { Ok(()) } else { Err(e) })
+                .map_err(|e| root_err(format!("cannot create {}: {e}", d.display())))?,
+        }
+    }
+    let mut config = Config::default();
+    let path = |p: &str| IoxPath::new(p.as_bytes()).map_err(|e| root_err(format!("not usable by iceoryx2: {e:?}")));
+    config.global.set_root_path(&path(&dir)?);
+    config.global.node.directory = path(&format!("nodes/{robot}"))?;
+    Ok(config)
 }
 
 /// The names of one robot's services.
@@ -189,10 +253,12 @@ impl Bus {
     pub fn open(robot: &str, role: &str) -> Result<Self, BusError> {
         let names = ServiceNames::for_robot(robot)?;
         let node_name = NodeName::new(&format!("{robot}/{role}")).map_err(iox("node name"))?;
+        let config = config_for(robot)?;
         let node = NodeBuilder::new()
             .name(&node_name)
-            // built-in defaults: no config-file lookup (and no warning about a missing one)
-            .config(&Config::default())
+            // built-in defaults (no config-file lookup, and no warning about a missing one) but
+            // for the root and the robot's node directory
+            .config(&config)
             // ctrlc owns SIGINT/SIGTERM (iceoryx2-notes.md)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Svc>()
@@ -440,6 +506,12 @@ impl Bus {
     pub fn state_subscriber_count(&self) -> Result<usize, BusError> {
         let f = self.pubsub::<RobotState>(&self.names.state, 1, TAP_BUFFER)?;
         Ok(f.dynamic_config().number_of_subscribers())
+    }
+
+    /// How many listen for new states (the controller's wake-up, a recorder's): a launcher
+    /// starts the plant once its controller listens, so that the first state is answered.
+    pub fn state_listener_count(&self) -> Result<usize, BusError> {
+        Ok(self.event(&self.names.state_ready)?.dynamic_config().number_of_listeners())
     }
 
     /// How many publishers the command service has (0: no controller connected).

@@ -24,7 +24,7 @@ pub fn run(
     let mut flush = Every::new(monotonic_ns(), 1_000_000_000);
     let mut buf = [0u8; 512];
     let write_row = |log: &mut Option<StateLog>, r: plant_sim::node::LogRow| -> Result<(), String> {
-        log.as_mut().map_or(Ok(()), |l| l.row(r.t, r.seq, &r.state, &r.command, r.mono_ns))
+        log.as_mut().map_or(Ok(()), |l| l.row(r.t, r.seq, &r.state, &r.command, r.mono_ns, r.latency_ns))
     };
     while !stop.requested() {
         ticker.wait();

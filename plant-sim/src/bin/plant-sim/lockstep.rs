@@ -63,7 +63,7 @@ pub fn run(
             }
         };
         if let Some(l) = &mut log {
-            l.row(now_ns as f64 * 1e-9, state.seq, &true_state, &cmd, now_ns)?;
+            l.row(now_ns as f64 * 1e-9, state.seq, &true_state, &cmd, now_ns, None)?;
         }
         if k < n {
             plant.step(s.period_s, &cmd);

@@ -65,6 +65,18 @@ pub struct RunArgs {
     /// seconds.
     #[arg(long, default_value_t = 1.0, value_parser = time_scale)]
     time_scale: f64,
+    /// Put the ticks this far into the (wall) period of CLOCK_MONOTONIC [ms]: a fleet's
+    /// launcher spreads its robots' ticks over the period, so that their controllers do not
+    /// all wake at once. Default: wherever the start falls.
+    #[arg(long, value_parser = non_negative_ms)]
+    phase_ms: Option<f64>,
+}
+
+fn non_negative_ms(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v / 1e3),
+        _ => Err(format!("`{s}` must be a finite number of milliseconds, 0 or more")),
+    }
 }
 
 fn time_scale(s: &str) -> Result<f64, String> {
@@ -85,6 +97,8 @@ pub struct Settings {
     pub summary_every_s: f64,
     /// Simulated seconds per wall second.
     pub time_scale: f64,
+    /// Where in the wall period the ticks fall [s] (None: at the start).
+    pub phase_s: Option<f64>,
 }
 
 /// What both loops start from: the plant, its ports on the bus, and the optional log.
@@ -142,6 +156,9 @@ fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
         )
         .into());
     }
+    if let Some(p) = args.phase_ms.filter(|&p| p >= wall_period_s) {
+        return Err(format!("--phase-ms {}: must be under the period ({} ms)", p * 1e3, wall_period_s * 1e3).into());
+    }
     if args.lockstep && args.time_scale != 1.0 {
         return Err("--time-scale is for real time; --lockstep already runs as fast as it can".into());
     }
@@ -158,6 +175,7 @@ fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
         log: args.log.clone(),
         summary_every_s: rt.summary_every_s,
         time_scale: args.time_scale,
+        phase_s: args.phase_ms,
         period_s,
         loaded,
     };

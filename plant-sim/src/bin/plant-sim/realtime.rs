@@ -51,7 +51,11 @@ pub fn run(
     let watch = LoopWatch::start("plant-sim", STAGES, Limits { warn_after, exit_after }, stop.clone());
 
     let period_ns = (s.period_s / s.time_scale * 1e9).round() as u64;
-    let start = monotonic_ns();
+    // the first tick: now, or at the given phase of the period (within one period from now)
+    let start = match s.phase_s {
+        Some(p) => runtime::clock::next_phase_ns(monotonic_ns(), period_ns, (p * 1e9).round() as u64),
+        None => monotonic_ns(),
+    };
     let scaled = s.time_scale != 1.0;
     let timing = Timing {
         period_s: s.period_s,
@@ -89,7 +93,7 @@ pub fn run(
         report.stale(core.handle_timeout(now));
         report.tick(now, &tick, period_ns);
         for r in core.handle_tick(now, tick.missed).into_iter().flatten() {
-            log.as_mut().map(|l| l.row(r.t, r.seq, &r.state, &r.command, r.mono_ns)).transpose()?;
+            log.as_mut().map(|l| l.row(r.t, r.seq, &r.state, &r.command, r.mono_ns, r.latency_ns)).transpose()?;
         }
         if core.done(now) {
             break;
@@ -160,6 +164,7 @@ pub fn run(
     }
 
     watch.enter(CLOSE);
+    report.run_totals(core.totals());
     log.map(|l| l.close()).transpose()?;
     // the ports and the janitor go while the watch still looks
     drop((state_pub, state_ready, cmd_sub, cmd_ready, keeper, diag_pub, janitor));

@@ -13,6 +13,9 @@ use tracing::{debug, info, warn};
 pub struct Report {
     latency: Latency,
     jitter: Latency,
+    /// The whole run's, for its totals line.
+    run_latency: Latency,
+    run_jitter: Latency,
     line: Summary,
     every: Every,
     miss_warn: RateLimit,
@@ -28,6 +31,8 @@ impl Report {
         Self {
             latency: Latency::new(),
             jitter: Latency::new(),
+            run_latency: Latency::new(),
+            run_jitter: Latency::new(),
             line: Summary::new(),
             every: Every::new(now, (every_s * 1e9) as u64),
             miss_warn: RateLimit::new(1_000_000_000),
@@ -120,8 +125,25 @@ impl Report {
         let n = [("states", states), ("answered", answered), ("unanswered", unanswered), ("late", late)];
         l.counts(&[n[0], n[1], n[2], n[3], ("dropped", c.dropped), ("missed ticks", c.missed_ticks)]);
         l.counts(&[("implausible", c.implausible), ("misstamped", c.misstamped)]).emit();
+        self.run_latency.merge(&self.latency);
+        self.run_jitter.merge(&self.jitter);
         self.latency.reset();
         self.jitter.reset();
         true
+    }
+
+    /// The whole run's line, at the end: latency and jitter over every period, and `totals`
+    /// (what the fleet benchmark reads; `scope` is "run" in its stats).
+    pub fn run_totals(&mut self, c: Counts) {
+        self.run_latency.merge(&self.latency);
+        self.run_jitter.merge(&self.jitter);
+        let l = &mut self.line;
+        l.text("run", "scope", "run");
+        l.latency("state->command latency", "latency", &self.run_latency);
+        l.latency("period jitter", "jitter", &self.run_jitter);
+        let (states, answered, unanswered, late) = (c.states, c.answered, c.unanswered, c.late);
+        let n = [("states", states), ("answered", answered), ("unanswered", unanswered), ("late", late)];
+        l.counts(&[n[0], n[1], n[2], n[3], ("dropped", c.dropped), ("missed ticks", c.missed_ticks)]);
+        l.counts(&[("implausible", c.implausible), ("misstamped", c.misstamped)]).emit();
     }
 }

@@ -1,0 +1,161 @@
+//! Many robots on one host: `sim-system --robots N` runs N robots, each its own plant and
+//! controller process, with one recorder for all; their ticks are spread over the period; each
+//! robot's run is the same closed loop as a robot run alone; a fleet whose robot id is taken is
+//! refused before anything starts. And the iceoryx2 root: a user that cannot write it gets an
+//! error naming the directory and the fix, and `PIONEER_IOX2_ROOT` moves it.
+
+use std::process::{Command, Output, Stdio};
+use std::time::Duration;
+
+use runtime::cli::EXIT_ERROR;
+use system_tests::{bin, robot_id, Csv, Proc, TempDir};
+
+fn output(name: &str, args: &[&str]) -> Output {
+    Command::new(bin(name)).args(args).stdin(Stdio::null()).output().unwrap()
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+#[test]
+fn a_fleet_runs_each_robot_as_its_own_system_with_one_recorder() {
+    let dir = TempDir::new("fleet");
+    let robot = robot_id("fleet");
+    let out = dir.path().join("out");
+    let o = output(
+        "sim-system",
+        &["--robot", &robot, "--robots", "3", "--duration-s", "20", "--out", out.to_str().unwrap()],
+    );
+    let (stdout, stderr) = (text(&o.stdout), text(&o.stderr));
+    assert_eq!(o.status.code(), Some(0), "stdout:\n{stdout}\nstderr:\n{stderr}");
+    let ids: Vec<String> = (0..3).map(|i| format!("{robot}-{i}")).collect();
+    // one headline per robot, on stdout, each its own robot's; the same closed loop for all
+    let mut headlines = vec![];
+    for id in &ids {
+        let mine: Vec<&str> = stdout.lines().filter(|l| l.starts_with(&format!("{id}: "))).collect();
+        assert!(mine.iter().any(|l| l.contains("periods answered in time")), "{id}:\n{stdout}");
+        let mean = mine.iter().find(|l| l.contains("mean distance error")).unwrap_or_else(|| panic!("{stdout}"));
+        headlines.push(mean.trim_start_matches(&format!("{id}: ")).to_string());
+    }
+    assert!(headlines.iter().all(|h| h == &headlines[0]), "every robot ran the same closed loop: {headlines:?}");
+    // one process per robot and role: three plants and three controllers said they stopped
+    assert_eq!(stderr.matches("controller stopped: sent a final zero command").count(), 3, "{stderr}");
+    assert_eq!(stderr.matches("plant-sim stopped; robot at rest").count(), 3, "{stderr}");
+    // one recorder for all: one process's lines for each robot's recording
+    assert_eq!(stderr.matches("recorder exit 0").count(), 1, "{stderr}");
+    let mut phases = vec![];
+    for id in &ids {
+        let log = Csv::read(&out.join(id).join("plant.csv"));
+        assert!(log.rows.len() > 150, "{id}: {} rows", log.rows.len());
+        // the plant logs each answer's latency (every period was answered in time: the headline)
+        let lat = log.present_f64s("latency_us");
+        assert!(lat.len() > 150 && lat.iter().all(|v| *v > 0.0 && *v < 250_000.0), "{id}: latencies {lat:?}");
+        let mono = log.f64s("mono_ns");
+        phases.push((mono[0] as u64 % 10_000_000) as f64 / 1e6);
+        let rec = out.join("recording").join(id);
+        assert!(std::fs::read_dir(&rec).unwrap().count() >= 1, "{id}: a recording in {}", rec.display());
+        // each robot's recording stands alone: it replays
+        let r = output("replay", &[rec.to_str().unwrap()]);
+        assert_eq!(r.status.code(), Some(0), "{id}: replay:\n{}{}", text(&r.stdout), text(&r.stderr));
+    }
+    // the ticks are spread over the 10 ms (wall) period: a third of it apart, give or take
+    // a wake-up
+    for (i, a) in phases.iter().enumerate() {
+        for b in &phases[i + 1..] {
+            let d = (a - b).abs().min(10.0 - (a - b).abs());
+            assert!(d > 1.5, "ticks spread over the period: phases {phases:?} ms");
+        }
+    }
+}
+
+#[test]
+fn a_fleet_whose_robot_is_taken_is_refused_before_anything_starts() {
+    let dir = TempDir::new("fleet-taken");
+    let robot = robot_id("fleettaken");
+    let taken = format!("{robot}-1");
+    let p = Proc::spawn("plant", &bin("plant-sim"), &["run", "--robot", &taken], dir.path());
+    p.wait_for("running in real time", Duration::from_secs(20));
+    let out = dir.path().join("out");
+    let o = output("sim-system", &["--robot", &robot, "--robots", "3", "--out", out.to_str().unwrap()]);
+    let err = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(EXIT_ERROR as i32), "{err}");
+    assert!(err.contains(&format!("robot `{taken}` already has a robot side")), "{err}");
+    assert!(err.contains(&format!("pid {}", p.pid())), "{err}");
+    assert!(!out.exists(), "nothing started: {} exists", out.display());
+    // the recorder of a fleet likewise claims every robot before it records any
+    let r = dir.path().join("rec");
+    let rec = Proc::spawn("recorder", &bin("recorder"), &["--robot", &taken, "--out", r.to_str().unwrap()], dir.path());
+    rec.wait_for("recording", Duration::from_secs(20));
+    let r2 = dir.path().join("rec2");
+    let o = output("recorder", &["--robot", &robot, "--robots", "2", "--out", r2.to_str().unwrap()]);
+    let err = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(EXIT_ERROR as i32), "{err}");
+    assert!(
+        err.contains(&format!("robot `{taken}` already has a recorder")) && err.contains(&format!("pid {}", rec.pid())),
+        "{err}"
+    );
+    assert!(!r2.exists(), "no recording of {robot}-0 was made: {}", r2.display());
+    // a fleet too large or empty is bad input
+    for n in ["0", "100000"] {
+        let o = output("sim-system", &["--robot", &robot, "--robots", n, "--out", out.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(EXIT_ERROR as i32), "{}", text(&o.stderr));
+        assert!(text(&o.stderr).contains("--robots"), "{}", text(&o.stderr));
+    }
+}
+
+/// Runs `bin args` as user nobody with `env`.
+fn as_nobody(name: &str, args: &[&str], env: &[(&str, &str)]) -> Output {
+    let b = bin(name);
+    let mut cmd = Command::new("setpriv");
+    cmd.args(["--reuid=65534", "--regid=65534", "--clear-groups"]).arg(&b).args(args);
+    // the binaries are built: a launcher under cargo would build them again, as nobody
+    cmd.env_remove("CARGO");
+    for (k, v) in env {
+        cmd.env(k, v);
+    }
+    cmd.stdin(Stdio::null()).output().unwrap()
+}
+
+#[test]
+fn a_root_directory_this_user_cannot_write_is_named_with_the_fix() {
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 || Command::new("setpriv").arg("--version").output().is_err() {
+        eprintln!("skipped: needs root (to run as nobody) and setpriv");
+        return;
+    }
+    let dir = TempDir::new("iox-root");
+    // a root-owned directory, mode 0750, as a root process would have left /tmp/iceoryx2
+    let stale = dir.path().join("stale");
+    std::fs::create_dir(&stale).unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&stale, std::fs::Permissions::from_mode(0o750)).unwrap();
+    std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o755)).unwrap();
+    let robot = robot_id("ioxroot");
+    let root = stale.to_str().unwrap();
+    for (name, args) in [("controller", vec!["run", "--robot", &robot]), ("plant-sim", vec!["run", "--robot", &robot])]
+    {
+        let o = as_nobody(name, &args, &[("PIONEER_IOX2_ROOT", root)]);
+        let err = text(&o.stderr);
+        assert_eq!(o.status.code(), Some(EXIT_ERROR as i32), "{name}: {err}");
+        assert!(err.starts_with(&format!("{name}: error: the iceoryx2 root directory {root}")), "{name}: {err}");
+        assert!(err.contains("not writable by uid 65534") && err.contains("PIONEER_IOX2_ROOT"), "{name}: {err}");
+    }
+    // a directory the user owns: made with its permissions, and the processes run there
+    let own = dir.path().join("own");
+    std::fs::create_dir(&own).unwrap();
+    let c = std::ffi::CString::new(own.to_str().unwrap()).unwrap();
+    // SAFETY: chown of a path we made.
+    assert_eq!(unsafe { libc::chown(c.as_ptr(), 65534, 65534) }, 0);
+    let root = own.join("iceoryx2");
+    let root_s = root.to_str().unwrap();
+    let o = as_nobody(
+        "sim-system",
+        &["--robot", &robot, "--duration-s", "5", "--no-record", "--out", own.join("out").to_str().unwrap()],
+        &[("PIONEER_IOX2_ROOT", root_s)],
+    );
+    assert_eq!(o.status.code(), Some(0), "{}{}", text(&o.stdout), text(&o.stderr));
+    use std::os::unix::fs::MetadataExt;
+    assert_eq!(std::fs::metadata(&root).unwrap().uid(), 65534, "the root directory is the user's");
+    assert!(root.join("nodes").join(&robot).is_dir(), "the robot's nodes live in their own directory");
+}
