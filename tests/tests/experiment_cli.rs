@@ -86,3 +86,34 @@ fn bad_scenario_gives_one_clear_line_and_a_failure_code() {
     let err = String::from_utf8_lossy(&st.stderr);
     assert!(err.contains("ref.csv:3") && err.contains("oops"), "{err}");
 }
+
+/// A PNG's width and height (its IHDR).
+fn png_size(path: &std::path::Path) -> (u32, u32) {
+    let b = std::fs::read(path).unwrap();
+    assert_eq!(&b[..8], b"\x89PNG\r\n\x1a\n", "{}", path.display());
+    let be = |i: usize| u32::from_be_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
+    (be(16), be(20))
+}
+
+#[test]
+fn the_robustness_benchmark_plots_one_panel_per_robot_and_one_row_per_robot() {
+    let out = TempDir::new("experiment-robustness");
+    let st =
+        Command::new(bin("experiment")).arg(scenario_path("robustness")).arg("--out").arg(out.path()).output().unwrap();
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    // five robots: small multiples of three columns by two rows, the laws in each panel
+    assert_eq!(png_size(&out.path().join("distance_error.png")), (3 * 520, 2 * 340 + 50));
+    // one row per robot, its name at the left
+    assert_eq!(png_size(&out.path().join("laws.png")), (1000, 140 + 55 * 5));
+    // a scenario of plain runs keeps one chart
+    let out2 = TempDir::new("experiment-plain");
+    let st = Command::new(bin("experiment"))
+        .arg(scenario_path("paper-eight-load"))
+        .arg("--out")
+        .arg(out2.path())
+        .output()
+        .unwrap();
+    assert!(st.status.success());
+    assert_eq!(png_size(&out2.path().join("distance_error.png")), (1100, 600));
+    assert!(!out2.path().join("laws.png").exists());
+}

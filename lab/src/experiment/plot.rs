@@ -123,7 +123,93 @@ fn paths(dir: &Path, scenario: &Scenario, r: &RunResult) -> Result<PathBuf, Outp
     Ok(path.clone())
 }
 
+/// The robustness benchmark's runs, `<plant>/<law>`, as (plants, laws) in their first order;
+/// None when any run is named otherwise.
+fn plants_and_laws(results: &[RunResult]) -> Option<(Vec<&str>, Vec<&str>)> {
+    let (mut plants, mut laws) = (vec![], vec![]);
+    for r in results {
+        let (p, l) = r.name.split_once('/')?;
+        if !plants.contains(&p) {
+            plants.push(p);
+        }
+        if !laws.contains(&l) {
+            laws.push(l);
+        }
+    }
+    (!plants.is_empty()).then_some((plants, laws))
+}
+
 fn distance_error(dir: &Path, scenario: &Scenario, results: &[RunResult]) -> Result<PathBuf, OutputError> {
+    match plants_and_laws(results) {
+        Some((plants, laws)) if plants.len() > 1 => distance_error_panels(dir, scenario, results, &plants, &laws),
+        _ => distance_error_one(dir, scenario, results),
+    }
+}
+
+/// Small multiples: one panel per robot (plant), the laws in each, each law in the same colour
+/// in every panel.
+fn distance_error_panels(
+    dir: &Path,
+    scenario: &Scenario,
+    results: &[RunResult],
+    plants: &[&str],
+    laws: &[&str],
+) -> Result<PathBuf, OutputError> {
+    let path = dir.join("distance_error.png");
+    let e = plot_err(path.clone());
+    let cols = plants.len().min(3);
+    let rows = plants.len().div_ceil(cols);
+    let root = BitMapBackend::new(&path, (cols as u32 * 520, rows as u32 * 340 + 50)).into_drawing_area();
+    root.fill(&WHITE).map_err(|x| e(x.to_string()))?;
+    let root = root
+        .titled(&format!("{}: distance error ||h_d - h||, one panel per robot", scenario.name), ("sans-serif", 22))
+        .map_err(|x| e(x.to_string()))?;
+    let panels = root.split_evenly((rows, cols));
+    for (area, plant) in panels.iter().zip(plants) {
+        let mine: Vec<(usize, &RunResult)> = results
+            .iter()
+            .filter_map(|r| {
+                let (p, l) = r.name.split_once('/')?;
+                (p == *plant).then(|| (laws.iter().position(|x| *x == l).unwrap_or(0), r))
+            })
+            .collect();
+        let (_, y1) = range(mine.iter().flat_map(|(_, r)| decimated(&r.samples).map(|s| s.dist_error)));
+        let mut chart = ChartBuilder::on(area)
+            .caption(*plant, ("sans-serif", 17))
+            .margin(8)
+            .x_label_area_size(35)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..scenario.duration_s, 0.0..y1)
+            .map_err(|x| e(x.to_string()))?;
+        chart
+            .configure_mesh()
+            .x_desc("t [s]")
+            .y_desc("error [m]")
+            .label_style(("sans-serif", 12))
+            .draw()
+            .map_err(|x| e(x.to_string()))?;
+        for (k, r) in mine {
+            let c = PALETTE[k % PALETTE.len()];
+            let law = laws[k].to_string();
+            chart
+                .draw_series(LineSeries::new(decimated(&r.samples).map(|s| (s.t, s.dist_error)), c.stroke_width(2)))
+                .map_err(|x| e(x.to_string()))?
+                .label(law)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 12))
+            .draw()
+            .map_err(|x| e(x.to_string()))?;
+    }
+    root.present().map_err(|x| e(x.to_string()))?;
+    Ok(path.clone())
+}
+
+fn distance_error_one(dir: &Path, scenario: &Scenario, results: &[RunResult]) -> Result<PathBuf, OutputError> {
     let path = dir.join("distance_error.png");
     let e = plot_err(path.clone());
     let (_, y1) = range(results.iter().flat_map(|r| decimated(&r.samples).map(|s| s.dist_error)));
@@ -157,8 +243,10 @@ fn distance_error(dir: &Path, scenario: &Scenario, results: &[RunResult]) -> Res
 }
 
 /// For runs named `<plant>/<law>` (the robustness benchmark): the last window's mean distance
-/// error of every law on every plant, one series per law, on a log scale: `laws.png`.
+/// error of every law on every plant, one row per plant (its name at the left, where names of
+/// any length do not overlap), one marker colour per law, on a log scale: `laws.png`.
 fn laws(dir: &Path, scenario: &Scenario, results: &[RunResult]) -> Result<Option<PathBuf>, OutputError> {
+    let Some((plants, law_names)) = plants_and_laws(results) else { return Ok(None) };
     let split: Vec<(&str, &str, f64)> = results
         .iter()
         .filter_map(|r| {
@@ -166,56 +254,68 @@ fn laws(dir: &Path, scenario: &Scenario, results: &[RunResult]) -> Result<Option
             Some((plant, law, r.metrics.windows().last()?.mean_dist_error_m))
         })
         .collect();
-    if split.len() != results.len() || split.is_empty() {
+    if split.len() != results.len() {
         return Ok(None);
-    }
-    let mut plants: Vec<&str> = vec![];
-    let mut law_names: Vec<&str> = vec![];
-    for (p, l, _) in &split {
-        if !plants.contains(p) {
-            plants.push(p);
-        }
-        if !law_names.contains(l) {
-            law_names.push(l);
-        }
     }
     let path = dir.join("laws.png");
     let e = plot_err(path.clone());
     let (lo, hi) = split.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), s| (lo.min(s.2), hi.max(s.2)));
-    let root = BitMapBackend::new(&path, (900, 550)).into_drawing_area();
+    let longest = plants.iter().map(|p| p.len()).max().unwrap_or(8) as u32;
+    let height = 140 + 55 * plants.len() as u32;
+    let root = BitMapBackend::new(&path, (1000, height)).into_drawing_area();
     root.fill(&WHITE).map_err(|x| e(x.to_string()))?;
     let last = scenario.windows.last().map_or(String::new(), |w| format!(" ({:.0}-{:.0} s)", w.from_s, w.to_s));
+    // the first plant at the top
+    let n = plants.len() as f64;
+    let row = |k: usize| n - 1.0 - k as f64;
     let mut chart = ChartBuilder::on(&root)
-        .caption(format!("{}: mean distance error after adaptation{last}", scenario.name), ("sans-serif", 22))
+        .caption(format!("{}: mean distance error after adaptation{last}", scenario.name), ("sans-serif", 20))
         .margin(15)
         .x_label_area_size(45)
-        .y_label_area_size(70)
-        .build_cartesian_2d(-0.5..plants.len() as f64 - 0.5, ((lo * 0.7).max(1e-5)..hi * 1.5).log_scale())
+        .y_label_area_size(20 + 8 * longest)
+        // room at the right for the legend, clear of the markers
+        .build_cartesian_2d(((lo * 0.7).max(1e-5)..hi * 6.0).log_scale(), -0.5..n - 0.5)
         .map_err(|x| e(x.to_string()))?;
     let names = plants.clone();
     chart
         .configure_mesh()
-        .x_labels(plants.len())
-        .x_label_formatter(&|x| names.get(x.round() as usize).map_or(String::new(), |n| n.to_string()))
-        .y_label_formatter(&|y| format!("{y:.3}"))
-        .x_desc("robot")
-        .y_desc("distance error [m]")
-        .label_style(("sans-serif", 15))
+        .y_labels(plants.len())
+        .y_label_formatter(&|y| {
+            let k = (n - 1.0 - y).round();
+            if (y - y.round()).abs() < 1e-6 && k >= 0.0 {
+                names.get(k as usize).map_or(String::new(), |s| s.to_string())
+            } else {
+                String::new()
+            }
+        })
+        // labels at 1, 2 and 5 of each decade only: the log axis' other ticks would run together
+        .x_label_formatter(&|x| {
+            let m = x / 10f64.powf(x.log10().floor());
+            let label = [1.0, 2.0, 5.0].iter().any(|k| (m - k).abs() < 0.02 * k);
+            if label {
+                format!("{x}")
+            } else {
+                String::new()
+            }
+        })
+        .x_desc("distance error [m], log scale")
+        .label_style(("sans-serif", 14))
         .draw()
         .map_err(|x| e(x.to_string()))?;
     for (i, law) in law_names.iter().enumerate() {
         let c = PALETTE[i % PALETTE.len()];
+        // the laws of a row side by side a little, so equal values stay visible
+        let dy = (i as f64 - (law_names.len() as f64 - 1.0) / 2.0) * 0.12;
         let pts: Vec<(f64, f64)> = plants
             .iter()
             .enumerate()
-            .filter_map(|(k, p)| split.iter().find(|s| s.0 == *p && s.1 == *law).map(|s| (k as f64, s.2)))
+            .filter_map(|(k, p)| split.iter().find(|s| s.0 == *p && s.1 == *law).map(|s| (s.2, row(k) + dy)))
             .collect();
         chart
-            .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
+            .draw_series(pts.iter().map(|&p| Circle::new(p, 6, c.filled())))
             .map_err(|x| e(x.to_string()))?
             .label(law.to_string())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
-        chart.draw_series(pts.iter().map(|&p| Circle::new(p, 5, c.filled()))).map_err(|x| e(x.to_string()))?;
+            .legend(move |(x, y)| Circle::new((x + 10, y), 5, c.filled()));
     }
     legend(&mut chart).map_err(|x| e(x.to_string()))?;
     root.present().map_err(|x| e(x.to_string()))?;
