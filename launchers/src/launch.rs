@@ -104,6 +104,7 @@ impl Recorder {
         out: PathBuf,
         config: Option<&std::path::Path>,
         flags: &ScenarioFlags,
+        progress: Option<&Progress>,
     ) -> Result<Recorder, String> {
         let mut cmd = Command::new(bin);
         cmd.args(["--robot", robot]).arg("--out").arg(&out);
@@ -114,7 +115,13 @@ impl Recorder {
             cmd.arg("--config").arg(c);
         }
         flags.pass(&mut cmd);
-        let child = spawn_bound(cmd)?;
+        if let Some(p) = progress {
+            p.prepare(&mut cmd);
+        }
+        let mut child = spawn_bound(cmd)?;
+        if let Some(p) = progress {
+            p.attach(&mut child);
+        }
         // it subscribes before the others publish
         std::thread::sleep(Duration::from_millis(200));
         Ok(Recorder { child, out })
@@ -164,6 +171,81 @@ impl ScenarioFlags {
         }
         if self.json {
             cmd.arg("--json");
+        }
+    }
+}
+
+/// A progress bar on the launcher's terminal, for runs of a known length: the children's
+/// stderr is passed through the launcher line by line, so their logs print above the bar,
+/// whole, and none is lost. Off (the children's stderr left as it is) when stderr is not a
+/// terminal or the run is short.
+pub struct Progress {
+    bar: Option<indicatif::ProgressBar>,
+    scale: f64,
+    readers: std::sync::Mutex<Vec<std::thread::JoinHandle<()>>>,
+}
+
+impl Progress {
+    /// A bar over `total_s` of simulated time run `scale` times faster than real time; none
+    /// when stderr is not a terminal or the run takes under 3 s of wall time.
+    pub fn new(total_s: Option<f64>, scale: f64) -> Progress {
+        use std::io::IsTerminal;
+        let bar = total_s.filter(|t| t.is_finite() && t / scale >= 3.0 && std::io::stderr().is_terminal()).map(|t| {
+            let bar = indicatif::ProgressBar::new(t.round() as u64);
+            let style = indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} s simulated, {elapsed} ({msg})")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar());
+            bar.set_style(style);
+            bar.set_message(format!("{scale}x"));
+            bar
+        });
+        Progress { bar, scale, readers: std::sync::Mutex::new(vec![]) }
+    }
+
+    /// Whether the bar shows.
+    pub fn shown(&self) -> bool {
+        self.bar.is_some()
+    }
+
+    /// Makes `cmd`'s stderr a pipe the bar reads (when it shows).
+    pub fn prepare(&self, cmd: &mut Command) {
+        if self.bar.is_some() {
+            cmd.stderr(std::process::Stdio::piped());
+        }
+    }
+
+    /// Passes `child`'s stderr through, line by line, above the bar.
+    pub fn attach(&self, child: &mut Child) {
+        let (Some(bar), Some(err)) = (self.bar.clone(), child.stderr.take()) else { return };
+        let t = std::thread::spawn(move || {
+            use std::io::{BufRead, Write};
+            for line in std::io::BufReader::new(err).lines() {
+                let Ok(line) = line else { break };
+                // suspend runs the closure whether the bar still shows or not: no line is lost
+                bar.suspend(|| {
+                    let _ = writeln!(std::io::stderr(), "{line}");
+                });
+            }
+        });
+        if let Ok(mut r) = self.readers.lock() {
+            r.push(t);
+        }
+    }
+
+    /// The run has gone on for `wall_s` of wall time.
+    pub fn at(&self, wall_s: f64) {
+        if let Some(b) = &self.bar {
+            b.set_position(((wall_s * self.scale).round() as u64).min(b.length().unwrap_or(0)));
+        }
+    }
+
+    /// Clears the bar and waits for the children's last lines (call once they exited).
+    pub fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+        let readers = self.readers.lock().map(|mut r| std::mem::take(&mut *r)).unwrap_or_default();
+        for t in readers {
+            let _ = t.join();
         }
     }
 }

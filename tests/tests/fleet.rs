@@ -51,8 +51,11 @@ fn a_fleet_runs_each_robot_as_its_own_system_with_one_recorder() {
         // the plant logs each answer's latency (every period was answered in time: the headline)
         let lat = log.present_f64s("latency_us");
         assert!(lat.len() > 150 && lat.iter().all(|v| *v > 0.0 && *v < 250_000.0), "{id}: latencies {lat:?}");
-        let mono = log.f64s("mono_ns");
-        phases.push((mono[0] as u64 % 10_000_000) as f64 / 1e6);
+        // the median phase of the states' publication in the 10 ms (wall) period: a late tick
+        // (a stall, a busy test machine) moves one row, not the grid
+        let mut phase: Vec<f64> = log.f64s("mono_ns").iter().map(|&t| (t as u64 % 10_000_000) as f64 / 1e6).collect();
+        phase.sort_by(f64::total_cmp);
+        phases.push(phase[phase.len() / 2]);
         let rec = out.join("recording").join(id);
         assert!(std::fs::read_dir(&rec).unwrap().count() >= 1, "{id}: a recording in {}", rec.display());
         // each robot's recording stands alone: it replays

@@ -335,3 +335,70 @@ fn on_a_busy_host_the_main_job_equals_the_experiment_or_says_which_periods_were_
         }
     }
 }
+
+/// What a terminal shows of `bytes`: escape sequences removed, carriage returns as line ends.
+fn on_screen(bytes: &[u8]) -> Vec<String> {
+    let t = String::from_utf8_lossy(bytes);
+    let mut out = String::new();
+    let mut chars = t.chars().peekable();
+    while let Some(c) = chars.next() {
+        if c == '\u{1b}' {
+            // CSI: ESC [ params final-byte
+            if chars.peek() == Some(&'[') {
+                chars.next();
+                for d in chars.by_ref() {
+                    if d.is_ascii_alphabetic() {
+                        break;
+                    }
+                }
+            }
+        } else if c == '\r' {
+            out.push('\n');
+        } else {
+            out.push(c);
+        }
+    }
+    out.lines().map(str::to_string).filter(|l| !l.trim().is_empty()).collect()
+}
+
+#[test]
+fn a_long_run_on_a_terminal_shows_a_progress_bar_with_the_logs_above_it_whole() {
+    let _g = serial();
+    if Command::new("script").arg("--version").output().is_err() {
+        eprintln!("skipped: no `script` (util-linux) for a pseudo-terminal");
+        return;
+    }
+    let dir = TempDir::new("progress");
+    let robot = robot_id("progress");
+    let out = dir.path().join("out");
+    let line =
+        format!("{} --robot {robot} --duration-s 40 --no-record --out {}", bin("sim-system").display(), out.display());
+    let typescript = dir.path().join("typescript");
+    let st = Command::new("script")
+        .args(["-qec", &line])
+        .arg(&typescript)
+        .env_remove("CARGO")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    let screen = on_screen(&std::fs::read(&typescript).unwrap());
+    let all = screen.join("\n");
+    assert_eq!(st.code(), Some(0), "{all}");
+    assert!(screen.iter().any(|l| l.contains("/40 s simulated")), "a bar on the terminal:\n{all}");
+    // the children's logs pass through the launcher whole, above the bar, none lost
+    for whole in [
+        "controller ready; waiting for the first state",
+        "plant-sim stopped; robot at rest",
+        "controller stopped: sent a final zero command",
+    ] {
+        assert!(screen.iter().any(|l| l.contains(whole) && !l.contains("simulated")), "`{whole}`:\n{all}");
+    }
+    assert!(screen.iter().any(|l| l.starts_with("mean distance error over 40 s")), "the headline:\n{all}");
+    // not on a terminal: no bar
+    let o =
+        output("sim-system", &["--robot", &robot, "--duration-s", "40", "--no-record", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0));
+    assert!(!text(&o.stderr).contains("s simulated"), "{}", text(&o.stderr));
+    assert!(text(&o.stderr).contains("controller ready"), "the children's logs as before");
+}

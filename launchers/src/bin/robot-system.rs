@@ -171,6 +171,7 @@ fn run(args: Args) -> Result<ExitCode, String> {
             args.out.join("recording"),
             args.config.as_deref(),
             &launch::ScenarioFlags { run: args.run.clone(), set: args.set.clone(), json: args.json },
+            None,
         )?;
         eprintln!("robot-system: recording into {}", r.out.display());
         Some(r)

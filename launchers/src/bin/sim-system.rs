@@ -84,6 +84,7 @@ fn spawn(
     log: &Path,
     duration_s: Option<f64>,
     phase_ms: Option<f64>,
+    progress: &launch::Progress,
 ) -> Result<Child, String> {
     let mut cmd = Command::new(bin);
     cmd.args(["run", "--robot", robot]).arg("--log").arg(log);
@@ -105,7 +106,10 @@ fn spawn(
     if let Some(p) = phase_ms {
         cmd.args(["--phase-ms", &p.to_string()]);
     }
-    launch::spawn_bound(cmd)
+    progress.prepare(&mut cmd);
+    let mut child = launch::spawn_bound(cmd)?;
+    progress.attach(&mut child);
+    Ok(child)
 }
 
 /// The run's headline from the controller's log, by the lab's `experiment --from-log`: the
@@ -294,6 +298,8 @@ fn run(args: Args) -> Result<ExitCode, String> {
             args.out.display()
         );
     }
+    // a progress bar on a terminal, for a run of a known length (the children's logs above it)
+    let progress = launch::Progress::new(duration_s.filter(|_| !args.idle), scale);
     let rec = if args.no_record {
         None
     } else {
@@ -304,6 +310,7 @@ fn run(args: Args) -> Result<ExitCode, String> {
             args.out.join("recording"),
             args.config.as_deref(),
             &args.scenario,
+            Some(&progress),
         )?;
         eprintln!("sim-system: recording into {}", r.out.display());
         Some(r)
@@ -313,7 +320,7 @@ fn run(args: Args) -> Result<ExitCode, String> {
     let plant_s = duration_s.map(|d| d + loaded.scenario.process_period_s());
     let mut failed = None;
     for m in members.iter_mut() {
-        match spawn(ctl_bin, &args, &m.robot, &m.ctl_log, None, None) {
+        match spawn(ctl_bin, &args, &m.robot, &m.ctl_log, None, None, &progress) {
             Ok(c) => m.ctl = Some(c),
             Err(e) => {
                 failed = Some(e);
@@ -336,7 +343,7 @@ fn run(args: Args) -> Result<ExitCode, String> {
     }
     if failed.is_none() {
         for (i, m) in members.iter_mut().enumerate() {
-            match spawn(plant_bin, &args, &m.robot, &m.plant_log, plant_s, phase(i)) {
+            match spawn(plant_bin, &args, &m.robot, &m.plant_log, plant_s, phase(i), &progress) {
                 Ok(p) => m.plant = Some(p),
                 Err(e) => {
                     failed = Some(e);
@@ -347,6 +354,7 @@ fn run(args: Args) -> Result<ExitCode, String> {
     }
     if let Some(e) = failed {
         stop_all(&mut members, rec);
+        progress.finish();
         return Err(e);
     }
     // each plant ends its run on its simulated time (a stall of the machine pauses it, so the
@@ -377,9 +385,11 @@ fn run(args: Args) -> Result<ExitCode, String> {
             early = Some(format!("plant-sim had not ended the run after {:.0} s", started.elapsed().as_secs_f64()));
             break;
         }
+        progress.at(started.elapsed().as_secs_f64());
         std::thread::sleep(Duration::from_millis(50));
     }
     stop_all(&mut members, rec);
+    progress.finish();
     for m in &members {
         let (ctl, plant) = (launch::describe(m.ctl_code), launch::describe(m.plant_done.flatten()));
         let (p, c) = (m.plant_log.display(), m.ctl_log.display());
