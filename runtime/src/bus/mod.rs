@@ -26,7 +26,6 @@
 
 use std::time::Duration;
 
-use iceoryx2::node::{NodeDetails, NodeView};
 use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::prelude::*;
@@ -37,13 +36,18 @@ use shared_types::{Diagnostics, RobotState, Telemetry, VelocityCommand};
 mod ports;
 mod janitor;
 mod mission;
+mod nodes;
+mod root;
 
 pub use janitor::Janitor;
 pub use mission::{
     MissionClient, MissionKeeper, MissionRecordPublisher, MissionServer, MissionStatusPublisher,
     MissionStatusSubscriber,
 };
+pub use nodes::{Peer, Role};
 pub use ports::*;
+use root::config_for;
+pub use root::{root_dir, ROOT_ENV};
 
 type Svc = ipc::Service;
 
@@ -104,62 +108,6 @@ fn iox<E: core::fmt::Debug>(context: impl Into<String>) -> impl FnOnce(E) -> Bus
     move |e| BusError::Iceoryx { context: context.into(), message: format!("{e:?}") }
 }
 
-/// The environment variable that moves iceoryx2's root directory (default `/tmp/iceoryx2`).
-/// Every process of a system must see the same one.
-pub const ROOT_ENV: &str = "PIONEER_IOX2_ROOT";
-
-/// The iceoryx2 root directory the processes use: `$PIONEER_IOX2_ROOT`, else iceoryx2's
-/// default.
-pub fn root_dir() -> std::path::PathBuf {
-    match std::env::var_os(ROOT_ENV).filter(|v| !v.is_empty()) {
-        Some(v) => v.into(),
-        None => Config::default().global.root_path().to_string().into(),
-    }
-}
-
-/// The iceoryx2 configuration of `robot`'s processes: the root directory of [`root_dir`],
-/// checked (created if missing, with this user's permissions; a clear error when this user
-/// cannot write it), and a node directory of the robot's own (`nodes/<robot>`), so that the
-/// janitor and the role checks list this robot's nodes only: the cost of a scan does not grow
-/// with the number of robots on the host.
-fn config_for(robot: &str) -> Result<Config, BusError> {
-    use iceoryx2_bb_system_types::path::Path as IoxPath;
-    let root = root_dir();
-    let dir = root.display().to_string().trim_end_matches('/').to_string();
-    let root_err = |why: String| BusError::Root { dir: dir.clone(), why };
-    if !root.is_absolute() {
-        return Err(root_err("not an absolute path".into()));
-    }
-    // each level: used if this user may write it, made (with this user's permissions) if missing
-    for d in [root.clone(), root.join("nodes"), root.join("nodes").join(robot)] {
-        match std::fs::metadata(&d) {
-            Ok(m) => {
-                let c = std::ffi::CString::new(d.as_os_str().as_encoded_bytes())
-                    .map_err(|_| root_err("contains a NUL".into()))?;
-                // SAFETY: access reads a NUL-terminated path.
-                if unsafe { libc::access(c.as_ptr(), libc::W_OK | libc::X_OK) } != 0 {
-                    use std::os::unix::fs::MetadataExt;
-                    // SAFETY: geteuid has no preconditions.
-                    let me = unsafe { libc::geteuid() };
-                    let (owner, mode) = (m.uid(), m.mode() & 0o7777);
-                    let what = d.display();
-                    return Err(root_err(format!(
-                        "{what} is not writable by uid {me} (owner uid {owner}, mode {mode:o})"
-                    )));
-                }
-            }
-            Err(_) => std::fs::create_dir(&d)
-                .or_else(|e| if d.is_dir() { Ok(()) } else { Err(e) })
-                .map_err(|e| root_err(format!("cannot create {}: {e}", d.display())))?,
-        }
-    }
-    let mut config = Config::default();
-    let path = |p: &str| IoxPath::new(p.as_bytes()).map_err(|e| root_err(format!("not usable by iceoryx2: {e:?}")));
-    config.global.set_root_path(&path(&dir)?);
-    config.global.node.directory = path(&format!("nodes/{robot}"))?;
-    Ok(config)
-}
-
 /// The names of one robot's services.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ServiceNames {
@@ -204,50 +152,6 @@ pub struct Bus {
     names: ServiceNames,
 }
 
-/// Whether a node of this robot is alive.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Peer {
-    /// The node name, `<robot>/<role>`.
-    pub name: String,
-    /// Alive (false: died without cleaning up).
-    pub alive: bool,
-    /// The process that made it.
-    pub pid: Option<i32>,
-    /// The node's unique id.
-    pub id: u128,
-}
-
-/// The roles a robot has one process for: a second one is refused before it starts anything.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Role {
-    /// The robot side: `plant-sim` or `bridge-serial` (one of them per robot).
-    RobotSide,
-    /// `controller`.
-    Controller,
-    /// `recorder`.
-    Recorder,
-}
-
-impl Role {
-    /// The node roles (`<robot>/<role>`) that hold it.
-    pub fn holders(self) -> &'static [&'static str] {
-        match self {
-            Role::RobotSide => &["plant-sim", "bridge-serial"],
-            Role::Controller => &["controller"],
-            Role::Recorder => &["recorder"],
-        }
-    }
-
-    /// What it is called in an error.
-    pub fn name(self) -> &'static str {
-        match self {
-            Role::RobotSide => "robot side (plant-sim or bridge-serial)",
-            Role::Controller => "controller",
-            Role::Recorder => "recorder",
-        }
-    }
-}
-
 impl Bus {
     /// Joins the services of `robot` as `<robot>/<role>`, after removing dead nodes' resources.
     pub fn open(robot: &str, role: &str) -> Result<Self, BusError> {
@@ -279,71 +183,6 @@ impl Bus {
     /// The service names.
     pub fn names(&self) -> &ServiceNames {
         &self.names
-    }
-
-    /// Removes the resources of this robot's dead nodes (`<robot>/...`; another robot's are its
-    /// own processes' business); returns how many were cleaned.
-    pub fn cleanup_dead_nodes(&self) -> u64 {
-        let prefix = format!("{}/", self.robot);
-        let mut dead = vec![];
-        let listed = Node::<Svc>::list(self.node.config(), |state| {
-            if let NodeState::Dead(v) = state {
-                if v.details().as_ref().is_some_and(|d| d.name().to_string().starts_with(&prefix)) {
-                    dead.push(v);
-                }
-            }
-            CallbackProgression::Continue
-        });
-        if listed.is_err() {
-            return 0;
-        }
-        // a process's janitor node dies with it: it is removed, but the process counts once
-        let mut processes = 0;
-        for v in dead {
-            let janitor = v.details().as_ref().is_some_and(|d| d.name().to_string().ends_with("-janitor"));
-            if v.try_remove_stale_resources().is_ok() && !janitor {
-                processes += 1;
-            }
-        }
-        processes
-    }
-
-    /// The nodes of this robot that iceoryx2 knows, alive or dead.
-    pub fn peers(&self) -> Result<Vec<Peer>, BusError> {
-        let prefix = format!("{}/", self.robot);
-        let mut out = vec![];
-        let name_of = |d: &Option<NodeDetails>| d.as_ref().map(|d| d.name().to_string());
-        Node::<Svc>::list(self.node.config(), |state| {
-            let (name, alive, id) = match &state {
-                NodeState::Alive(v) => (name_of(v.details()), true, Some(*v.id())),
-                NodeState::Dead(v) => (name_of(v.details()), false, Some(*v.id())),
-                _ => (None, false, None),
-            };
-            if let (Some(n), Some(id)) = (name.filter(|n| n.starts_with(&prefix)), id) {
-                let pid = id.pid::<Svc>().ok().map(|p| p.value());
-                out.push(Peer { name: n, alive, pid, id: id.value() });
-            }
-            CallbackProgression::Continue
-        })
-        .map_err(iox("list nodes"))?;
-        Ok(out)
-    }
-
-    /// The live process (other than this one) that holds `role` for this robot, if any.
-    pub fn holder(&self, role: Role) -> Result<Option<Peer>, BusError> {
-        let me = self.node.id().value();
-        let names: Vec<String> = role.holders().iter().map(|r| format!("{}/{r}", self.robot)).collect();
-        Ok(self.peers()?.into_iter().find(|p| p.alive && p.id != me && names.contains(&p.name)))
-    }
-
-    /// Refuses to go on when another live process holds `role` for this robot, naming it.
-    pub fn claim(&self, role: Role) -> Result<(), BusError> {
-        match self.holder(role)? {
-            Some(p) => {
-                Err(BusError::RoleTaken { robot: self.robot.clone(), role: role.name(), holder: p.name, pid: p.pid })
-            }
-            None => Ok(()),
-        }
     }
 
     fn service_name(name: &str) -> Result<ServiceName, BusError> {
