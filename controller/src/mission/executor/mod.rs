@@ -18,6 +18,9 @@
 //! Sans-IO and bounded: requests arrive as values, the queue has a fixed capacity, a mission's
 //! reference is built (and allocates) only when it is accepted or becomes active.
 
+mod record;
+mod requests;
+
 use std::collections::VecDeque;
 
 use shared_types::config::{Limits, MissionConfig, OnNewSession};
@@ -61,6 +64,42 @@ struct Current {
     high_since: Option<f64>,
     stall_since: Option<f64>,
     end_since: Option<f64>,
+}
+
+impl Current {
+    /// A mission coming into force in `state`, from `time` at `start`, its error counters at
+    /// zero; `spec` a runtime mission's (its kind) or none for the scenario's.
+    fn new(
+        id: u64,
+        spec: Option<(MissionSpec, Vec<u8>)>,
+        reference: MissionReference,
+        time: TimeMap,
+        start: Start,
+        state: MissionState,
+    ) -> Current {
+        let scenario = spec.is_none();
+        let (spec, bytes) =
+            spec.unwrap_or_else(|| (MissionSpec { name: "scenario".into(), ..Default::default() }, vec![]));
+        let kind = if scenario { MissionKind::Trajectory } else { spec.kind() };
+        Current {
+            id,
+            spec,
+            bytes,
+            kind,
+            scenario,
+            reference,
+            time,
+            start,
+            state,
+            stopping: None,
+            err_now: 0.0,
+            err_sum: 0.0,
+            err_n: 0,
+            high_since: None,
+            stall_since: None,
+            end_since: None,
+        }
+    }
 }
 
 /// How the last mission ended, for the status once none is in force.
@@ -122,23 +161,10 @@ impl Missions {
     /// With the scenario's trajectory as the default mission, or none (`--idle`).
     pub fn new(cfg: MissionConfig, limits: Limits, a: f64, scenario: Option<Trajectory>) -> Self {
         let scenario_trajectory = scenario.clone();
-        let current = scenario.map(|tr| Current {
-            id: SCENARIO_ID,
-            spec: MissionSpec { name: "scenario".into(), ..Default::default() },
-            bytes: vec![],
-            kind: MissionKind::Trajectory,
-            scenario: true,
-            reference: MissionReference::scenario(tr),
-            time: TimeMap::running_from(0.0),
-            start: Start { axle: Vec2::zeros(), psi: 0.0, a, frame: crate::session::Frame::IDENTITY },
-            state: MissionState::Active,
-            stopping: None,
-            err_now: 0.0,
-            err_sum: 0.0,
-            err_n: 0,
-            high_since: None,
-            stall_since: None,
-            end_since: None,
+        let current = scenario.map(|tr| {
+            let start = Start { axle: Vec2::zeros(), psi: 0.0, a, frame: crate::session::Frame::IDENTITY };
+            let (reference, time) = (MissionReference::scenario(tr), TimeMap::running_from(0.0));
+            Current::new(SCENARIO_ID, None, reference, time, start, MissionState::Active)
         });
         Self {
             cfg,
@@ -177,11 +203,6 @@ impl Missions {
         if self.current.as_ref().is_some_and(|c| c.scenario) {
             self.current = None;
         }
-    }
-
-    /// A record kept from before a restart, taken up at the first state of its session.
-    pub fn restore_from(&mut self, record: Box<MissionRecord>) {
-        self.restore = Some(record);
     }
 
     /// Whether the tracking law must start over (a mission began after none was in force).
@@ -237,24 +258,9 @@ impl Missions {
         let Some(p) = self.queue.pop_front() else { return };
         match MissionReference::build(&p.spec, &start, &self.limits, &self.cfg) {
             Ok(reference) => {
-                self.current = Some(Current {
-                    id: p.id,
-                    kind: p.spec.kind(),
-                    spec: p.spec,
-                    bytes: p.bytes,
-                    scenario: false,
-                    reference,
-                    time: TimeMap::running_from(t),
-                    start,
-                    state: MissionState::Active,
-                    stopping: None,
-                    err_now: 0.0,
-                    err_sum: 0.0,
-                    err_n: 0,
-                    high_since: None,
-                    stall_since: None,
-                    end_since: None,
-                });
+                let time = TimeMap::running_from(t);
+                let spec = Some((p.spec, p.bytes));
+                self.current = Some(Current::new(p.id, spec, reference, time, start, MissionState::Active));
                 self.restart = true;
             }
             Err(why) => {
@@ -347,225 +353,6 @@ impl Missions {
     /// The rate ramps' slope: the reference decelerates within the share of du_max.
     fn slope(&self, c: &Current) -> f64 {
         (self.cfg.accel_fraction * self.limits.du_max / c.reference.peak_speed()).clamp(0.05, 10.0)
-    }
-
-    /// Handles one request; the reply says whether it was taken and why not.
-    pub fn request(&mut self, req: &MissionRequest) -> MissionReply {
-        let (id, t) = (req.request_id, self.last_t);
-        let state = |m: &Missions| m.current.as_ref().map_or(MissionState::Idle, |c| c.state);
-        match req.op {
-            op::SEND => self.send(req),
-            op::PAUSE | op::RESUME | op::CANCEL => {
-                let Some(c) = &self.current else {
-                    if req.op == op::CANCEL && !self.queue.is_empty() {
-                        self.queue.clear();
-                        return reply(id, 0, true, MissionState::Idle, "cancelled the queued missions");
-                    }
-                    return reply(id, 0, false, MissionState::Idle, "no mission is in force");
-                };
-                if c.stopping.is_some() {
-                    return reply(id, c.id, false, c.state, "the mission is already coming to rest to end");
-                }
-                let slope = self.slope(c);
-                let c = self.current.as_mut().expect("checked");
-                match (req.op, c.state) {
-                    (op::PAUSE, MissionState::Active) => {
-                        c.time.ramp_to(t, 0.0, slope);
-                        c.state = MissionState::Paused;
-                    }
-                    (op::RESUME, MissionState::Paused) => {
-                        c.time.ramp_to(t, 1.0, slope);
-                        c.state = MissionState::Active;
-                    }
-                    (op::CANCEL, _) => {
-                        c.time.ramp_to(t, 0.0, slope);
-                        c.stopping = Some((MissionState::Cancelled, "cancelled on request".into()));
-                        if req.mission_bytes().first() == Some(&1) {
-                            self.queue.clear();
-                        }
-                    }
-                    (_, s) => {
-                        let why = if req.op == op::PAUSE { "it is not active" } else { "it is not paused" };
-                        return reply(id, c.id, false, s, &format!("mission {} is {}: {why}", c.id, s.name()));
-                    }
-                }
-                self.record_due = true;
-                let c = self.current.as_ref().expect("checked");
-                let note = if c.stopping.is_some() { "coming to rest along the limits" } else { "" };
-                reply(id, c.id, true, c.state, note)
-            }
-            op::STATUS => {
-                let mid = self.current.as_ref().map_or(self.ended.id, |c| c.id);
-                reply(id, mid, true, state(self), "")
-            }
-            other => reply(id, 0, false, state(self), &format!("unknown operation {other}")),
-        }
-    }
-
-    fn send(&mut self, req: &MissionRequest) -> MissionReply {
-        let id = req.request_id;
-        let spec = match MissionSpec::decode(req.mission_bytes()) {
-            Ok(s) => s,
-            Err(e) => return reply(id, 0, false, MissionState::Idle, &format!("refused: {e}")),
-        };
-        let Some(start) = self.last_start else {
-            return reply(id, 0, false, MissionState::Idle, "refused: no state from the robot yet");
-        };
-        // refused now if the robot could not follow it from where it is
-        if let Err(why) = MissionReference::build(&spec, &start, &self.limits, &self.cfg) {
-            return reply(id, 0, false, MissionState::Idle, &format!("refused: {why}"));
-        }
-        if self.queue.len() >= self.cfg.queue_max as usize {
-            return reply(
-                id,
-                0,
-                false,
-                MissionState::Idle,
-                &format!("refused: {} missions are queued already", self.queue.len()),
-            );
-        }
-        let mid = self.next_id;
-        self.next_id += 1;
-        let pending = Pending { id: mid, bytes: req.mission_bytes().to_vec(), spec };
-        let queue = pending.spec.queue;
-        if queue {
-            self.queue.push_back(pending);
-        } else {
-            self.queue.push_front(pending);
-            let t = self.last_t;
-            if let Some(c) = &self.current {
-                if c.stopping.is_none() {
-                    let slope = self.slope(c);
-                    let c = self.current.as_mut().expect("checked");
-                    c.time.ramp_to(t, 0.0, slope);
-                    c.stopping = Some((MissionState::Cancelled, format!("preempted by mission {mid}")));
-                }
-            }
-        }
-        self.record_due = true;
-        reply(
-            id,
-            mid,
-            true,
-            MissionState::Queued,
-            if queue { "queued" } else { "starts when the robot has come to rest" },
-        )
-    }
-
-    /// The status at monotonic time `now_ns`.
-    pub fn status(&self, now_ns: u64) -> MissionStatus {
-        let queued = self.queue.len() as u32;
-        let Some(c) = &self.current else {
-            let e = &self.ended;
-            let (fraction, left) =
-                if e.state == MissionState::Succeeded as u32 { (1.0, 0.0) } else { (f64::NAN, f64::NAN) };
-            return MissionStatus {
-                timestamp_ns: now_ns,
-                mission_id: e.id,
-                state: if e.id == 0 { MissionState::Idle as u32 } else { e.state },
-                kind: e.kind,
-                queued,
-                fraction,
-                dist_error_m: f64::NAN,
-                mean_dist_error_m: e.mean,
-                time_left_s: left,
-                elapsed_s: f64::NAN,
-                name: e.name,
-                reason: e.reason,
-                ..Default::default()
-            };
-        };
-        let tau = c.time.at(self.last_t).tau;
-        let (fraction, left) = match c.reference.duration() {
-            Some(d) if d > 0.0 => ((tau / d).clamp(0.0, 1.0), (d - tau).max(0.0)),
-            Some(_) => (1.0, 0.0),
-            None => (f64::NAN, f64::INFINITY),
-        };
-        let reason = c.stopping.as_ref().map_or(Text::default(), |(_, r)| Text::new(r));
-        MissionStatus {
-            timestamp_ns: now_ns,
-            mission_id: c.id,
-            state: c.state as u32,
-            kind: c.kind as u32,
-            queued,
-            fraction,
-            dist_error_m: c.err_now,
-            mean_dist_error_m: c.err_sum / c.err_n.max(1) as f64,
-            time_left_s: left,
-            elapsed_s: tau,
-            name: Text::new(&c.spec.name),
-            reason,
-            ..Default::default()
-        }
-    }
-
-    /// The record for the robot side to keep, when the mission in force changed.
-    pub fn take_record(&mut self, now_ns: u64, session_start_ns: u64) -> Option<Box<MissionRecord>> {
-        if !std::mem::take(&mut self.record_due) {
-            return None;
-        }
-        let mut r = Box::<MissionRecord>::default();
-        r.timestamp_ns = now_ns;
-        r.session_start_ns = session_start_ns;
-        r.next_id = self.next_id;
-        match &self.current {
-            Some(c) if !c.scenario && c.stopping.is_none() => {
-                r.mission_id = c.id;
-                r.state = c.state as u32;
-                r.anchor = [c.start.axle.x, c.start.axle.y, c.start.psi];
-                r.timing = c.time.to_array(0.0);
-                let n = c.bytes.len().min(MISSION_BYTES);
-                r.bytes[..n].copy_from_slice(&c.bytes[..n]);
-                r.len = n as u32;
-            }
-            // the scenario's mission: a restarted controller takes it up by default
-            Some(c) if c.scenario => r.mission_id = SCENARIO_ID,
-            // none, or one ending: a restarted controller holds still
-            _ => r.state = MissionState::Idle as u32,
-        }
-        Some(r)
-    }
-
-    /// Takes up a kept record of this session.
-    fn take_record_up(&mut self, rec: &MissionRecord) {
-        self.next_id = self.next_id.max(rec.next_id);
-        if rec.mission_id == SCENARIO_ID {
-            return;
-        }
-        let state = MissionState::from_code(rec.state);
-        let restored = (|| {
-            if !matches!(state, MissionState::Active | MissionState::Paused) {
-                return None;
-            }
-            let spec = MissionSpec::decode(&rec.bytes[..(rec.len as usize).min(MISSION_BYTES)]).ok()?;
-            let (time, _) = TimeMap::from_array(&rec.timing)?;
-            if !rec.anchor.iter().all(|v| v.is_finite()) {
-                return None;
-            }
-            let frame = crate::session::Frame::IDENTITY;
-            let start = Start { axle: Vec2::new(rec.anchor[0], rec.anchor[1]), psi: rec.anchor[2], a: self.a, frame };
-            let reference = MissionReference::build(&spec, &start, &self.limits, &self.cfg).ok()?;
-            Some(Current {
-                id: rec.mission_id,
-                kind: spec.kind(),
-                bytes: rec.bytes[..(rec.len as usize).min(MISSION_BYTES)].to_vec(),
-                spec,
-                scenario: false,
-                reference,
-                time,
-                start,
-                state,
-                stopping: None,
-                err_now: 0.0,
-                err_sum: 0.0,
-                err_n: 0,
-                high_since: None,
-                stall_since: None,
-                end_since: None,
-            })
-        })();
-        self.current = restored;
-        self.restart = true;
     }
 
     /// The id, state and kind of the mission in force (or the last one).
