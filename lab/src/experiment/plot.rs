@@ -73,11 +73,19 @@ pub fn write_all(dir: &Path, scenario: &Scenario, results: &[RunResult]) -> Resu
 fn legend<'a, X: Ranged, Y: Ranged>(
     chart: &mut ChartContext<'a, BitMapBackend<'a>, Cartesian2d<X, Y>>,
 ) -> Result<(), String> {
+    legend_sized(chart, 15)
+}
+
+/// [`legend`] with labels of `font` pixels (small multiples use smaller ones).
+fn legend_sized<'a, X: Ranged, Y: Ranged>(
+    chart: &mut ChartContext<'a, BitMapBackend<'a>, Cartesian2d<X, Y>>,
+    font: u32,
+) -> Result<(), String> {
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
-        .label_font(("sans-serif", 15))
+        .label_font(("sans-serif", font))
         .draw()
         .map_err(|x| x.to_string())
 }
@@ -197,13 +205,7 @@ fn distance_error_panels(
                 .label(law)
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 12))
-            .draw()
-            .map_err(|x| e(x.to_string()))?;
+        legend_sized(&mut chart, 12).map_err(|x| e(x.to_string()))?;
     }
     root.present().map_err(|x| e(x.to_string()))?;
     Ok(path.clone())
