@@ -136,7 +136,7 @@ fn report(robot: &str, streams: &[&Stream; 4], w: &Writer, write_errors: u64, wh
 /// One robot's recording: its tap, its writer, its streams' counts.
 struct Robot {
     /// The node the tap and the role claim live on.
-    _bus: runtime::Bus,
+    bus: runtime::Bus,
     tap: recorder::tap::Tap,
     w: Writer,
     streams: [Stream; 4],
@@ -151,11 +151,10 @@ impl Robot {
         rotation: Rotation,
         started: u64,
     ) -> Result<Robot, Box<dyn std::error::Error>> {
-        let robot = bus.robot().to_string();
         let tap = recorder::tap::Tap::open(&bus)?;
         let w = Writer::create(out, header, rotation, started)?;
-        info!(robot, out = %out.display(), file = %w.path().display(), "recording");
-        Ok(Robot { _bus: bus, tap, w, streams: Default::default() })
+        info!(robot = bus.robot(), out = %out.display(), file = %w.path().display(), "recording");
+        Ok(Robot { bus, tap, w, streams: Default::default() })
     }
 
     /// Drains the tap into one batch and writes it.
@@ -175,9 +174,9 @@ impl Robot {
         Ok(())
     }
 
-    fn report(&self, robot: &str, errors: u64, what: &str) {
+    fn report(&self, errors: u64, what: &str) {
         let [a, b, c, d] = &self.streams;
-        report(robot, &[a, b, c, d], &self.w, errors, what);
+        report(self.bus.robot(), &[a, b, c, d], &self.w, errors, what);
     }
 }
 
@@ -244,7 +243,7 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         }
         if summary.due(monotonic_ns()) {
             if robots.len() == 1 {
-                robots[0].report(&ids[0], sink.errors, "recorded");
+                robots[0].report(sink.errors, "recorded");
             } else {
                 fleet_report(&robots, sink.errors);
             }
@@ -253,11 +252,11 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
             break;
         }
     }
-    for (r, id) in robots.iter().zip(&ids) {
-        r.report(id, sink.errors, "recorder stopped");
+    for r in &robots {
+        r.report(sink.errors, "recorder stopped");
     }
-    for (r, id) in robots.into_iter().zip(&ids) {
-        info!(robot = %id, files_deleted = r.w.files_deleted, out = %r.w.path().display(), "recording closed");
+    for r in robots {
+        info!(robot = r.bus.robot(), files_deleted = r.w.files_deleted, out = %r.w.path().display(), "recording closed");
         r.w.finish()?;
     }
     Ok(())
