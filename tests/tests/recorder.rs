@@ -368,4 +368,9 @@ fn a_recorder_started_late_misses_nothing_from_its_start() {
     let (states, states_missed, cmds, cmds_missed) = recorded(&r);
     assert!(states > 2500 && cmds > 2500, "{states} {cmds}");
     assert_eq!((states_missed, cmds_missed), (0, 0), "{}", r.stderr());
+    // the controller ran a second before the recording: replay says why it cannot reproduce it
+    let o = Command::new(bin("replay")).arg(&out).output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("the recording starts mid-run") && stdout.contains("is not in it"), "{stdout}");
+    assert_eq!(o.status.code(), Some(5), "incomplete, not a changed controller:\n{stdout}");
 }

@@ -14,6 +14,15 @@
 //! differs where nothing is missing; 5 gaps: bit-identical up to the first, the rest not
 //! replayed; 2 bad input.
 //!
+//! A controller restarted within the recording (its commands' sequence starts over) is replayed
+//! by a fresh controller from its first command, as the restarted process was one; but the
+//! restarted process took up the robot side's kept mission record, which the recording does
+//! not hold, so its session may differ: replay counts each session's differences, and a
+//! difference only after a restart is an incomplete recording (exit 5). A recording
+//! that starts after the controller did (its first command is not the controller's first)
+//! cannot be reproduced: the controller's state then (theta^, filters, frame, mission) is not
+//! in it. Replay says so, compares anyway, and exits 5 (incomplete) if a command differs.
+//!
 //! With `--config` (and `--run`) it is a what-if: the same states through another scenario or
 //! other gains. It prints both runs' metrics side by side. With `--out DIR` it writes the CSV
 //! of both, row by row. The what-if is open loop: the states are the recorded robot's, not the
@@ -144,7 +153,13 @@ fn run(args: Args) -> Result<ExitCode, String> {
     };
     let run_name = args.run.clone().or_else(|| (!what_if).then(|| header.run.clone()));
     let run = scenario.run_named(run_name.as_deref()).map_err(|e| e.to_string())?;
-    let mut ctl = Controller::new(&run.controller, &scenario.trajectory, &base_dir).map_err(|e| e.to_string())?;
+    let fresh = || Controller::new(&run.controller, &scenario.trajectory, &base_dir).map_err(|e| e.to_string());
+    let mut ctl = fresh()?;
+    // the controller's sessions (a restart starts its commands' sequence over), and whether
+    // the recording began after the first of them
+    let (mut sessions, mut last_cmd_seq, mut late_from) = (0usize, None::<u64>, None::<u64>);
+    // per session: commands compared, commands that differ
+    let mut per_session: Vec<(u64, u64)> = vec![];
 
     // pair every recorded command with the state it answers, in recording order
     let mut states: std::collections::BTreeMap<u64, RobotState> = Default::default();
@@ -168,6 +183,22 @@ fn run(args: Args) -> Result<ExitCode, String> {
                 states.insert(msg.seq, *msg);
             }
             Record::Command { msg, .. } => {
+                match last_cmd_seq {
+                    None => {
+                        sessions = 1;
+                        per_session.push((0, 0));
+                        late_from = (msg.seq > 1).then_some(msg.seq);
+                    }
+                    Some(l) if msg.seq < l => {
+                        // a restarted controller: a new process, so a fresh controller
+                        ctl = fresh()?;
+                        answered = None;
+                        sessions += 1;
+                        per_session.push((0, 0));
+                    }
+                    _ => {}
+                }
+                last_cmd_seq = Some(msg.seq);
                 let new_state = answered != Some(msg.state_seq);
                 let replayed = if new_state {
                     // the recorder drains each stream in turn, so a command can come before its
@@ -199,6 +230,10 @@ fn run(args: Args) -> Result<ExitCode, String> {
                     stops += 1;
                     ctl.stop_command(msg.timestamp_ns)
                 };
+                if let Some(p) = per_session.last_mut() {
+                    p.0 += 1;
+                    p.1 += u64::from(!same(&replayed, msg));
+                }
                 if !same(&replayed, msg) {
                     differ += 1;
                     if first_diff.is_none() {
@@ -230,6 +265,22 @@ fn run(args: Args) -> Result<ExitCode, String> {
     }
     if missing > 0 {
         println!("  {missing} commands answer states the recording lacks: those steps cannot be replayed");
+    }
+    if sessions > 1 {
+        println!(
+            "  {sessions} controller sessions (it was restarted): each replayed by a fresh controller; a restarted \
+             one took up the robot side's kept mission record, which the recording does not hold"
+        );
+        for (k, (n, d)) in per_session.iter().enumerate() {
+            println!("  session {}: {d} of {n} commands differ", k + 1);
+        }
+    }
+    if let Some(k) = late_from {
+        println!(
+            "  the recording starts mid-run: its first command is the controller's {k}th (the recorder attached \
+             after the controller started), and the controller's state then (theta^, filters, frame, mission) \
+             is not in it: its commands cannot be reproduced bit for bit"
+        );
     }
     let rec_err = mean(steps.iter().filter_map(|s| s.recorded_error));
     let rep_err = mean(steps.iter().map(|s| s.replayed_error));
@@ -307,6 +358,11 @@ fn run(args: Args) -> Result<ExitCode, String> {
         _ if what_if => ExitCode::SUCCESS,
         _ if differ == 0 && missing == 0 && gapped => ExitCode::from(EXIT_GAPS),
         _ if differ == 0 && missing == 0 => ExitCode::SUCCESS,
+        // a recording that starts mid-run, or differs only after a restart, is incomplete, not
+        // a controller that changed
+        _ if late_from.is_some() || per_session.first().is_some_and(|p| p.1 == 0) && sessions > 1 => {
+            ExitCode::from(EXIT_GAPS)
+        }
         _ => ExitCode::FAILURE,
     })
 }
