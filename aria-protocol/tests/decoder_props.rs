@@ -15,6 +15,39 @@ fn decode_all(chunks: &[&[u8]]) -> (Vec<Packet>, Decoder) {
     (out, d)
 }
 
+/// What a resynchronising decoder owes after `garbage` followed by `copies` of `next`: every
+/// copy of `next` comes out except those that a candidate starting in the garbage covers when
+/// that candidate passes the 16-bit checksum (the protocol cannot tell such a collision, 1 in
+/// 65536, from a packet). Checks `out` against that, by position in `bytes`.
+fn check_resync(
+    bytes: &[u8],
+    garbage: usize,
+    next: &Packet,
+    copies: usize,
+    out: &[Packet],
+) -> Result<(), TestCaseError> {
+    let n = next.bytes().len();
+    let mut cursor = 0;
+    let mut others = vec![];
+    let mut recovered = 0;
+    for q in out {
+        let len = q.bytes().len();
+        let at = (cursor..=bytes.len() - len).find(|&i| &bytes[i..i + len] == q.bytes());
+        let at = at.ok_or_else(|| TestCaseError::fail(format!("{q:?} is not in the stream after byte {cursor}")))?;
+        if at >= garbage && (at - garbage) % n == 0 && q == next {
+            recovered += 1;
+        } else {
+            prop_assert!(at < garbage, "a packet other than the clean ones starts at byte {at}, after the garbage");
+            others.push(at..at + len);
+        }
+        cursor = at + len;
+    }
+    let owed =
+        (0..copies).map(|k| garbage + k * n).filter(|&s| !others.iter().any(|o| o.start < s + n && s < o.end)).count();
+    prop_assert_eq!(recovered, owed, "copies of next out of {} ({} colliding candidates)", copies, others.len());
+    Ok(())
+}
+
 fn packet() -> impl Strategy<Value = Packet> {
     (any::<u8>(), prop::collection::vec(any::<u8>(), 0..190))
         .prop_map(|(id, payload)| Packet::new(id, &payload).unwrap())
@@ -102,8 +135,8 @@ proptest! {
             bytes.extend_from_slice(p2.bytes());
         }
         let (out, _) = decode_all(&[&bytes]);
-        // every copy of p2 survives; the damaged p1 is gone
-        prop_assert_eq!(out.iter().filter(|p| **p == p2).count(), copies, "{:?}", out);
+        // every copy of p2 survives (but those under a checksum collision); the damaged p1 is gone
+        check_resync(&bytes, p1.bytes().len(), &p2, copies, &out)?;
         prop_assert!(!out.contains(&p1) || p1 == p2);
     }
 
@@ -117,12 +150,10 @@ proptest! {
         }
         let (out, _) = decode_all(&[&bytes]);
         // the truncated packet waits for bytes, fails its checksum, and the decoder rescans:
-        // every following packet is recovered. One exception: when the bytes cut off happen to
-        // equal the start of the next packet, the original packet is rebuilt from them and that
-        // one copy of `next` is consumed by it.
-        let count = out.iter().filter(|x| **x == next).count();
-        let rebuilt = p != next && out.contains(&p);
-        prop_assert!(count == copies || (rebuilt && count == copies - 1), "{count} of {copies} copies, rebuilt {rebuilt}");
+        // every following packet is recovered, but for the one case the protocol cannot tell
+        // (the truncated header's COUNT of bytes passing the checksum: the original packet
+        // rebuilt from a cut-off tail equal to the start of `next`, or a plain collision)
+        check_resync(&bytes, cut, &next, copies, &out)?;
     }
 
     #[test]
@@ -190,4 +221,32 @@ fn the_nested_header_burst_costs_no_clean_packet() {
         }
         assert_eq!(got, (1..=10).map(|k| (k, true)).collect::<Vec<_>>(), "max COUNT {max:?}");
     }
+}
+
+/// The input on which CI found the truncation property too strict: a packet cut after 122 of
+/// its 178 bytes, whose header's COUNT, completed by the next packets' bytes, passes the 16-bit
+/// checksum by chance. The decoder cannot tell it from a packet: it emits it, and the one copy
+/// of `next` wholly inside it and the one it cuts are lost; the five after it come out.
+#[test]
+fn a_checksum_collision_costs_only_the_packets_it_overlaps() {
+    let unhex = |s: &str| s.split_whitespace().map(|h| u8::from_str_radix(h, 16).unwrap()).collect::<Vec<u8>>();
+    let p = unhex(
+        "FA FB AF CE F8 AC D8 5C BF 6A 04 74 44 FB 9E B6 52 6A C6 C1 62 F4 22 BC 36 8D 03 76 9B 9A 33 FE C3 06 12 11 \
+         BA 2E FB CB EB 2F B4 22 EE 6C 62 45 F7 B0 3C A0 C4 C6 6B CB 70 CD DA 4C 0E 85 F6 C1 A5 FC 3E 04 EF C8 71 55 \
+         E5 A7 B4 75 92 18 9E DE C3 B7 A4 9B 70 08 C6 65 42 51 C6 FD 96 C2 4C 8E E5 42 F2 74 8A 6E CA 71 F1 F6 95 BB \
+         21 1D 0E E4 3E 1C 30 82 FA CD 73 72 8F 27",
+    );
+    let next = unhex(
+        "FA FB 30 F1 85 5C 66 64 3A E4 96 2B FE 27 E3 6E 53 3F 82 5C B4 5A A6 62 01 1B DD 17 1A 70 F8 E7 9F 39 4E 13 \
+         D8 D9 D8 ED B6 13 28 ED 0F 6E AF 29 C5 EA B9",
+    );
+    assert_eq!(p.len(), 122);
+    let mut bytes = p.clone();
+    for _ in 0..7 {
+        bytes.extend_from_slice(&next);
+    }
+    let (out, d) = decode_all(&[&bytes]);
+    assert_eq!(out.len(), 6, "{:?}", d.stats());
+    assert_eq!(out[0].bytes(), &bytes[..178], "the colliding candidate");
+    assert!(out[1..].iter().all(|q| q.bytes() == &next[..]));
 }
