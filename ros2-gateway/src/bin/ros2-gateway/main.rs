@@ -1,0 +1,342 @@
+//! `ros2-gateway`: one robot's streams on ROS 2 (DDS/RTPS, RustDDS through ros2-client), in
+//! the namespace `/<robot>`:
+//!
+//! | topic | type | from |
+//! |---|---|---|
+//! | `odom` | `nav_msgs/Odometry` | every state (`<robot>/state`) |
+//! | `/tf` | `tf2_msgs/TFMessage` (`odom -> base_link`) | every state |
+//! | `cmd_vel_out` | `geometry_msgs/TwistStamped` | every command the controller sent |
+//! | `diagnostics` | `diagnostic_msgs/DiagnosticArray` | once a second: link, loop, gateway |
+//! | `mission_status` | `diagnostic_msgs/DiagnosticStatus` (latched) | every mission status |
+//! | `plan` (with `--accept-paths`) | `nav_msgs/Path`, taken as a waypoint mission | ROS 2 |
+//!
+//! The loop polls the robot's subscribers every `--poll-ms` and DDS's readers; nothing it does
+//! reaches the control loop but a mission request, which the controller answers between steps.
+
+use std::process::ExitCode;
+use std::time::Duration;
+
+use clap::Parser;
+use ros2_client::{Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher, Subscription};
+use ros2_gateway::health::Health;
+use ros2_gateway::msgs::{DiagnosticArray, DiagnosticStatus, Odometry, Path, TfMessage, TwistStamped};
+use ros2_gateway::odometry::{self, Frames, TimeMap, Uncertainty};
+use ros2_gateway::{plan, qos};
+use runtime::bus::{
+    CommandSubscriber, DiagnosticsSubscriber, MissionClient, MissionStatusSubscriber, StateSubscriber,
+    TelemetrySubscriber, TAP_BUFFER,
+};
+use runtime::clock::monotonic_ns;
+use runtime::monitor::Every;
+use shared_types::mission::MissionRequest;
+use tracing::{info, warn};
+
+const BIN: &str = "ros2-gateway";
+
+/// Serves one robot on ROS 2: odometry, tf, commands, diagnostics and the mission status out;
+/// paths in with --accept-paths.
+#[derive(Parser, Debug)]
+#[command(name = "ros2-gateway", version)]
+struct Args {
+    #[command(flatten)]
+    common: runtime::cli::CommonArgs,
+    /// ROS 2 domain id (default: $ROS_DOMAIN_ID, else 0).
+    #[arg(long)]
+    domain_id: Option<u16>,
+    /// The robot's ROS 2 namespace (default: the robot id, with every character a ROS name
+    /// does not allow made `_`).
+    #[arg(long)]
+    namespace: Option<String>,
+    /// Prefix of the frame ids (`<prefix>/odom`, `<prefix>/base_link`), for several robots in
+    /// one tf tree (default: none, REP 105's `odom` and `base_link`).
+    #[arg(long, default_value = "")]
+    frame_prefix: String,
+    /// Take a `nav_msgs/Path` on the plan topic as a mission: anything from the network that
+    /// moves the robot is off unless asked for.
+    #[arg(long)]
+    accept_paths: bool,
+    /// The topic paths come on (relative: in the robot's namespace).
+    #[arg(long, default_value = "plan")]
+    plan_topic: String,
+    /// Poses within this of the simplified path are dropped [m].
+    #[arg(long, default_value_t = plan::Thinning::default().tolerance_m)]
+    path_tolerance_m: f64,
+    /// Kept waypoints are at least this far apart [m].
+    #[arg(long, default_value_t = plan::Thinning::default().min_spacing_m)]
+    path_min_spacing_m: f64,
+    /// Standard deviation of the odometry's x and y, for the pose covariance [m].
+    #[arg(long, default_value_t = Uncertainty::default().position_var.sqrt())]
+    position_stddev_m: f64,
+    /// Standard deviation of the odometry's heading [rad].
+    #[arg(long, default_value_t = Uncertainty::default().heading_var.sqrt())]
+    heading_stddev_rad: f64,
+    /// How often the robot's streams are polled [ms].
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..=1000))]
+    poll_ms: u64,
+}
+
+fn main() -> ExitCode {
+    let args = runtime::cli::parse::<Args>(BIN);
+    runtime::logging::init(args.common.json);
+    match run(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => runtime::cli::fail(BIN, e),
+    }
+}
+
+/// A ROS name for `robot`: ROS 2 allows letters, digits and `_`, not a leading digit.
+fn ros_namespace(robot: &str) -> String {
+    let mut s: String = robot.chars().map(|c| if c.is_ascii_alphanumeric() || c == '_' { c } else { '_' }).collect();
+    if s.starts_with(|c: char| c.is_ascii_digit()) {
+        s.insert(0, '_');
+    }
+    s
+}
+
+struct Ros {
+    node: Node,
+    odom: Publisher<Odometry>,
+    tf: Publisher<TfMessage>,
+    cmd: Publisher<TwistStamped>,
+    diag: Publisher<DiagnosticArray>,
+    mission: Publisher<DiagnosticStatus>,
+    plan: Option<Subscription<Path>>,
+}
+
+fn ros(args: &Args, ns: &str) -> Result<Ros, String> {
+    let domain = match args.domain_id {
+        Some(d) => d,
+        None => match std::env::var("ROS_DOMAIN_ID") {
+            Ok(v) => v.trim().parse().map_err(|_| format!("ROS_DOMAIN_ID={v:?} is not a domain id (0-232)"))?,
+            Err(_) => 0,
+        },
+    };
+    if domain > 232 {
+        return Err(format!("--domain-id {domain}: ROS 2 domain ids are 0-232"));
+    }
+    let context = Context::with_options(ContextOptions::new().domain_id(domain))
+        .map_err(|e| format!("start DDS on domain {domain}: {e:?}"))?;
+    let ns_abs = format!("/{ns}");
+    let mut node = context
+        .new_node(
+            NodeName::new(&ns_abs, "ros2_gateway").map_err(|e| format!("--namespace {ns:?}: {e:?}"))?,
+            NodeOptions::new().enable_rosout(false),
+        )
+        .map_err(|e| format!("create the ROS 2 node: {e:?}"))?;
+    let name = |base: &str| Name::new(&ns_abs, base).map_err(|e| format!("topic {ns_abs}/{base}: {e:?}"));
+    let topic = |node: &Node, n: Name, pkg: &str, ty: &str, q: &ros2_client::QosProfile| {
+        node.create_topic(&n, MessageTypeName::new(pkg, ty), q).map_err(|e| format!("topic {pkg}/{ty}: {e:?}"))
+    };
+    let err = |what: &'static str| move |e| format!("create the {what} publisher: {e:?}");
+    let t = topic(&node, name("odom")?, "nav_msgs", "Odometry", &qos::sensor_data())?;
+    let odom = node.create_publisher(&t, None).map_err(err("odom"))?;
+    let t = topic(&node, Name::new("/", "tf").map_err(|e| format!("{e:?}"))?, "tf2_msgs", "TFMessage", &qos::tf())?;
+    let tf = node.create_publisher(&t, None).map_err(err("tf"))?;
+    let t = topic(&node, name("cmd_vel_out")?, "geometry_msgs", "TwistStamped", &qos::sensor_data())?;
+    let cmd = node.create_publisher(&t, None).map_err(err("cmd_vel_out"))?;
+    let t = topic(&node, name("diagnostics")?, "diagnostic_msgs", "DiagnosticArray", &qos::default())?;
+    let diag = node.create_publisher(&t, None).map_err(err("diagnostics"))?;
+    let t = topic(&node, name("mission_status")?, "diagnostic_msgs", "DiagnosticStatus", &qos::latched())?;
+    let mission = node.create_publisher(&t, None).map_err(err("mission_status"))?;
+    let plan = if args.accept_paths {
+        let n = if args.plan_topic.starts_with('/') {
+            Name::parse(&args.plan_topic)
+        } else {
+            Name::new(&ns_abs, &args.plan_topic)
+        }
+        .map_err(|e| format!("--plan-topic {:?}: {e:?}", args.plan_topic))?;
+        let t = topic(&node, n, "nav_msgs", "Path", &qos::inbound())?;
+        Some(node.create_subscription(&t, None).map_err(|e| format!("subscribe to the plan topic: {e:?}"))?)
+    } else {
+        None
+    };
+    Ok(Ros { node, odom, tf, cmd, diag, mission, plan })
+}
+
+struct Streams {
+    states: StateSubscriber,
+    cmds: CommandSubscriber,
+    tel: TelemetrySubscriber,
+    link: DiagnosticsSubscriber,
+    mission: MissionStatusSubscriber,
+    client: Option<MissionClient>,
+}
+
+fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
+    let loaded = args.common.load()?;
+    let robot = args.common.robot.clone();
+    let ns = args.namespace.clone().unwrap_or_else(|| ros_namespace(&robot));
+    for (flag, v) in [
+        ("--path-tolerance-m", args.path_tolerance_m),
+        ("--path-min-spacing-m", args.path_min_spacing_m),
+        ("--position-stddev-m", args.position_stddev_m),
+        ("--heading-stddev-rad", args.heading_stddev_rad),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(format!("{flag} {v}: must be a finite number >= 0").into());
+        }
+    }
+    let thin = plan::Thinning { tolerance_m: args.path_tolerance_m, min_spacing_m: args.path_min_spacing_m };
+    let unc = Uncertainty {
+        position_var: args.position_stddev_m.powi(2),
+        heading_var: args.heading_stddev_rad.powi(2),
+        ..Uncertainty::default()
+    };
+    let a = loaded.run.controller.a;
+    let stop = runtime::shutdown::Stop::on_signals()?;
+    let bus = runtime::Bus::open(&robot, "ros2-gateway")?;
+    let io = Streams {
+        states: bus.state_subscriber(TAP_BUFFER)?,
+        cmds: bus.command_subscriber(TAP_BUFFER)?,
+        tel: bus.telemetry_subscriber(TAP_BUFFER)?,
+        link: bus.diagnostics_subscriber(TAP_BUFFER)?,
+        mission: bus.mission_status_subscriber()?,
+        client: if args.accept_paths { Some(bus.mission_client()?) } else { None },
+    };
+    let ros = ros(&args, &ns)?;
+    let frames = Frames::new(&args.frame_prefix);
+    let time = TimeMap::now(monotonic_ns());
+    info!(
+        robot, namespace = %format!("/{ns}"), domain = ros.node.domain_id(), odom = %frames.odom,
+        base_link = %frames.base_link, accept_paths = args.accept_paths, "serving the robot on ROS 2"
+    );
+    let mut health = Health::new(&robot);
+    let mut every_s = Every::new(monotonic_ns(), 1_000_000_000);
+    let mut last_h: Option<[f64; 2]> = None;
+    let mut published = 0u64;
+    let mut request_id = 0u64;
+    while !stop.requested() {
+        while let Some(s) = io.states.receive()? {
+            note(&mut health, &robot, ros.odom.publish(odometry::odometry(&s, &time, &frames, &unc)));
+            let tf = TfMessage { transforms: vec![odometry::transform(&s, &time, &frames)] };
+            note(&mut health, &robot, ros.tf.publish(tf));
+            last_h = Some([s.x + a * s.psi.cos(), s.y + a * s.psi.sin()]);
+            health.on_state(&s);
+            published += 1;
+        }
+        while let Some(c) = io.cmds.receive()? {
+            note(&mut health, &robot, ros.cmd.publish(odometry::command(&c, &time, &frames)));
+            health.on_command(&c);
+        }
+        if let (Some(t), _) = io.tel.latest()? {
+            health.on_telemetry(&t);
+        }
+        if let (Some(d), _) = io.link.latest()? {
+            health.on_link(&d);
+        }
+        if let (Some(m), _) = io.mission.latest()? {
+            health.on_mission(&m);
+            if let Some(st) = health.mission_status() {
+                note(&mut health, &robot, ros.mission.publish(st));
+            }
+        }
+        if let (Some(sub), Some(client)) = (&ros.plan, &io.client) {
+            // the newest path only; older ones waiting behind it are dropped and counted
+            let mut newest = None;
+            loop {
+                match sub.take() {
+                    Ok(Some((p, _))) => {
+                        if newest.replace(p).is_some() {
+                            health.counts.paths_dropped += 1;
+                        }
+                    }
+                    Ok(None) => break,
+                    Err(e) => {
+                        // undecodable bytes from the network: counted, never trusted
+                        health.counts.paths_refused += 1;
+                        health.last_refusal = format!("a path that does not decode: {e:?}");
+                        warn!(robot, error = ?e, "a plan message did not decode");
+                        break;
+                    }
+                }
+            }
+            if let Some(p) = newest {
+                request_id += 1;
+                take_path(&p, &frames, last_h, &thin, client, request_id, &mut health, &robot);
+            }
+        }
+        if every_s.due(monotonic_ns()) {
+            let a = health.array(time.stamp(monotonic_ns()));
+            note(&mut health, &robot, ros.diag.publish(a));
+        }
+        std::thread::sleep(Duration::from_millis(args.poll_ms));
+    }
+    let c = health.counts;
+    info!(
+        robot, states = published, paths_accepted = c.paths_accepted, paths_refused = c.paths_refused,
+        paths_dropped = c.paths_dropped, publish_errors = c.publish_errors, "gateway stopped"
+    );
+    Ok(())
+}
+
+/// Counts a failed publish (a full reliable window, a DDS error) and logs the first and then
+/// every power of two of them: the gateway drops rather than waits.
+fn note<M>(health: &mut Health, robot: &str, r: Result<(), ros2_client::WriteError<M>>) {
+    if let Err(e) = r {
+        health.counts.publish_errors += 1;
+        let n = health.counts.publish_errors;
+        if n.is_power_of_two() {
+            let what = match e {
+                ros2_client::WriteError::WouldBlock { .. } => "the reliable send window is full".to_string(),
+                e => e.to_string().chars().take(200).collect(),
+            };
+            warn!(robot, count = n, "could not publish on ROS 2: {what}");
+        }
+    }
+}
+
+/// A path from ROS 2 as a mission: refused here (with the reason) or sent to the controller,
+/// whose answer is logged and counted.
+#[allow(clippy::too_many_arguments)]
+fn take_path(
+    p: &Path,
+    frames: &Frames,
+    h: Option<[f64; 2]>,
+    thin: &plan::Thinning,
+    client: &MissionClient,
+    request_id: u64,
+    health: &mut Health,
+    robot: &str,
+) {
+    let mut refuse = |why: String| {
+        warn!(robot, reason = %why, "path refused");
+        health.counts.paths_refused += 1;
+        health.last_refusal = why;
+    };
+    let Some(h) = h else {
+        return refuse("no state from the robot yet: a path is anchored where the robot is".into());
+    };
+    let spec = match plan::mission(p, frames, h, thin, "ros2 plan") {
+        Ok(s) => s,
+        Err(e) => return refuse(e.to_string()),
+    };
+    if let Err(e) = spec.validate() {
+        return refuse(e.to_string());
+    }
+    let req = match MissionRequest::send(request_id, &spec) {
+        Ok(r) => r,
+        Err(e) => return refuse(e.to_string()),
+    };
+    match client.request(&req, Duration::from_millis(500)) {
+        Ok(Some(reply)) if reply.accepted != 0 => {
+            let n = spec.path.as_ref().map_or(0, |w| w.waypoints.len());
+            info!(robot, mission = reply.mission_id, poses = p.poses.len(), waypoints = n, "path taken as a mission");
+            health.counts.paths_accepted += 1;
+            health.last_refusal.clear();
+        }
+        Ok(Some(reply)) => refuse(format!("the controller refused it: {}", reply.reason.as_str())),
+        Ok(None) => refuse("the controller did not answer within 500 ms".into()),
+        Err(e) => refuse(format!("the mission service: {e}")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn robot_ids_become_ros_names() {
+        assert_eq!(ros_namespace("pioneer-0"), "pioneer_0");
+        assert_eq!(ros_namespace("7up"), "_7up");
+    }
+}

@@ -1,0 +1,19 @@
+//! The ROS 2 gateway: one robot's iceoryx2 streams as ROS 2 topics over DDS (RTPS), so that a
+//! stock ROS 2 system on the LAN sees the robot, and paths and teleoperation from ROS 2 where a
+//! flag allows them. The process is `ros2-gateway` (src/bin); this library is its sans-IO part:
+//!
+//! - [`msgs`]: the ROS 2 message types, field for field;
+//! - [`odometry`]: states and commands as `nav_msgs/Odometry`, `tf` and `TwistStamped`;
+//! - [`health`]: `diagnostic_msgs/DiagnosticArray` and the mission status;
+//! - [`plan`]: a `nav_msgs/Path` as a waypoint mission;
+//! - [`teleop`]: `cmd_vel` as teleoperation, with its own timeout.
+//!
+//! The gateway is a bystander: it only subscribes to the robot's streams (their publishers
+//! discard what a slow subscriber does not take), so the control loop's timing and commands are
+//! the same with it, without it, and when it is killed.
+
+pub mod health;
+pub mod msgs;
+pub mod odometry;
+pub mod plan;
+pub mod qos;

@@ -1,0 +1,56 @@
+//! QoS as ROS 2's defaults for each kind of topic (rmw's `qos_profile_sensor_data`,
+//! `qos_profile_default`, tf's and a latched status):
+//!
+//! | topic | reliability | durability | history |
+//! |---|---|---|---|
+//! | `odom`, `cmd_vel_out` (sensor data) | best effort | volatile | keep last 5 |
+//! | `tf` | reliable | volatile | keep last 100 |
+//! | `diagnostics`, `plan`, `cmd_vel` (default) | reliable | volatile | keep last 10 |
+//! | `mission_status` | reliable | transient local | keep last 1 |
+//!
+//! A best-effort subscriber takes a reliable publisher's samples, so `plan` and `cmd_vel`
+//! subscribe best effort: any publisher's QoS matches them.
+
+use ros2_client::qos::{Durability, History, Reliability, WhenFull};
+use ros2_client::QosProfile;
+
+/// `qos_profile_sensor_data`.
+pub fn sensor_data() -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability(Reliability::BestEffort)
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 5 })
+}
+
+/// tf's publisher QoS.
+pub fn tf() -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_reliable(WhenFull::Fail)
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 100 })
+}
+
+/// `qos_profile_default`.
+pub fn default() -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_reliable(WhenFull::Fail)
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 10 })
+}
+
+/// A status that a late subscriber gets at once.
+pub fn latched() -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_reliable(WhenFull::Fail)
+        .durability(Durability::TransientLocal)
+        .history(History::KeepLast { depth: 1 })
+}
+
+/// What the gateway subscribes to (`plan`, `cmd_vel`): best effort, so that any publisher
+/// matches; a few deep (a flood is dropped by the history, not buffered without bound).
+pub fn inbound() -> QosProfile {
+    QosProfile::subscription_default()
+        .reliability(Reliability::BestEffort)
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 4 })
+}
