@@ -5,8 +5,8 @@
 //! taken and refused, messages dropped). Fed message by message; read once a second.
 
 use runtime::monitor::Latency;
-use shared_types::mission::{MissionKind, MissionState, MissionStatus};
 use shared_types::messages::{DIAG_ESTOP, DIAG_STALLED};
+use shared_types::mission::{MissionKind, MissionState, MissionStatus};
 use shared_types::{Diagnostics, RobotState, Telemetry, VelocityCommand};
 
 use crate::msgs::{level, DiagnosticArray, DiagnosticStatus, Header, KeyValue, Time};
@@ -234,7 +234,11 @@ mod tests {
         for seq in 1..=100u64 {
             h.on_state(&RobotState { seq, timestamp_ns: seq * 1_000_000, ..Default::default() });
             if seq % 10 != 0 {
-                h.on_command(&VelocityCommand { state_seq: seq, timestamp_ns: seq * 1_000_000 + 200_000, ..Default::default() });
+                h.on_command(&VelocityCommand {
+                    state_seq: seq,
+                    timestamp_ns: seq * 1_000_000 + 200_000,
+                    ..Default::default()
+                });
             }
         }
         // a duplicate answer is not counted twice

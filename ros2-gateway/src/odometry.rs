@@ -122,10 +122,7 @@ pub fn transform(s: &RobotState, time: &TimeMap, frames: &Frames) -> TransformSt
     TransformStamped {
         header: Header { stamp: time.stamp(s.timestamp_ns), frame_id: frames.odom.clone() },
         child_frame_id: frames.base_link.clone(),
-        transform: Transform {
-            translation: Vector3 { x: s.x, y: s.y, z: 0.0 },
-            rotation: Quaternion::from_yaw(s.psi),
-        },
+        transform: Transform { translation: Vector3 { x: s.x, y: s.y, z: 0.0 }, rotation: Quaternion::from_yaw(s.psi) },
     }
 }
 
@@ -153,7 +150,15 @@ mod tests {
 
     #[test]
     fn odometry_is_rep_103() {
-        let s = RobotState { timestamp_ns: 2_000_000_000, x: 1.0, y: -2.0, psi: 1.0, u: 0.3, w: -0.2, ..Default::default() };
+        let s = RobotState {
+            timestamp_ns: 2_000_000_000,
+            x: 1.0,
+            y: -2.0,
+            psi: 1.0,
+            u: 0.3,
+            w: -0.2,
+            ..Default::default()
+        };
         let time = TimeMap::new(1_700_000_000_000_000_000, 1_000_000_000);
         let o = odometry(&s, &time, &Frames::new(""), &Uncertainty::default());
         assert_eq!(o.header.stamp, Time { sec: 1_700_000_001, nanosec: 0 });

@@ -5,9 +5,14 @@
 //! mission interface turns corners in place and times every straight rest-to-rest
 //! (`controller::mission::path`), so each pose kept is a stop: the path is first simplified
 //! (Ramer-Douglas-Peucker within `tolerance_m`), then poses closer than `min_spacing_m` to the
-//! one before are dropped, and so are leading poses within `min_spacing_m` of where the point
-//! of interest h is (a planner's first pose is the robot itself: going back to it would turn
-//! the robot around). The last pose is always kept, with its heading as the goal's heading.
+//! one before are dropped, and so are leading poses within `min_spacing_m` of the robot's axle
+//! (a planner's first pose is the robot itself: going back to it would turn the robot around).
+//! The last pose is always kept, with its heading as the goal's heading.
+//!
+//! A planner plans for `base_link` (the axle centre); the mission steers the point of interest
+//! h, a ahead of it. Each waypoint is therefore moved by a along the straight that arrives at
+//! it: h reaches it as the axle reaches the planner's pose, the robot turns in place there
+//! about its axle, and at the end the axle stands on the goal, turned to the goal's heading.
 //!
 //! Refused: an empty path, more than [`MAX_POSES`] poses, a frame other than the odometry
 //! frame (there is no map here: `map` would need a localisation this robot does not run), a
@@ -81,9 +86,18 @@ pub enum PlanError {
     NothingToDo(f64),
 }
 
-/// The mission for `path`, the robot's point of interest being at `h` (odometry frame), named
-/// `name` (the controller still validates it against its limits and radius).
-pub fn mission(path: &Path, frames: &Frames, h: [f64; 2], thin: &Thinning, name: &str) -> Result<MissionSpec, PlanError> {
+/// The mission for `path`, the robot's axle being at `axle` = (x, y, psi) in the odometry frame
+/// and its point of interest `a` ahead, named `name` (the controller still validates it
+/// against its limits and radius).
+pub fn mission(
+    path: &Path,
+    frames: &Frames,
+    axle: [f64; 3],
+    a: f64,
+    thin: &Thinning,
+    name: &str,
+) -> Result<MissionSpec, PlanError> {
+    let h = [axle[0], axle[1]];
     if path.poses.is_empty() {
         return Err(PlanError::Empty);
     }
@@ -130,11 +144,17 @@ pub fn mission(path: &Path, frames: &Frames, h: [f64; 2], thin: &Thinning, name:
     }
     kept.push(goal);
     let n = kept.len();
-    let waypoints = kept
-        .into_iter()
-        .enumerate()
-        .map(|(i, p)| if i + 1 == n { vec![p[0], p[1], p[2]] } else { vec![p[0], p[1]] })
-        .collect::<Vec<_>>();
+    let mut from = h;
+    let mut waypoints = Vec::with_capacity(n);
+    for (i, p) in kept.into_iter().enumerate() {
+        // h is a ahead of the axle along the straight that arrives here
+        let (dx, dy) = (p[0] - from[0], p[1] - from[1]);
+        let len = dx.hypot(dy);
+        let (ux, uy) = if len > 1e-9 { (dx / len, dy / len) } else { (axle[2].cos(), axle[2].sin()) };
+        let (x, y) = (p[0] + a * ux, p[1] + a * uy);
+        waypoints.push(if i + 1 == n { vec![x, y, p[2]] } else { vec![x, y] });
+        from = [p[0], p[1]];
+    }
     Ok(MissionSpec {
         name: name.chars().take(31).collect(),
         frame: MissionFrame::Absolute,
@@ -205,12 +225,16 @@ mod tests {
 
     #[test]
     fn a_dense_l_becomes_its_corner_and_its_goal() {
-        let m = mission(&path("odom", &planner_l()), &Frames::new(""), [0.15, 0.0], &Thinning::default(), "nav2").unwrap();
+        let a = 0.2;
+        let m =
+            mission(&path("odom", &planner_l()), &Frames::new(""), [0.0, 0.0, 0.0], a, &Thinning::default(), "nav2")
+                .unwrap();
         assert_eq!(m.frame, MissionFrame::Absolute);
         let w = m.path.unwrap().waypoints;
         assert_eq!(w.len(), 2, "{w:?}");
-        assert_eq!(w[0], vec![2.0, 0.0]);
-        assert_eq!(&w[1][..2], &[2.0, 1.5]);
+        // h a ahead of each of the planner's poses, along the straight that arrives there
+        assert_eq!(w[0], vec![2.0 + a, 0.0]);
+        assert_eq!(&w[1][..2], &[2.0, 1.5 + a]);
         assert!((w[1][2] - 0.5).abs() < 1e-12, "the goal's heading");
     }
 
@@ -218,29 +242,30 @@ mod tests {
     fn what_is_refused_is_named() {
         let f = Frames::new("");
         let t = Thinning::default();
-        let h = [0.0, 0.0];
-        assert_eq!(mission(&path("odom", &[]), &f, h, &t, ""), Err(PlanError::Empty));
-        assert!(matches!(mission(&path("map", &[(1.0, 0.0)]), &f, h, &t, ""), Err(PlanError::Frame { .. })));
+        let h = [0.0, 0.0, 0.0];
+        assert_eq!(mission(&path("odom", &[]), &f, h, 0.2, &t, ""), Err(PlanError::Empty));
+        assert!(matches!(mission(&path("map", &[(1.0, 0.0)]), &f, h, 0.2, &t, ""), Err(PlanError::Frame { .. })));
         let mut p = path("odom", &[(1.0, 0.0), (2.0, 0.0)]);
         p.poses[1].pose.position.y = f64::NAN;
-        assert_eq!(mission(&p, &f, h, &t, ""), Err(PlanError::NotFinite { index: 1, what: "position.y" }));
+        assert_eq!(mission(&p, &f, h, 0.2, &t, ""), Err(PlanError::NotFinite { index: 1, what: "position.y" }));
         let mut p = path("odom", &[(1.0, 0.0), (2.0, 0.0)]);
         p.poses[0].pose.orientation.w = 7.0;
-        assert_eq!(mission(&p, &f, h, &t, ""), Err(PlanError::Orientation(0)));
+        assert_eq!(mission(&p, &f, h, 0.2, &t, ""), Err(PlanError::Orientation(0)));
         let mut p = path("odom", &[(1.0, 0.0), (2.0, 0.0)]);
         p.poses[1].header.frame_id = "base_link".into();
-        assert!(matches!(mission(&p, &f, h, &t, ""), Err(PlanError::PoseFrame { index: 1, .. })));
-        assert_eq!(mission(&path("odom", &[(0.1, 0.0)]), &f, h, &t, ""), Err(PlanError::NothingToDo(0.3)));
+        assert!(matches!(mission(&p, &f, h, 0.2, &t, ""), Err(PlanError::PoseFrame { index: 1, .. })));
+        assert_eq!(mission(&path("odom", &[(0.1, 0.0)]), &f, h, 0.2, &t, ""), Err(PlanError::NothingToDo(0.3)));
         let big = path("odom", &vec![(1.0, 1.0); MAX_POSES + 1]);
-        assert_eq!(mission(&big, &f, h, &t, ""), Err(PlanError::TooMany(MAX_POSES + 1)));
+        assert_eq!(mission(&big, &f, h, 0.2, &t, ""), Err(PlanError::TooMany(MAX_POSES + 1)));
         // a prefixed robot takes its own odom frame only
-        assert!(mission(&path("r1/odom", &[(1.0, 0.0)]), &Frames::new("r1"), h, &t, "").is_ok());
-        assert!(mission(&path("odom", &[(1.0, 0.0)]), &Frames::new("r1"), h, &t, "").is_err());
+        assert!(mission(&path("r1/odom", &[(1.0, 0.0)]), &Frames::new("r1"), h, 0.2, &t, "").is_ok());
+        assert!(mission(&path("odom", &[(1.0, 0.0)]), &Frames::new("r1"), h, 0.2, &t, "").is_err());
     }
 
     #[test]
     fn every_kept_mission_validates() {
-        let m = mission(&path("odom", &planner_l()), &Frames::new(""), [0.0, 0.0], &Thinning::default(), "x").unwrap();
+        let m = mission(&path("odom", &planner_l()), &Frames::new(""), [0.0, 0.0, 0.0], 0.2, &Thinning::default(), "x")
+            .unwrap();
         m.validate().unwrap();
     }
 }

@@ -4,6 +4,7 @@ message types written out in IDL as rosidl generates them (`<pkg>::msg::dds_::<T
 `rt/<name>`).
 
   listen   --topic rt/pioneer/odom --type Odometry --count N --timeout S   JSON line per message
+           [--until state=succeeded]   (a DiagnosticStatus: stop at the first with that value)
   send-path --topic rt/pioneer/plan --frame odom --points "x,y;x,y;..." [--yaw Y] [--repeat N]
 
 Used by tests/tests/ros2_gateway.rs. Prints JSON lines on stdout; exits 1 when fewer than
@@ -208,11 +209,16 @@ def listen(args):
     reader = DataReader(dp, topic, qos=qos_for(kind, args.topic))
     got = 0
     until = time.monotonic() + args.timeout
+    want = args.until.split("=", 1) if args.until else None
     print(json.dumps({"ready": True}), flush=True)
     while got < args.count and time.monotonic() < until:
         for m in reader.take(N=100):
-            print(json.dumps(as_json(kind, m)), flush=True)
-            got += 1
+            j = as_json(kind, m)
+            print(json.dumps(j), flush=True)
+            if want is None:
+                got += 1
+            elif j.get("values", {}).get(want[0]) == want[1]:
+                got = args.count
             if got >= args.count:
                 break
         time.sleep(0.005)
@@ -255,6 +261,7 @@ def main():
     ap.add_argument("--points", default="")
     ap.add_argument("--yaw", type=float, default=0.0)
     ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--until", default="", help="listen: stop at a status whose values have KEY=VALUE")
     args = ap.parse_args()
     sys.exit(listen(args) if args.mode == "listen" else send_path(args))
 

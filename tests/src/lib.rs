@@ -64,17 +64,23 @@ pub fn bin(name: &str) -> PathBuf {
 /// The tests' Python: a virtual environment in `target/test-venv` with the PyPI packages the
 /// interoperability tests use (created here when missing; `.ci/run` creates it up front):
 /// the `soar` ARCOS client without its plotting dependencies, `pyserial`, the official `mcap`
-/// reader and `websockets` (a Foxglove WebSocket client).
+/// reader, `websockets` (a Foxglove WebSocket client) and `cyclonedds` (Eclipse Cyclone DDS,
+/// the ROS 2 gateway's peer).
 pub fn test_python() -> PathBuf {
     let venv = workspace_root().join("target").join("test-venv");
     let python = venv.join("bin").join("python");
-    let ready =
-        Command::new(&python).args(["-c", "import serial, soar, mcap, websockets"]).status().is_ok_and(|s| s.success());
+    let ready = Command::new(&python)
+        .args(["-c", "import serial, soar, mcap, websockets, cyclonedds.domain"])
+        .status()
+        .is_ok_and(|s| s.success());
     if !ready {
         let st = Command::new("python3").args(["-m", "venv"]).arg(&venv).status().expect("python3 -m venv");
         assert!(st.success(), "creating the venv at {} failed (Debian: apt-get install python3-venv)", venv.display());
         // soar last and without its dependencies (plotting), so that pip has nothing to complain about
-        for args in [&["pyserial>=3,<4", "mcap==1.6.0", "websockets==15.0.1"][..], &["--no-deps", "soar==1.5.2"][..]] {
+        for args in [
+            &["pyserial>=3,<4", "mcap==1.6.0", "websockets==15.0.1", "cyclonedds==11.0.1"][..],
+            &["--no-deps", "soar==1.5.2"][..],
+        ] {
             let st = Command::new(&python)
                 .args(["-m", "pip", "install", "--quiet"])
                 .args(args)

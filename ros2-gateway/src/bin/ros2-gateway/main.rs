@@ -17,7 +17,9 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::Parser;
-use ros2_client::{Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher, Subscription};
+use ros2_client::{
+    Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher, Subscription,
+};
 use ros2_gateway::health::Health;
 use ros2_gateway::msgs::{DiagnosticArray, DiagnosticStatus, Odometry, Path, TfMessage, TwistStamped};
 use ros2_gateway::odometry::{self, Frames, TimeMap, Uncertainty};
@@ -202,7 +204,7 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     );
     let mut health = Health::new(&robot);
     let mut every_s = Every::new(monotonic_ns(), 1_000_000_000);
-    let mut last_h: Option<[f64; 2]> = None;
+    let mut last_axle: Option<[f64; 3]> = None;
     let mut published = 0u64;
     let mut request_id = 0u64;
     while !stop.requested() {
@@ -210,7 +212,7 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
             note(&mut health, &robot, ros.odom.publish(odometry::odometry(&s, &time, &frames, &unc)));
             let tf = TfMessage { transforms: vec![odometry::transform(&s, &time, &frames)] };
             note(&mut health, &robot, ros.tf.publish(tf));
-            last_h = Some([s.x + a * s.psi.cos(), s.y + a * s.psi.sin()]);
+            last_axle = Some([s.x, s.y, s.psi]);
             health.on_state(&s);
             published += 1;
         }
@@ -252,7 +254,7 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
             }
             if let Some(p) = newest {
                 request_id += 1;
-                take_path(&p, &frames, last_h, &thin, client, request_id, &mut health, &robot);
+                take_path(&p, &frames, last_axle, a, &thin, client, request_id, &mut health, &robot);
             }
         }
         if every_s.due(monotonic_ns()) {
@@ -263,8 +265,13 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     }
     let c = health.counts;
     info!(
-        robot, states = published, paths_accepted = c.paths_accepted, paths_refused = c.paths_refused,
-        paths_dropped = c.paths_dropped, publish_errors = c.publish_errors, "gateway stopped"
+        robot,
+        states = published,
+        paths_accepted = c.paths_accepted,
+        paths_refused = c.paths_refused,
+        paths_dropped = c.paths_dropped,
+        publish_errors = c.publish_errors,
+        "gateway stopped"
     );
     Ok(())
 }
@@ -291,7 +298,8 @@ fn note<M>(health: &mut Health, robot: &str, r: Result<(), ros2_client::WriteErr
 fn take_path(
     p: &Path,
     frames: &Frames,
-    h: Option<[f64; 2]>,
+    axle: Option<[f64; 3]>,
+    a: f64,
     thin: &plan::Thinning,
     client: &MissionClient,
     request_id: u64,
@@ -303,10 +311,10 @@ fn take_path(
         health.counts.paths_refused += 1;
         health.last_refusal = why;
     };
-    let Some(h) = h else {
+    let Some(axle) = axle else {
         return refuse("no state from the robot yet: a path is anchored where the robot is".into());
     };
-    let spec = match plan::mission(p, frames, h, thin, "ros2 plan") {
+    let spec = match plan::mission(p, frames, axle, a, thin, "ros2 plan") {
         Ok(s) => s,
         Err(e) => return refuse(e.to_string()),
     };
