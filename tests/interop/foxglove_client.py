@@ -1,9 +1,9 @@
-"""A Foxglove WebSocket client (subprotocol foxglove.sdk.v1, the Foxglove SDK's name for the
-ws-protocol v1) with the `websockets` package:
-connects to the viewer, checks the advertised channels and their schemas, subscribes to some
-and decodes the messages that arrive.
+"""A Foxglove WebSocket client with the `websockets` package: connects to the viewer asking for
+SUBPROTOCOL (default foxglove.sdk.v1, the Foxglove SDK's name for the ws-protocol v1; or the
+former name foxglove.websocket.v1, as Lichtblick and the ws-protocol libraries ask), checks the
+advertised channels and their schemas, subscribes to some and decodes the messages that arrive.
 
-usage: foxglove_client.py PORT
+usage: foxglove_client.py PORT [SUBPROTOCOL]
 """
 
 import asyncio
@@ -16,10 +16,10 @@ import websockets
 WANTED = ["/robot/pose", "/reference/pose", "/telemetry", "/cmd", "/latency"]
 
 
-async def main(port: int) -> int:
+async def main(port: int, subprotocol: str) -> int:
     uri = f"ws://127.0.0.1:{port}"
-    async with websockets.connect(uri, subprotocols=["foxglove.sdk.v1"], max_size=None) as ws:
-        if ws.subprotocol != "foxglove.sdk.v1":
+    async with websockets.connect(uri, subprotocols=[subprotocol], max_size=None) as ws:
+        if ws.subprotocol != subprotocol:
             print(f"subprotocol {ws.subprotocol!r}")
             return 1
         channels = {}
@@ -59,9 +59,9 @@ async def main(port: int) -> int:
             if topic == "/latency":
                 assert body["round_trip_us"] > 0, body
             got[topic] += 1
-        print(f"foxglove client: ok, {len(channels)} channels, received {got}")
+        print(f"foxglove client ({subprotocol}): ok, {len(channels)} channels, received {got}")
         return 0
 
 
 if __name__ == "__main__":
-    sys.exit(asyncio.run(main(int(sys.argv[1]))))
+    sys.exit(asyncio.run(main(int(sys.argv[1]), sys.argv[2] if len(sys.argv) > 2 else "foxglove.sdk.v1")))

@@ -222,8 +222,12 @@ fn the_mcap_export_passes_the_official_reader() {
     assert!(stdout.contains("mcap check: ok"), "{stdout}");
 }
 
+/// The viewer speaks the protocol under both its names, to several clients at once: the
+/// current `foxglove.sdk.v1` and the former `foxglove.websocket.v1` (Lichtblick, older
+/// Foxglove clients, the ws-protocol libraries), and a client that connects and says nothing
+/// costs the others nothing.
 #[test]
-fn the_live_view_serves_decodable_messages_to_a_foxglove_websocket_client() {
+fn the_live_view_serves_decodable_messages_to_foxglove_websocket_clients_of_both_subprotocols() {
     let _g = serial();
     let dir = TempDir::new("viewer");
     let robot = robot_id("viewer");
@@ -231,15 +235,29 @@ fn the_live_view_serves_decodable_messages_to_a_foxglove_websocket_client() {
     let mut v = Proc::spawn("viewer", &bin("viewer"), &["--robot", &robot, "--port", &port], dir.path());
     v.wait_for("serving the robot live", 20 * S);
     let (mut plant, mut ctl) = system(&robot, dir.path(), "50");
+    // a client that connects and stalls, before the others
+    let stalled = std::net::TcpStream::connect(format!("127.0.0.1:{port}")).unwrap();
     let py = system_tests::test_python();
     let script = system_tests::workspace_root().join("tests").join("interop").join("foxglove_client.py");
-    let o = Command::new(py).arg(script).arg(&port).output().unwrap();
-    let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "{stdout}{}\nviewer:\n{}", String::from_utf8_lossy(&o.stderr), v.stderr());
-    assert!(stdout.contains("foxglove client: ok, 8 channels"), "{stdout}");
+    let clients: Vec<_> = ["foxglove.sdk.v1", "foxglove.websocket.v1", "foxglove.websocket.v1"]
+        .iter()
+        .map(|sub| {
+            let c = Command::new(&py).arg(&script).arg(&port).arg(sub).stdout(std::process::Stdio::piped()).spawn();
+            (sub, c.unwrap())
+        })
+        .collect();
+    for (sub, c) in clients {
+        let o = c.wait_with_output().unwrap();
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        assert!(o.status.success(), "{sub}: {stdout}\nviewer:\n{}", v.stderr());
+        assert!(stdout.contains(&format!("foxglove client ({sub}): ok, 8 channels")), "{stdout}");
+    }
+    drop(stalled);
     stop(&mut ctl);
     stop(&mut plant);
     stop(&mut v);
+    let err = v.stderr();
+    assert!(err.contains("sdk_clients=1") && err.contains("websocket_v1_clients=2"), "{err}");
 }
 
 #[test]

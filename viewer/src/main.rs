@@ -4,7 +4,11 @@
 //! and the reference as `foxglove.PoseInFrame`, the reference path as `foxglove.PosesInFrame`,
 //! and states, commands, telemetry (theta^), diagnostics and latency as JSON.
 //!
-//! Open Foxglove, "Open connection", "Foxglove WebSocket", `ws://127.0.0.1:8765`.
+//! Open Foxglove, "Open connection", "Foxglove WebSocket", `ws://127.0.0.1:8765`. Clients that
+//! ask for the protocol's former name, `foxglove.websocket.v1` (Lichtblick, older Foxglove,
+//! the ws-protocol libraries), are served too (`relay.rs`).
+
+mod relay;
 
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -56,17 +60,22 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     let stop = runtime::shutdown::Stop::on_signals()?;
     let bus = runtime::Bus::open(&args.common.robot, "viewer")?;
     let tap = recorder::tap::Tap::open(&bus)?;
+    // the public port is the relay's; the foxglove server listens on loopback behind it
+    let public = std::net::TcpListener::bind((args.host.as_str(), args.port))
+        .map_err(|e| format!("--host {} --port {}: cannot serve: {e}", args.host, args.port))?;
+    let port = public.local_addr()?.port();
     let server = foxglove::WebSocketServer::new()
         .name(format!("pioneer {}", args.common.robot))
-        .bind(args.host.clone(), args.port)
+        .bind("127.0.0.1", 0)
         .start_blocking()
-        .map_err(|e| format!("--host {} --port {}: cannot serve: {e}", args.host, args.port))?;
+        .map_err(|e| format!("cannot start the WebSocket server on loopback: {e}"))?;
+    let relayed = relay::start(public, std::net::SocketAddr::from(([127, 0, 0, 1], server.port())))?;
     info!(
         robot = bus.robot(),
-        port = server.port(),
+        port,
         "serving the robot live: open ws://{}:{} in Foxglove (Open connection, Foxglove WebSocket)",
         args.host,
-        server.port()
+        port
     );
     let mut conv = Converter::new(loaded.run.controller.a);
     let mut out = Vec::with_capacity(16);
@@ -112,6 +121,13 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         warn!(clients = server.client_count(), "stopping with clients connected");
     }
     server.stop().wait_blocking();
-    info!(messages = sent, "viewer stopped");
+    use std::sync::atomic::Ordering::Relaxed;
+    info!(
+        messages = sent,
+        sdk_clients = relayed.sdk.load(Relaxed),
+        websocket_v1_clients = relayed.websocket_v1.load(Relaxed),
+        dropped_connections = relayed.dropped.load(Relaxed),
+        "viewer stopped"
+    );
     Ok(())
 }
