@@ -2,18 +2,17 @@
 //! stock ROS 2 system on the LAN sees the robot, and paths and teleoperation from ROS 2 where a
 //! flag allows them. The process is `ros2-gateway` (src/bin); this library is its sans-IO part:
 //!
-//! - [`msgs`]: the ROS 2 message types, field for field;
-//! - [`odometry`]: states and commands as `nav_msgs/Odometry`, `tf` and `TwistStamped`;
+//! - the ROS 2 message types and the odometry conversions: the `ros2-msgs` crate (shared with
+//!   the MCAP export);
 //! - [`health`]: `diagnostic_msgs/DiagnosticArray` and the mission status;
 //! - [`plan`]: a `nav_msgs/Path` as a waypoint mission;
-//! - [`teleop`]: `cmd_vel` as teleoperation, with its own timeout.
 //!
 //! The gateway is a bystander: it only subscribes to the robot's streams (their publishers
 //! discard what a slow subscriber does not take), so the control loop's timing and commands are
 //! the same with it, without it, and when it is killed.
 
 pub mod health;
-pub mod msgs;
-pub mod odometry;
 pub mod plan;
 pub mod qos;
+
+pub use ros2_msgs::{msgs, odometry};
