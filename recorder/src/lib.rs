@@ -17,6 +17,7 @@
 pub mod fields;
 pub mod frame;
 pub mod mcap_export;
+pub mod mcap_ros2;
 pub mod reader;
 pub mod record;
 #[cfg(feature = "bus")]

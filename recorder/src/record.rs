@@ -5,8 +5,9 @@ use serde::{Deserialize, Serialize};
 use shared_types::{Diagnostics, RobotState, Telemetry, VelocityCommand};
 
 /// The recording format's version: readers refuse a newer major version. 2: `Diagnostics` has
-/// the command fault counters (format 1 files read as before, the counters zero).
-pub const FORMAT_VERSION: u32 = 2;
+/// the command fault counters (format 1 files read as before, the counters zero). 3: a
+/// [`Record::Clock`] after each file's header (format 2 files read as before, without one).
+pub const FORMAT_VERSION: u32 = 3;
 
 /// The first record of every file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -64,6 +65,21 @@ pub enum Record {
         /// The message.
         msg: Diagnostics,
     },
+    /// The monotonic clock mapped onto the Unix clock, read once when the recording started
+    /// and kept (after every file's header): exports stamp in Unix time with it.
+    Clock {
+        /// CLOCK_MONOTONIC [ns].
+        mono_ns: u64,
+        /// The Unix time at that moment [ns].
+        unix_ns: u64,
+    },
+}
+
+impl Record {
+    /// A monotonic time [ns] on the Unix clock of a [`Record::Clock`] mapping.
+    pub fn unix_of(mono_ns: u64, map_mono_ns: u64, map_unix_ns: u64) -> u64 {
+        (map_unix_ns as i128 + mono_ns as i128 - map_mono_ns as i128).clamp(0, u64::MAX as i128) as u64
+    }
 }
 
 impl Record {
@@ -75,6 +91,7 @@ impl Record {
             Record::Command { .. } => "cmd",
             Record::Telemetry { .. } => "telemetry",
             Record::Diagnostics { .. } => "diagnostics",
+            Record::Clock { .. } => "clock",
         }
     }
 }

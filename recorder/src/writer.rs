@@ -74,6 +74,8 @@ pub struct Writer {
     pub files_started: u64,
     /// Files removed by the total size bound.
     pub files_deleted: u64,
+    /// The clock mapping written after every header.
+    clock: Option<Record>,
 }
 
 impl Writer {
@@ -105,6 +107,7 @@ impl Writer {
             frames: 0,
             files_started: 1,
             files_deleted: 0,
+            clock: None,
         };
         w.write_header().map_err(|e| format!("cannot write {}: {e}", path.display()))?;
         w.enforce_total();
@@ -119,7 +122,20 @@ impl Writer {
     fn write_header(&mut self) -> std::io::Result<()> {
         self.header.file_index = self.index;
         let h = Record::Header(self.header.clone());
-        self.put(&h)
+        self.put(&h)?;
+        if let Some(c) = self.clock.clone() {
+            self.put(&c)?;
+        }
+        Ok(())
+    }
+
+    /// Keeps the mapping of the monotonic clock `mono_ns` onto the Unix clock `unix_ns`, read
+    /// once: written now and after the header of every file that follows.
+    pub fn set_clock(&mut self, mono_ns: u64, unix_ns: u64) -> std::io::Result<()> {
+        let c = Record::Clock { mono_ns, unix_ns };
+        self.put(&c)?;
+        self.clock = Some(c);
+        Ok(())
     }
 
     fn put(&mut self, r: &Record) -> std::io::Result<()> {

@@ -13,3 +13,22 @@ pub mod cdr;
 pub mod msgs;
 pub mod odometry;
 pub mod schemas;
+
+/// A ROS name for a robot id (its namespace): ROS 2 allows letters, digits and `_`, not a
+/// leading digit; anything else becomes `_` (`pioneer-0` -> `pioneer_0`).
+pub fn ros_name(robot: &str) -> String {
+    let mut s: String = robot.chars().map(|c| if c.is_ascii_alphanumeric() || c == '_' { c } else { '_' }).collect();
+    if s.is_empty() || s.starts_with(|c: char| c.is_ascii_digit()) {
+        s.insert(0, '_');
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn robot_ids_become_ros_names() {
+        assert_eq!(super::ros_name("pioneer-0"), "pioneer_0");
+        assert_eq!(super::ros_name("7up"), "_7up");
+    }
+}

@@ -70,7 +70,7 @@ pub fn test_python() -> PathBuf {
     let venv = workspace_root().join("target").join("test-venv");
     let python = venv.join("bin").join("python");
     let ready = Command::new(&python)
-        .args(["-c", "import serial, soar, mcap, websockets, cyclonedds.domain"])
+        .args(["-c", "import serial, soar, mcap, websockets, cyclonedds.domain, mcap_ros2, rosbags"])
         .status()
         .is_ok_and(|s| s.success());
     if !ready {
@@ -78,7 +78,14 @@ pub fn test_python() -> PathBuf {
         assert!(st.success(), "creating the venv at {} failed (Debian: apt-get install python3-venv)", venv.display());
         // soar last and without its dependencies (plotting), so that pip has nothing to complain about
         for args in [
-            &["pyserial>=3,<4", "mcap==1.6.0", "websockets==15.0.1", "cyclonedds==11.0.1"][..],
+            &[
+                "pyserial>=3,<4",
+                "mcap==1.6.0",
+                "websockets==15.0.1",
+                "cyclonedds==11.0.1",
+                "mcap-ros2-support==0.5.5",
+                "rosbags==0.10.11",
+            ][..],
             &["--no-deps", "soar==1.5.2"][..],
         ] {
             let st = Command::new(&python)

@@ -216,10 +216,28 @@ fn the_mcap_export_passes_the_official_reader() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let py = system_tests::test_python();
     let script = system_tests::workspace_root().join("tests").join("interop").join("check_mcap.py");
-    let o = Command::new(py).arg(script).arg(&mcap).arg(&expected).output().unwrap();
+    let o = Command::new(&py).arg(&script).arg(&mcap).arg(&expected).output().unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{stdout}{}", String::from_utf8_lossy(&o.stderr));
     assert!(stdout.contains("mcap check: ok"), "{stdout}");
+
+    // the same recording as ROS 2 messages, decoded by mcap-ros2-support and by rosbags
+    let ns = ros2_msgs::ros_name(&robot);
+    let expected = format!(
+        r#"{{"/{ns}/odom": {st}, "/tf": {st}, "/{ns}/cmd_vel_out": {cmd}, "/{ns}/reference": {tel}, "/{ns}/diagnostics": {diag}}}"#,
+        st = count("state"),
+        cmd = count("cmd"),
+        tel = count("telemetry"),
+        diag = count("diagnostics"),
+    );
+    let ros2 = dir.path().join("run-ros2.mcap");
+    let o = Command::new(bin("export")).arg(&out).args(["--mcap", s(&ros2), "--ros2"]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!dir.path().join("run-ros2.mcap.part").exists(), "the partial file is renamed when complete");
+    let o = Command::new(&py).arg(&script).arg(&ros2).arg(&expected).arg("--ros2").output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{stdout}{}", String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("mcap check: ok") && stdout.contains("nav_msgs/msg/Odometry"), "{stdout}");
 }
 
 /// The viewer speaks the protocol under both its names, to several clients at once: the

@@ -1,6 +1,7 @@
 //! `export <recording> --mcap FILE`: the recording as MCAP (Foxglove's PoseInFrame and
 //! PosesInFrame for the pose and the reference, JSON messages with JSON Schemas for the rest;
-//! see `recorder::mcap_export`).
+//! see `recorder::mcap_export`); with `--ros2`, as ROS 2 messages in CDR (`nav_msgs/Odometry`,
+//! `tf2_msgs/TFMessage`, ...; `recorder::mcap_ros2`) that ros2 bag and rosbags read.
 //!
 //! `export <recording> --csv DIR`: one CSV per stream (state.csv, cmd.csv, telemetry.csv,
 //! diagnostics.csv), every field of every message plus the time the recorder received it. It
@@ -28,6 +29,10 @@ struct Args {
     /// Write an MCAP file (open it in Foxglove).
     #[arg(long)]
     mcap: Option<PathBuf>,
+    /// The MCAP's channels as ROS 2 messages (CDR, ros2msg schemas, profile ros2) instead of
+    /// JSON.
+    #[arg(long, requires = "mcap")]
+    ros2: bool,
 }
 
 fn main() -> ExitCode {
@@ -105,10 +110,34 @@ fn run(args: Args) -> Result<(), String> {
     }
     if let Some(path) = &args.mcap {
         // the point of interest's offset a, from the recorded scenario
-        let a = scenario_a(rec.header_of(&args.recording)?);
-        let f = std::fs::File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
-        let counts = recorder::mcap_export::write(std::io::BufWriter::new(f), &rec.records, a)
+        let h = rec.header_of(&args.recording)?;
+        let a = scenario_a(h);
+        let mut metadata = std::collections::BTreeMap::new();
+        for (k, v) in [
+            ("robot", h.robot.clone()),
+            ("scenario", h.scenario_name.clone()),
+            ("run", h.run.clone()),
+            ("recorded_by", h.software.clone()),
+            ("format_version", h.format_version.to_string()),
+            ("exported_by", concat!("export ", env!("CARGO_PKG_VERSION")).to_string()),
+            ("a_m", a.to_string()),
+            (
+                "scenario_toml",
+                if h.scenario_toml.is_empty() { "(the built-in default)".into() } else { h.scenario_toml.clone() },
+            ),
+        ] {
+            metadata.insert(k.to_string(), v);
+        }
+        if recorder::mcap_export::clock(&rec.records).is_none() {
+            println!("  (the recording has no clock record, format < 3: the MCAP's times stay monotonic)");
+        }
+        let info = recorder::mcap_export::ExportInfo { a, ros2: args.ros2, robot: h.robot.clone(), metadata };
+        // written to a temporary name and renamed when complete: never a half-written file
+        let tmp = path.with_extension("mcap.part");
+        let f = std::fs::File::create(&tmp).map_err(|e| format!("cannot create {}: {e}", tmp.display()))?;
+        let counts = recorder::mcap_export::write(std::io::BufWriter::new(f), &rec.records, &info)
             .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        std::fs::rename(&tmp, path).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
         let total: u64 = counts.values().sum();
         println!("  wrote {} ({total} messages)", path.display());
         for (topic, n) in &counts {
@@ -140,7 +169,7 @@ fn run(args: Args) -> Result<(), String> {
             Record::Command { rx_ns, msg } => row(&mut cmd, *rx_ns, &fields::command(msg))?,
             Record::Telemetry { rx_ns, msg } => row(&mut tel, *rx_ns, &fields::telemetry(msg))?,
             Record::Diagnostics { rx_ns, msg } => row(&mut diag, *rx_ns, &fields::diagnostics(msg))?,
-            Record::Header(_) => {}
+            Record::Header(_) | Record::Clock { .. } => {}
         }
     }
     for o in [state, cmd, tel, diag] {

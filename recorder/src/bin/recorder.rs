@@ -152,7 +152,11 @@ impl Robot {
         started: u64,
     ) -> Result<Robot, Box<dyn std::error::Error>> {
         let tap = recorder::tap::Tap::open(&bus)?;
-        let w = Writer::create(out, header, rotation, started)?;
+        let mut w = Writer::create(out, header, rotation, started)?;
+        // the monotonic clock on the Unix clock, read once and kept: exports stamp in Unix time
+        let unix =
+            std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
+        w.set_clock(monotonic_ns(), unix)?;
         info!(robot = bus.robot(), out = %out.display(), file = %w.path().display(), "recording");
         Ok(Robot { bus, tap, w, streams: Default::default() })
     }
@@ -166,7 +170,7 @@ impl Robot {
                 Record::Command { msg, .. } => s_cmd.seen(msg.seq),
                 Record::Telemetry { .. } => s_tel.n += 1,
                 Record::Diagnostics { .. } => s_diag.n += 1,
-                Record::Header(_) => {}
+                Record::Header(_) | Record::Clock { .. } => {}
             }
             batch.push(r);
         })?;

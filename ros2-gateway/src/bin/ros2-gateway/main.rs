@@ -86,15 +86,6 @@ fn main() -> ExitCode {
     }
 }
 
-/// A ROS name for `robot`: ROS 2 allows letters, digits and `_`, not a leading digit.
-fn ros_namespace(robot: &str) -> String {
-    let mut s: String = robot.chars().map(|c| if c.is_ascii_alphanumeric() || c == '_' { c } else { '_' }).collect();
-    if s.starts_with(|c: char| c.is_ascii_digit()) {
-        s.insert(0, '_');
-    }
-    s
-}
-
 struct Ros {
     node: Node,
     odom: Publisher<Odometry>,
@@ -167,7 +158,7 @@ struct Streams {
 fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     let loaded = args.common.load()?;
     let robot = args.common.robot.clone();
-    let ns = args.namespace.clone().unwrap_or_else(|| ros_namespace(&robot));
+    let ns = args.namespace.clone().unwrap_or_else(|| ros2_msgs::ros_name(&robot));
     for (flag, v) in [
         ("--path-tolerance-m", args.path_tolerance_m),
         ("--path-min-spacing-m", args.path_min_spacing_m),
@@ -335,16 +326,5 @@ fn take_path(
         Ok(Some(reply)) => refuse(format!("the controller refused it: {}", reply.reason.as_str())),
         Ok(None) => refuse("the controller did not answer within 500 ms".into()),
         Err(e) => refuse(format!("the mission service: {e}")),
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn robot_ids_become_ros_names() {
-        assert_eq!(ros_namespace("pioneer-0"), "pioneer_0");
-        assert_eq!(ros_namespace("7up"), "_7up");
     }
 }
