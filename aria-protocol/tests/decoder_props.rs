@@ -34,7 +34,7 @@ fn check_resync(
         let len = q.bytes().len();
         let at = (cursor..=bytes.len() - len).find(|&i| &bytes[i..i + len] == q.bytes());
         let at = at.ok_or_else(|| TestCaseError::fail(format!("{q:?} is not in the stream after byte {cursor}")))?;
-        if at >= garbage && (at - garbage) % n == 0 && q == next {
+        if at >= garbage && (at - garbage).is_multiple_of(n) && q == next {
             recovered += 1;
         } else {
             prop_assert!(at < garbage, "a packet other than the clean ones starts at byte {at}, after the garbage");
