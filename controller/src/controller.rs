@@ -11,7 +11,7 @@ use std::path::Path;
 use shared_types::config::{ControllerConfig, TrajectoryConfig};
 use shared_types::messages::{
     TELEMETRY_ADAPTING, TELEMETRY_FRAME_RESET, TELEMETRY_FROZEN, TELEMETRY_IDLE, TELEMETRY_NONFINITE,
-    TELEMETRY_SATURATED,
+    TELEMETRY_SATURATED, TELEMETRY_TELEOP,
 };
 use shared_types::{ConfigError, RobotState, Telemetry, Theta, VelocityCommand};
 
@@ -205,6 +205,37 @@ impl Controller {
             u_ref: out.command.x,
             w_ref: out.command.y,
         }
+    }
+
+    /// Teleoperation (ros2-gateway `--allow-teleop`): the operator's velocities `u`, `w`
+    /// answer `state`, clamped to the limits the controller knows. The mission in force is
+    /// cancelled ("teleoperation took over") and no law runs, so nothing adapts to motion the
+    /// law did not command; the session and its frame follow the states as in [`Self::step`].
+    pub fn teleop(&mut self, now_ns: u64, state: &RobotState, u: f64, w: f64) -> VelocityCommand {
+        let placed = self.session.place(now_ns, state);
+        let state = &placed.state;
+        self.session_start_ns = state.session_start_ns;
+        self.missions.preempt("teleoperation took over");
+        self.seq += 1;
+        let lim = *self.tracking.limits();
+        let (u, w) = if u.is_finite() && w.is_finite() && !placed.stop {
+            (u.clamp(-lim.u_max, lim.u_max), w.clamp(-lim.w_max, lim.w_max))
+        } else {
+            (0.0, 0.0)
+        };
+        let h = self.tracking.kinematic().point_of_interest(state.x, state.y, state.psi);
+        self.telemetry = Telemetry {
+            timestamp_ns: now_ns,
+            state_seq: state.seq,
+            t: placed.t,
+            h_d: h.into(),
+            h: h.into(),
+            theta_hat: self.tracking.theta_hat().0,
+            flags: TELEMETRY_TELEOP,
+            saturated_steps: self.tracking.saturated_steps(),
+            ..Telemetry::default()
+        };
+        VelocityCommand { timestamp_ns: now_ns, seq: self.seq, state_seq: state.seq, u_ref: u, w_ref: w }
     }
 
     /// No mission in force: a zero command, and the telemetry of a robot holding still.

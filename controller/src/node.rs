@@ -9,7 +9,7 @@
 
 use shared_types::messages::{TELEMETRY_FRAME_RESET, TELEMETRY_NONFINITE};
 use shared_types::mission::{MissionRecord, MissionReply, MissionRequest, MissionStatus};
-use shared_types::{RobotState, Telemetry, VelocityCommand};
+use shared_types::{RobotState, Telemetry, TeleopCommand, VelocityCommand};
 
 use crate::Controller;
 
@@ -29,6 +29,8 @@ pub struct Notes {
     /// The robot was this far from where the scenario starts it [m]: the default mission was
     /// anchored where it is.
     pub anchored: Option<f64>,
+    /// Teleoperation took over (`Some(true)`) or its stream stopped (`Some(false)`).
+    pub teleop: Option<bool>,
 }
 
 /// The answer to one state.
@@ -74,7 +76,16 @@ pub struct ControlNode {
     link_lost: bool,
     counts: Counts,
     total: Counts,
+    /// The operator's newest velocities and when they were taken [ns].
+    teleop: Option<(TeleopCommand, u64)>,
+    teleop_timeout_ns: u64,
+    teleop_active: bool,
+    /// Operator commands refused (not finite).
+    pub teleop_refused: u64,
 }
+
+/// How long an operator's command stays in force without a newer one, by default [ns].
+pub const TELEOP_TIMEOUT_NS: u64 = 500_000_000;
 
 /// An outage this many state timeouts long (and at least 1 s) fails a runtime mission.
 const LINK_LOST_TIMEOUTS: u64 = 4;
@@ -93,7 +104,33 @@ impl ControlNode {
             link_lost: false,
             counts: Counts::default(),
             total: Counts::default(),
+            teleop: None,
+            teleop_timeout_ns: TELEOP_TIMEOUT_NS,
+            teleop_active: false,
+            teleop_refused: 0,
         }
+    }
+
+    /// An operator's command stays in force this long without a newer one [ns].
+    pub fn with_teleop_timeout(mut self, ns: u64) -> Self {
+        self.teleop_timeout_ns = ns;
+        self
+    }
+
+    /// An operator's velocities, taken from the bus at `now` [ns]: while they keep coming
+    /// (each within the teleop timeout of the last), they answer the states instead of the law.
+    /// A command that is not finite is refused and counted.
+    pub fn handle_teleop(&mut self, now: u64, t: TeleopCommand) {
+        if t.u.is_finite() && t.w.is_finite() {
+            self.teleop = Some((t, now));
+        } else {
+            self.teleop_refused += 1;
+        }
+    }
+
+    /// Whether teleoperation is in force.
+    pub fn teleop_active(&self) -> bool {
+        self.teleop_active
     }
 
     /// The controller, to be changed (a kept mission to take up).
@@ -146,7 +183,27 @@ impl ControlNode {
             self.link_lost = false;
         }
         self.counts.lost += gap;
-        let command = self.ctl.step(state.timestamp_ns, &state);
+        let fresh = self.teleop.filter(|(_, at)| now.saturating_sub(*at) <= self.teleop_timeout_ns);
+        let command = match fresh {
+            Some((t, _)) => {
+                if !self.teleop_active {
+                    self.teleop_active = true;
+                    notes.teleop = Some(true);
+                }
+                self.ctl.teleop(state.timestamp_ns, &state, t.u, t.w)
+            }
+            None => {
+                if self.teleop_active {
+                    // the stream stopped: this state gets a stop, the law (idle) the next
+                    self.teleop_active = false;
+                    self.teleop = None;
+                    notes.teleop = Some(false);
+                    self.ctl.teleop(state.timestamp_ns, &state, 0.0, 0.0)
+                } else {
+                    self.ctl.step(state.timestamp_ns, &state)
+                }
+            }
+        };
         let telemetry = *self.ctl.telemetry();
         if telemetry.flags & TELEMETRY_FRAME_RESET != 0 {
             notes.frame_reset = Some(command.u_ref == 0.0 && command.w_ref == 0.0);
@@ -250,6 +307,34 @@ mod tests {
         let a = n.handle_state(2000 * MS, state(11, 2000 * MS)).unwrap();
         assert_eq!(a.notes.resumed, Some((1000 * MS, 9)));
         assert_eq!(n.take_counts().lost, 9, "the outage's states are counted once");
+    }
+
+    #[test]
+    fn teleop_takes_over_while_it_keeps_coming_and_ends_in_a_stop() {
+        let mut n = node();
+        let ms = 1_000_000;
+        n.handle_state(0, state(1, 0));
+        let t = |u: f64| TeleopCommand { timestamp_ns: 0, seq: 1, u, w: 0.1 };
+        n.handle_teleop(50 * ms, t(0.2));
+        let a = n.handle_state(100 * ms, state(2, 100 * ms)).unwrap();
+        assert_eq!((a.command.u_ref, a.command.w_ref, a.notes.teleop), (0.2, 0.1, Some(true)));
+        assert_eq!(a.telemetry.flags, shared_types::messages::TELEMETRY_TELEOP);
+        let st = n.mission_status(100 * ms);
+        assert_eq!(st.state, shared_types::mission::MissionState::Cancelled as u32);
+        assert!(st.reason.as_str().contains("teleoperation"), "{:?}", st.reason);
+        // clamped to the limits the controller knows; a NaN is refused, the last one stays
+        n.handle_teleop(150 * ms, t(99.0));
+        n.handle_teleop(160 * ms, t(f64::NAN));
+        let a = n.handle_state(200 * ms, state(3, 200 * ms)).unwrap();
+        assert_eq!(a.command.u_ref, Limits::default().u_max);
+        assert!(a.notes.teleop.is_none(), "still in force");
+        assert_eq!(n.teleop_refused, 1);
+        // the stream stops: past the timeout a stop, then the law (idle: the mission was cancelled)
+        let a = n.handle_state(800 * ms, state(4, 800 * ms)).unwrap();
+        assert_eq!((a.command.u_ref, a.command.w_ref, a.notes.teleop), (0.0, 0.0, Some(false)));
+        let a = n.handle_state(900 * ms, state(5, 900 * ms)).unwrap();
+        assert_eq!(a.telemetry.flags & shared_types::messages::TELEMETRY_IDLE, shared_types::messages::TELEMETRY_IDLE);
+        assert_eq!((a.command.u_ref, a.command.w_ref), (0.0, 0.0));
     }
 
     #[test]

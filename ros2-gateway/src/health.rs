@@ -25,6 +25,12 @@ pub struct GatewayCounts {
     pub paths_dropped: u64,
     /// ROS 2 messages that could not be published.
     pub publish_errors: u64,
+    /// Operator commands passed to the controller (teleoperation).
+    pub teleop_sent: u64,
+    /// Operator commands refused (not finite, or undecodable).
+    pub teleop_refused: u64,
+    /// Operator commands overtaken by a newer one within one poll.
+    pub teleop_dropped: u64,
 }
 
 /// The accumulated figures.
@@ -215,6 +221,9 @@ impl Health {
                 kv("paths_refused", c.paths_refused),
                 kv("paths_dropped", c.paths_dropped),
                 kv("publish_errors", c.publish_errors),
+                kv("teleop_sent", c.teleop_sent),
+                kv("teleop_refused", c.teleop_refused),
+                kv("teleop_dropped", c.teleop_dropped),
             ],
         }
     }

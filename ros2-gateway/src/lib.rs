@@ -6,6 +6,7 @@
 //!   the MCAP export);
 //! - [`health`]: `diagnostic_msgs/DiagnosticArray` and the mission status;
 //! - [`plan`]: a `nav_msgs/Path` as a waypoint mission;
+//! - [`teleop`]: `cmd_vel` as teleoperation, with the gateway's own timeout;
 //!
 //! The gateway is a bystander: it only subscribes to the robot's streams (their publishers
 //! discard what a slow subscriber does not take), so the control loop's timing and commands are
@@ -14,5 +15,6 @@
 pub mod health;
 pub mod plan;
 pub mod qos;
+pub mod teleop;
 
 pub use ros2_msgs::{msgs, odometry};

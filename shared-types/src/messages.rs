@@ -82,6 +82,25 @@ pub const TELEMETRY_FRAME_RESET: u32 = 1 << 4;
 pub const TELEMETRY_NONFINITE: u32 = 1 << 3;
 /// No mission in force: the command is zero and the robot holds still.
 pub const TELEMETRY_IDLE: u32 = 1 << 5;
+/// Teleoperation: the command is the operator's (clamped to the limits), no law ran.
+pub const TELEMETRY_TELEOP: u32 = 1 << 6;
+
+/// An operator's velocities for the controller to pass on (`<robot>/teleop`): from the ROS 2
+/// gateway's `cmd_vel` when it runs with `--allow-teleop`. While they keep coming the controller
+/// yields to them; the robot side's limits and timeouts still apply.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("pioneer::TeleopCommand"))]
+pub struct TeleopCommand {
+    /// Monotonic time at which the gateway took it [ns].
+    pub timestamp_ns: u64,
+    /// Sequence number.
+    pub seq: u64,
+    /// Linear velocity u [m/s].
+    pub u: f64,
+    /// Angular velocity w [rad/s].
+    pub w: f64,
+}
 
 /// What the controller computed for one state: for recording, plotting and monitoring.
 #[repr(C)]

@@ -6,6 +6,8 @@ message types written out in IDL as rosidl generates them (`<pkg>::msg::dds_::<T
   listen   --topic rt/pioneer/odom --type Odometry --count N --timeout S   JSON line per message
            [--until state=succeeded]   (a DiagnosticStatus: stop at the first with that value)
   send-path --topic rt/pioneer/plan --frame odom --points "x,y;x,y;..." [--yaw Y] [--repeat N]
+  send-twist --topic rt/pioneer/cmd_vel --u U --w W --rate HZ --seconds S   prints the
+           CLOCK_MONOTONIC time [ns] of the last one sent
 
 Used by tests/tests/ros2_gateway.rs. Prints JSON lines on stdout; exits 1 when fewer than
 --count messages came within --timeout.
@@ -154,6 +156,12 @@ class Path(IdlStruct, typename=ros("nav_msgs", "Path")):
     poses: sequence[PoseStamped]
 
 
+@dataclass
+class TwistMsg(IdlStruct, typename=ros("geometry_msgs", "Twist")):
+    linear: Vector3
+    angular: Vector3
+
+
 TYPES = {
     "Odometry": Odometry,
     "TwistStamped": TwistStamped,
@@ -249,9 +257,30 @@ def send_path(args):
     return 0
 
 
+def send_twist(args):
+    dp = DomainParticipant(args.domain)
+    topic = Topic(dp, args.topic, TwistMsg)
+    writer = DataWriter(dp, topic, qos=Qos(Policy.Reliability.Reliable(1_000_000_000), Policy.History.KeepLast(10)))
+    until = time.monotonic() + args.timeout
+    while writer.get_matched_subscriptions() == [] and time.monotonic() < until:
+        time.sleep(0.05)
+    if writer.get_matched_subscriptions() == []:
+        print(json.dumps({"matched": False}), flush=True)
+        return 1
+    msg = TwistMsg(Vector3(args.u, 0.0, 0.0), Vector3(0.0, 0.0, args.w))
+    n = int(args.rate * args.seconds)
+    first = time.monotonic_ns()
+    for k in range(n):
+        writer.write(msg)
+        last = time.monotonic_ns()
+        time.sleep(max(0.0, first / 1e9 + (k + 1) / args.rate - time.monotonic()))
+    print(json.dumps({"matched": True, "sent": n, "first_mono_ns": first, "last_mono_ns": last}), flush=True)
+    return 0
+
+
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("mode", choices=["listen", "send-path"])
+    ap.add_argument("mode", choices=["listen", "send-path", "send-twist"])
     ap.add_argument("--domain", type=int, default=0)
     ap.add_argument("--topic", required=True)
     ap.add_argument("--type", default="Odometry", choices=sorted(TYPES))
@@ -261,9 +290,14 @@ def main():
     ap.add_argument("--points", default="")
     ap.add_argument("--yaw", type=float, default=0.0)
     ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--u", type=float, default=0.0)
+    ap.add_argument("--w", type=float, default=0.0)
+    ap.add_argument("--rate", type=float, default=20.0)
+    ap.add_argument("--seconds", type=float, default=1.0)
     ap.add_argument("--until", default="", help="listen: stop at a status whose values have KEY=VALUE")
     args = ap.parse_args()
-    sys.exit(listen(args) if args.mode == "listen" else send_path(args))
+    modes = {"listen": listen, "send-path": send_path, "send-twist": send_twist}
+    sys.exit(modes[args.mode](args))
 
 
 if __name__ == "__main__":

@@ -461,3 +461,75 @@ fn killing_the_gateway_mid_run_leaves_the_lockstep_trace_bit_identical() {
         }
     }
 }
+
+/// `cmd_vel` from Cyclone DDS as teleoperation: refused without `--allow-teleop`; with it the
+/// controller yields (the mission in force is cancelled, the operator's velocities reach the
+/// wheels), and when the stream stops the gateway's timeout stops the robot.
+#[test]
+fn cmd_vel_teleoperates_only_when_allowed_and_silence_stops_the_robot() {
+    let _g = serial();
+    let dir = TempDir::new("ros2-teleop");
+    let robot = robot_id("ros2teleop");
+    let domain = "45";
+    let ns = robot.replace(|c: char| !c.is_ascii_alphanumeric() && c != '_', "_");
+    let topic = format!("rt/{ns}/cmd_vel");
+    let mut p = plant(&robot, dir.path(), &[]);
+    p.wait_for("running in real time", Duration::from_secs(20));
+    let mut c = controller(&robot, dir.path(), &[]);
+    c.wait_for("tracking started", Duration::from_secs(20));
+    let twist = |seconds: &str| {
+        let child = peer(
+            None,
+            &[
+                "send-twist",
+                "--domain",
+                domain,
+                "--topic",
+                &topic,
+                "--u",
+                "0.25",
+                "--w",
+                "0.5",
+                "--rate",
+                "20",
+                "--seconds",
+                seconds,
+                "--timeout",
+                "10",
+            ],
+        );
+        let (v, ok, err) = lines(child);
+        (v.into_iter().next().unwrap_or_default(), ok, err)
+    };
+    {
+        let mut g = gateway("gateway-closed", &robot, domain, dir.path(), &[]);
+        let (v, ok, _) = twist("0.5");
+        assert!(!ok && v["matched"] == false, "a cmd_vel reader without --allow-teleop: {v}");
+        stop(&mut g);
+    }
+    let mut g = gateway("gateway", &robot, domain, dir.path(), &["--allow-teleop"]);
+    let (v, ok, err) = twist("3");
+    assert!(ok, "send-twist: {v} {err}");
+    let (first, last) = (v["first_mono_ns"].as_f64().unwrap(), v["last_mono_ns"].as_f64().unwrap());
+    c.wait_for("teleoperation took over", Duration::from_secs(5));
+    g.wait_for("cmd_vel went silent: sent the robot a stop", Duration::from_secs(5));
+    std::thread::sleep(Duration::from_secs(2));
+    stop(&mut g);
+    stop(&mut c);
+    stop(&mut p);
+
+    let log = Csv::read(&dir.path().join("plant.csv"));
+    let (u_ref, w_ref, mono) = (log.f64s("u_ref"), log.f64s("w_ref"), log.f64s("mono_ns"));
+    let driven: Vec<usize> = (0..log.rows.len()).filter(|&k| u_ref[k] == 0.25 && w_ref[k] == 0.5).collect();
+    // 3 s of operator commands at 10 Hz states: about 30 periods driven by them
+    assert!(driven.len() >= 20, "{} periods driven by cmd_vel", driven.len());
+    assert!(driven.iter().all(|&k| mono[k] >= first && mono[k] <= last + 1e9), "operator commands outside the stream");
+    // the gateway's timeout (300 ms) and a period after the last one, the robot is told to stop
+    let after: Vec<usize> = (0..log.rows.len()).filter(|&k| mono[k] > last + 500e6).collect();
+    assert!(after.len() >= 10, "the log goes on after the stream");
+    assert!(after.iter().all(|&k| u_ref[k] == 0.0 && w_ref[k] == 0.0), "a command after the stream stopped");
+    let (u, w) = (log.f64s("u"), log.f64s("w"));
+    let k = *driven.last().unwrap();
+    assert!(u[k] > 0.2 && w[k] > 0.4, "the robot moved as the operator said: u {} w {}", u[k], w[k]);
+    assert!(c.stderr().contains("teleoperation stream stopped"), "{}", c.stderr());
+}

@@ -30,7 +30,7 @@ use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
-use shared_types::{Diagnostics, RobotState, Telemetry, VelocityCommand};
+use shared_types::{Diagnostics, RobotState, Telemetry, TeleopCommand, VelocityCommand};
 
 #[macro_use]
 mod ports;
@@ -246,6 +246,19 @@ impl Bus {
             }
             Err(e) => Err(iox(format!("create {stream} publisher"))(e)),
         }
+    }
+
+    /// The teleoperation publisher (the ROS 2 gateway with `--allow-teleop`; one per robot).
+    pub fn teleop_publisher(&self) -> Result<TeleopPublisher, BusError> {
+        let f = self.pubsub::<TeleopCommand>(&format!("{}/teleop", self.robot), 1, 4)?;
+        Ok(TeleopPublisher(self.publisher(&f, "teleop", "ros2-gateway")?))
+    }
+
+    /// The controller's teleoperation subscriber (the newest few).
+    pub fn teleop_subscriber(&self) -> Result<TeleopSubscriber, BusError> {
+        let f = self.pubsub::<TeleopCommand>(&format!("{}/teleop", self.robot), 1, 4)?;
+        let s = f.subscriber_builder().buffer_size(4).create().map_err(iox("create teleop subscriber"))?;
+        Ok(TeleopSubscriber(s))
     }
 
     /// The robot-state publisher (the simulator or the bridge).

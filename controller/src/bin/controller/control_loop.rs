@@ -44,7 +44,8 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     let plant = &loaded.run.plant;
     let ctl = ctl.expect_start(plant.initial_h, plant.initial_psi);
     let ctl = if args.idle { ctl.without_mission() } else { ctl };
-    let mut node = ControlNode::new(ctl, (period_s * 1e9) as u64, (timeout_s * 1e9) as u64);
+    let mut node = ControlNode::new(ctl, (period_s * 1e9) as u64, (timeout_s * 1e9) as u64)
+        .with_teleop_timeout((args.teleop_timeout_ms * 1e6) as u64);
 
     let stop = runtime::shutdown::Stop::on_signals()?;
     let bus = runtime::Bus::open(&args.common.robot, "controller")?;
@@ -55,6 +56,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     let (cmd_pub, cmd_ready) = (bus.command_publisher()?, bus.command_ready_notifier()?);
     let tel_pub = bus.telemetry_publisher()?;
     let (state_sub, state_ready) = (bus.state_subscriber(1)?, bus.state_ready_listener()?);
+    let teleop_sub = bus.teleop_subscriber()?;
     let per_step = loaded.run.controller.mission.requests_per_step as usize;
     let mut missions = MissionPorts::open(&bus, &mut node, per_step)?;
     let mut log = args.log.as_deref().map(TelemetryLog::create).transpose()?;
@@ -84,6 +86,9 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
         watch.enter(RECEIVE);
         let (newest, _) = state_sub.latest()?;
         let now = monotonic_ns();
+        if let (Some(t), _) = teleop_sub.latest()? {
+            node.handle_teleop(now, t);
+        }
         let answer = newest.and_then(|s| node.handle_state(now, s));
         let stepped = answer.is_some();
         if stepped {
@@ -126,7 +131,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     cmd_ready.notify()?;
     log.map(TelemetryLog::close).transpose()?;
     // the ports and the janitor go while the watch still looks
-    drop((cmd_pub, cmd_ready, tel_pub, state_sub, state_ready, missions, janitor));
+    drop((cmd_pub, cmd_ready, tel_pub, state_sub, state_ready, teleop_sub, missions, janitor));
     drop(watch);
     Report::stopped(&node);
     Ok(())

@@ -57,6 +57,10 @@ pub struct RunArgs {
     /// Record every step's telemetry into this CSV file.
     #[arg(long)]
     log: Option<PathBuf>,
+    /// An operator's command (`<robot>/teleop`, from `ros2-gateway --allow-teleop`) stays in
+    /// force this long without a newer one; then the robot stops [ms].
+    #[arg(long, value_parser = positive_ms, default_value_t = controller::node::TELEOP_TIMEOUT_NS as f64 / 1e6)]
+    teleop_timeout_ms: f64,
 }
 
 fn main() -> ExitCode {

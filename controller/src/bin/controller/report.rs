@@ -49,6 +49,16 @@ impl Report {
             let stop = if stopped { "; sent a zero command (on_reset = stop)" } else { "" };
             warn!(seq, "the robot's odometry was reset (a new epoch): frame carried over from the last pose{stop}");
         }
+        match notes.teleop {
+            Some(true) => info!(
+                state_seq = seq,
+                "teleoperation took over: the operator's commands drive, the mission was cancelled"
+            ),
+            Some(false) => {
+                info!(state_seq = seq, "teleoperation stream stopped: the robot stops; send a mission to go on")
+            }
+            None => {}
+        }
         if let Some(away) = notes.anchored {
             warn!(away_m = away, "the robot is {away:.2} m from where the scenario starts it: the scenario's trajectory starts where the robot is");
         }

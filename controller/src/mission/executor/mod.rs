@@ -341,6 +341,15 @@ impl Missions {
         }
     }
 
+    /// Teleoperation takes over: the mission in force ends at once, cancelled for `reason`,
+    /// and the queue is dropped (the operator drives; a new mission is sent afterwards).
+    pub fn preempt(&mut self, reason: &str) {
+        self.queue.clear();
+        if self.current.is_some() {
+            self.end(MissionState::Cancelled, reason);
+        }
+    }
+
     fn end(&mut self, state: MissionState, reason: &str) {
         if let Some(c) = self.current.take() {
             let mean = c.err_sum / c.err_n.max(1) as f64;

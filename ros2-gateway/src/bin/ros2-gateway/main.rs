@@ -9,6 +9,7 @@
 //! | `diagnostics` | `diagnostic_msgs/DiagnosticArray` | once a second: link, loop, gateway |
 //! | `mission_status` | `diagnostic_msgs/DiagnosticStatus` (latched) | every mission status |
 //! | `plan` (with `--accept-paths`) | `nav_msgs/Path`, taken as a waypoint mission | ROS 2 |
+//! | `cmd_vel` (with `--allow-teleop`) | `geometry_msgs/Twist`, teleoperation | ROS 2 |
 //!
 //! The loop polls the robot's subscribers every `--poll-ms` and DDS's readers; nothing it does
 //! reaches the control loop but a mission request, which the controller answers between steps.
@@ -21,7 +22,7 @@ use ros2_client::{
     Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher, Subscription,
 };
 use ros2_gateway::health::Health;
-use ros2_gateway::msgs::{DiagnosticArray, DiagnosticStatus, Odometry, Path, TfMessage, TwistStamped};
+use ros2_gateway::msgs::{DiagnosticArray, DiagnosticStatus, Odometry, Path, TfMessage, Twist, TwistStamped};
 use ros2_gateway::odometry::{self, Frames, TimeMap, Uncertainty};
 use ros2_gateway::{plan, qos};
 use runtime::bus::{
@@ -72,6 +73,13 @@ struct Args {
     /// Standard deviation of the odometry's heading [rad].
     #[arg(long, default_value_t = Uncertainty::default().heading_var.sqrt())]
     heading_stddev_rad: f64,
+    /// Take `geometry_msgs/Twist` on `cmd_vel` as teleoperation: the controller yields to it
+    /// (the mission in force is cancelled), the robot side's limits and timeouts still apply.
+    #[arg(long)]
+    allow_teleop: bool,
+    /// When `cmd_vel` has been silent this long, the gateway sends the robot a stop [ms].
+    #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u64).range(10..=5000))]
+    teleop_timeout_ms: u64,
     /// How often the robot's streams are polled [ms].
     #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..=1000))]
     poll_ms: u64,
@@ -94,6 +102,7 @@ struct Ros {
     diag: Publisher<DiagnosticArray>,
     mission: Publisher<DiagnosticStatus>,
     plan: Option<Subscription<Path>>,
+    cmd_vel: Option<Subscription<Twist>>,
 }
 
 fn ros(args: &Args, ns: &str) -> Result<Ros, String> {
@@ -143,7 +152,13 @@ fn ros(args: &Args, ns: &str) -> Result<Ros, String> {
     } else {
         None
     };
-    Ok(Ros { node, odom, tf, cmd, diag, mission, plan })
+    let cmd_vel = if args.allow_teleop {
+        let t = topic(&node, name("cmd_vel")?, "geometry_msgs", "Twist", &qos::inbound())?;
+        Some(node.create_subscription(&t, None).map_err(|e| format!("subscribe to cmd_vel: {e:?}"))?)
+    } else {
+        None
+    };
+    Ok(Ros { node, odom, tf, cmd, diag, mission, plan, cmd_vel })
 }
 
 struct Streams {
@@ -153,6 +168,7 @@ struct Streams {
     link: DiagnosticsSubscriber,
     mission: MissionStatusSubscriber,
     client: Option<MissionClient>,
+    teleop: Option<runtime::bus::TeleopPublisher>,
 }
 
 fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
@@ -185,6 +201,7 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         link: bus.diagnostics_subscriber(TAP_BUFFER)?,
         mission: bus.mission_status_subscriber()?,
         client: if args.accept_paths { Some(bus.mission_client()?) } else { None },
+        teleop: if args.allow_teleop { Some(bus.teleop_publisher()?) } else { None },
     };
     let ros = ros(&args, &ns)?;
     let frames = Frames::new(&args.frame_prefix);
@@ -198,6 +215,7 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     let mut last_axle: Option<[f64; 3]> = None;
     let mut published = 0u64;
     let mut request_id = 0u64;
+    let mut teleop = ros2_gateway::teleop::Teleop::new(args.teleop_timeout_ms * 1_000_000);
     while !stop.requested() {
         while let Some(s) = io.states.receive()? {
             note(&mut health, &robot, ros.odom.publish(odometry::odometry(&s, &time, &frames, &unc)));
@@ -247,6 +265,32 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
                 request_id += 1;
                 take_path(&p, &frames, last_axle, a, &thin, client, request_id, &mut health, &robot);
             }
+        }
+        if let (Some(sub), Some(p)) = (&ros.cmd_vel, &io.teleop) {
+            let mut taken = 0u64;
+            loop {
+                match sub.take() {
+                    Ok(Some((tw, _))) => {
+                        taken += 1;
+                        teleop.take(monotonic_ns(), &tw);
+                    }
+                    Ok(None) => break,
+                    Err(e) => {
+                        teleop.refused += 1;
+                        warn!(robot, error = ?e, "a cmd_vel message did not decode");
+                        break;
+                    }
+                }
+            }
+            health.counts.teleop_dropped += taken.saturating_sub(1);
+            if let Some(cmd) = teleop.poll(monotonic_ns()) {
+                p.send(cmd)?;
+                if cmd.u == 0.0 && cmd.w == 0.0 && teleop.stopped() {
+                    info!(robot, "cmd_vel went silent: sent the robot a stop");
+                }
+            }
+            health.counts.teleop_refused = teleop.refused;
+            health.counts.teleop_sent = teleop.sent;
         }
         if every_s.due(monotonic_ns()) {
             let a = health.array(time.stamp(monotonic_ns()));
