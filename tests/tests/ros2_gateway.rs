@@ -533,3 +533,65 @@ fn cmd_vel_teleoperates_only_when_allowed_and_silence_stops_the_robot() {
     assert!(u[k] > 0.2 && w[k] > 0.4, "the robot moved as the operator said: u {} w {}", u[k], w[k]);
     assert!(c.stderr().contains("teleoperation stream stopped"), "{}", c.stderr());
 }
+
+/// The gateway is a bystander in real time too: the state-to-command latency the plant logs
+/// (its own CLOCK_MONOTONIC stamps) over three interleaved phases of one run: without the
+/// gateway, with it serving a Cyclone DDS subscriber, and after a kill -9 of it. Every period
+/// is answered in all three, and the medians stay within the VM's noise of the bare one.
+#[test]
+fn the_loops_latency_is_the_same_without_the_gateway_with_it_and_after_its_kill() {
+    let _g = serial();
+    let dir = TempDir::new("ros2-latency");
+    let robot = robot_id("ros2lat");
+    let domain = "46";
+    let ns = robot.replace(|c: char| !c.is_ascii_alphanumeric() && c != '_', "_");
+    let mut p = plant(&robot, dir.path(), &[]);
+    p.wait_for("running in real time", Duration::from_secs(20));
+    let mut c = controller(&robot, dir.path(), &[]);
+    c.wait_for("tracking started", Duration::from_secs(20));
+    let phase = Duration::from_secs(6);
+    let t0 = runtime::clock::monotonic_ns();
+    std::thread::sleep(phase);
+    let t1 = runtime::clock::monotonic_ns();
+    let mut g = gateway("gateway", &robot, domain, dir.path(), &[]);
+    let sub = listen(None, domain, &format!("rt/{ns}/odom"), "Odometry", 1000, 8);
+    std::thread::sleep(phase);
+    g.kill9();
+    let t2 = runtime::clock::monotonic_ns();
+    std::thread::sleep(phase);
+    let t3 = runtime::clock::monotonic_ns();
+    let (got, _, _) = lines(sub);
+    stop(&mut c);
+    stop(&mut p);
+    assert!(got.len() >= 30, "the subscriber got {} odometry messages while the gateway ran", got.len());
+
+    let log = Csv::read(&dir.path().join("plant.csv"));
+    let (mono, lat) = (log.f64s("mono_ns"), log.present_f64s("latency_us"));
+    let seq_ok = log.f64s("state_seq").iter().zip(log.f64s("cmd_state_seq")).filter(|(s, c)| *s == c).count();
+    let col = log.col("latency_us");
+    let median = |from: u64, to: u64| {
+        let mut v: Vec<f64> = (0..log.rows.len())
+            .filter(|&k| mono[k] >= from as f64 && mono[k] < to as f64 && !log.rows[k][col].is_empty())
+            .map(|k| log.rows[k][col].parse::<f64>().unwrap())
+            .collect();
+        v.sort_by(f64::total_cmp);
+        let answered = v.len();
+        (v.get(v.len() / 2).copied().unwrap_or(f64::NAN), answered)
+    };
+    let (bare, n0) = median(t0, t1);
+    let (with, n1) = median(t1 + 1_000_000_000, t2);
+    let (after, n2) = median(t2, t3);
+    eprintln!(
+        "state-to-command latency p50 [us]: without the gateway {bare:.0} ({n0} periods), with it {with:.0} ({n1}), \
+         after its kill -9 {after:.0} ({n2}); {} of {} rows answered their own state, {} latencies",
+        seq_ok,
+        log.rows.len(),
+        lat.len()
+    );
+    for (name, n, want) in [("without", n0, 55), ("with", n1, 45), ("after", n2, 55)] {
+        assert!(n >= want, "{name} the gateway: {n} answered periods");
+    }
+    for (name, m) in [("with the gateway", with), ("after its kill", after)] {
+        assert!(m <= 2.0 * bare + 150.0, "latency p50 {name} {m:.0} us against {bare:.0} us without");
+    }
+}
