@@ -130,10 +130,14 @@ fn odometry_survives_the_counter_wrap() {
     let tty = dir.path().join("robot-tty");
     let mut e = emulator("emulator", dir.path(), &["--pty", s(&tty)], &["--subclass", "p3dx", "--config", s(&cfg)]);
     e.wait_for("firmware emulator", Duration::from_secs(20));
+    // the controller waits for the first state before the bridge connects: trajectory time
+    // counts from the robot side's session start, so a controller that came up late (a busy
+    // host) would start behind its reference and not compare with the pure simulation
+    let mut c = controller("controller", &robot, dir.path(), &["--config", s(&cfg)]);
+    c.wait_for("waiting for the first state", Duration::from_secs(20));
     let mut b = bridge("bridge", &robot, dir.path(), &["--pty", s(&tty)], &[]);
     b.wait_for("robot connected", Duration::from_secs(20));
     assert!(b.stderr().contains("dist_conv=0.485"), "{}", b.stderr());
-    let mut c = controller("controller", &robot, dir.path(), &["--config", s(&cfg)]);
     c.wait_for("tracking started", Duration::from_secs(20));
     std::thread::sleep(Duration::from_secs(14));
     stop(&mut c);
