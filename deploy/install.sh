@@ -1,5 +1,6 @@
 #!/bin/sh
-# Installs the onboard system: the binaries, the systemd units (bridge, controller, recorder),
+# Installs the onboard system: the binaries, the systemd units (bridge, controller, recorder,
+# ros2-gateway),
 # the scenario and an environment file per robot.
 #
 #   deploy/install.sh [--prefix DIR] [--destdir DIR] [--robot ID] [--no-build] [--from DIR]
@@ -14,6 +15,7 @@
 # the new version is put beside it as .new. Run as root for a real install; then
 #   useradd --system --user-group --groups dialout pioneer
 #   systemctl daemon-reload && systemctl enable --now pioneer-controller@ID pioneer-recorder@ID
+#   (and pioneer-ros2-gateway@ID to see the robot from ROS 2)
 set -eu
 
 prefix=/usr/local
@@ -45,7 +47,7 @@ if [ "$build" = 1 ]; then
     (cd "$here" && cargo build --release --quiet)
 fi
 from=${from:-$here/target/release}
-bins="bridge-serial controller recorder robot-system mission replay export viewer plant-sim sim-system arcos experiment"
+bins="bridge-serial controller recorder robot-system mission replay export viewer ros2-gateway plant-sim sim-system arcos experiment"
 for b in $bins; do
     if [ ! -x "$from/$b" ]; then
         echo "install.sh: error: $from/$b is missing (build first: cargo build --release)" >&2
@@ -61,7 +63,7 @@ for b in $bins; do
     install -m 755 "$from/$b" "$bindir/$b"
 done
 # the units run the binaries where --prefix puts them
-for u in bridge controller recorder; do
+for u in bridge controller recorder ros2-gateway; do
     sed "s|/usr/local/bin/|$prefix/bin/|g" "$here/deploy/pioneer-$u@.service" > "$units/pioneer-$u@.service.tmp"
     chmod 644 "$units/pioneer-$u@.service.tmp"
     mv "$units/pioneer-$u@.service.tmp" "$units/pioneer-$u@.service"

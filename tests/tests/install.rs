@@ -1,5 +1,5 @@
 //! The documented install: `deploy/install.sh` into a temporary root (DESTDIR) puts the
-//! binaries, the three units, the scenario and the environment files in place, keeps existing
+//! binaries, the four units, the scenario and the environment files in place, keeps existing
 //! configuration, and follows `--prefix`; the installed units verify; and their ExecStart lines,
 //! run as a non-root user (nobody) with the installed environment file against the firmware
 //! emulator over TCP, drive the robot, record it, append to the controller's log across a
@@ -36,13 +36,14 @@ fn install_puts_everything_in_place_keeps_configuration_and_follows_the_prefix()
     let root = dir.path().join("root");
     let o = install(&["--destdir", root.to_str().unwrap(), "--robot", "r1"]);
     assert!(o.status.success(), "{}{}", text(&o.stdout), text(&o.stderr));
-    for b in ["bridge-serial", "controller", "recorder", "robot-system", "mission", "replay", "viewer"] {
+    for b in ["bridge-serial", "controller", "recorder", "robot-system", "mission", "replay", "viewer", "ros2-gateway"]
+    {
         let p = root.join("usr/local/bin").join(b);
         assert!(p.is_file(), "{} installed", p.display());
         let v = Command::new(&p).arg("--version").output().unwrap();
         assert!(text(&v.stdout).starts_with(b), "{b} --version: {}", text(&v.stdout));
     }
-    for u in ["bridge", "controller", "recorder"] {
+    for u in ["bridge", "controller", "recorder", "ros2-gateway"] {
         let t = std::fs::read_to_string(root.join(format!("etc/systemd/system/pioneer-{u}@.service"))).unwrap();
         assert!(t.contains("ExecStart=/usr/local/bin/"), "{u}: {t}");
         assert!(
@@ -78,7 +79,7 @@ fn install_puts_everything_in_place_keeps_configuration_and_follows_the_prefix()
     }
     // the installed units verify (their binaries exist once the staging root is prefixed)
     let mut paths = vec![];
-    for u in ["bridge", "controller", "recorder"] {
+    for u in ["bridge", "controller", "recorder", "ros2-gateway"] {
         let t = std::fs::read_to_string(root.join(format!("etc/systemd/system/pioneer-{u}@.service"))).unwrap();
         let p = dir.path().join(format!("pioneer-{u}@ci.service"));
         std::fs::write(&p, t.replace("/usr/local/bin/", &format!("{}/usr/local/bin/", root.display()))).unwrap();
@@ -195,15 +196,21 @@ fn the_installed_units_run_as_a_non_root_user_and_append_to_their_logs() {
         chown_nobody(p);
     }
     let units: PathBuf = root.join("etc/systemd/system");
-    let (bu, cu, ru) = (
+    let (bu, cu, ru, gu) = (
         unit(&units.join("pioneer-bridge@.service")),
         unit(&units.join("pioneer-controller@.service")),
         unit(&units.join("pioneer-recorder@.service")),
+        unit(&units.join("pioneer-ros2-gateway@.service")),
     );
     let bridge = start_as_nobody("bridge", &command_line(&bu, &id, &vars, &state, &root), &bu, &root, dir.path());
     bridge.wait_for("robot connected", 30 * S);
     let rec = start_as_nobody("recorder", &command_line(&ru, &id, &vars, &state, &root), &ru, &root, dir.path());
     rec.wait_for("recording", 20 * S);
+    // the gateway as the installed unit runs it (read-only: PIONEER_ROS2 is empty)
+    let mut gw = start_as_nobody("ros2-gateway", &command_line(&gu, &id, &vars, &state, &root), &gu, &root, dir.path());
+    gw.wait_for("serving the robot on ROS 2", 20 * S);
+    let g = gw.stderr();
+    assert!(g.contains("\"accept_paths\":false") || g.contains("accept_paths=false"), "{g}");
     let ctl_line = command_line(&cu, &id, &vars, &state, &root);
     let mut ctl = start_as_nobody("controller", &ctl_line, &cu, &root, dir.path());
     ctl.wait_for("tracking started", 30 * S);
@@ -235,6 +242,9 @@ fn the_installed_units_run_as_a_non_root_user_and_append_to_their_logs() {
     };
     assert!(n("commands") as usize >= second.rows.len(), "{stopped}");
     assert_eq!((n("states_missed"), n("commands_missed")), (0, 0), "{stopped}");
+    gw.interrupt();
+    assert!(gw.wait_exit(10 * S).is_some_and(|s| s.success()), "ros2-gateway:\n{}", gw.stderr());
+    assert!(gw.stderr().contains("gateway stopped"), "{}", gw.stderr());
     let mut bridge = bridge;
     bridge.interrupt();
     assert!(bridge.wait_exit(10 * S).is_some_and(|s| s.success()), "bridge:\n{}", bridge.stderr());

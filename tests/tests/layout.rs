@@ -28,7 +28,7 @@ fn tree(package: &str) -> Vec<String> {
 #[test]
 fn each_library_depends_only_on_what_its_job_needs() {
     let middleware = ["iceoryx2", "clap", "runtime", "tracing-subscriber"];
-    let forbidden: [(&str, &[&str]); 9] = [
+    let forbidden: [(&str, &[&str]); 10] = [
         ("shared-types", &["iceoryx2", "clap", "runtime", "controller", "plant-sim", "csv"]),
         ("controller", &["plant-sim", "aria-protocol", "bridge-serial", "recorder", "plotters", "emulator"]),
         ("plant-sim", &["controller", "aria-protocol", "bridge-serial", "recorder", "plotters", "emulator"]),
@@ -36,7 +36,8 @@ fn each_library_depends_only_on_what_its_job_needs() {
         ("bridge-serial", &["plant-sim", "controller", "emulator", "recorder", "plotters"]),
         ("emulator", &["controller", "bridge-serial", "recorder", "plotters"]),
         ("lab", &["aria-protocol", "bridge-serial", "emulator", "launchers"]),
-        ("recorder", &["plant-sim", "plotters", "aria-protocol"]),
+        ("recorder", &["plant-sim", "plotters", "aria-protocol", "rustdds", "ros2-client"]),
+        ("ros2-msgs", &["iceoryx2", "rustdds", "ros2-client", "controller", "plant-sim", "recorder"]),
         ("launchers", &["controller", "plant-sim", "aria-protocol", "bridge-serial", "emulator", "lab", "plotters"]),
     ];
     let mut wrong = vec![];

@@ -31,6 +31,7 @@ const BINARIES: &[(&str, &[&str])] = &[
     ("replay", &[]),
     ("export", &[]),
     ("viewer", &[]),
+    ("ros2-gateway", &[]),
 ];
 
 fn output(name: &str, args: &[&str]) -> Output {
