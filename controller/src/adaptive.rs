@@ -17,7 +17,7 @@ use shared_types::config::{AdaptationConfig, UpdateLaw};
 use crate::{Regressor, Vec2, Vec6};
 
 /// The configured update law.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
 pub struct Adaptation {
     enabled: bool,
     law: UpdateLaw,

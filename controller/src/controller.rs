@@ -35,8 +35,12 @@ pub enum ControllerError {
     Trajectory(#[from] TrajectoryError),
 }
 
+/// The layout of [`Controller::snapshot_into`]'s bytes: changed whenever a field of the
+/// controller's state changes, so that a snapshot is never read into another layout.
+pub const SNAPSHOT_FORMAT: u32 = 1;
+
 /// The whole controller: the session, the missions, the tracking law.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Controller {
     session: Session,
     tracking: TrackingLaw,
@@ -207,6 +211,23 @@ impl Controller {
         }
     }
 
+    /// The whole controller as postcard bytes into `buf`, allocating nothing: a snapshot from
+    /// which [`Controller::from_snapshot`] continues bit for bit. The bytes used, or `None` when
+    /// `buf` is too small.
+    pub fn snapshot_into(&self, buf: &mut [u8]) -> Option<usize> {
+        postcard::to_slice(self, buf).ok().map(|b| b.len())
+    }
+
+    /// The controller a snapshot holds (made by the same [`SNAPSHOT_FORMAT`]).
+    pub fn from_snapshot(bytes: &[u8]) -> Result<Controller, String> {
+        postcard::from_bytes(bytes).map_err(|e| format!("the snapshot does not decode: {e}"))
+    }
+
+    /// The sequence number of the last command.
+    pub fn command_seq(&self) -> u64 {
+        self.seq
+    }
+
     /// Teleoperation (ros2-gateway `--allow-teleop`): the operator's velocities `u`, `w`
     /// answer `state`, clamped to the limits the controller knows. The mission in force is
     /// cancelled ("teleoperation took over") and no law runs, so nothing adapts to motion the
@@ -264,6 +285,64 @@ mod tests {
     fn controller(limits: Limits) -> Controller {
         let cfg = ControllerConfig { limits: Some(limits), ..Default::default() };
         Controller::new(&cfg, &TrajectoryConfig::default(), Path::new(".")).unwrap()
+    }
+
+    /// A unicycle that does what it is told (enough to give the controller states).
+    fn drive(s: &RobotState, c: &VelocityCommand, dt: f64) -> RobotState {
+        RobotState {
+            seq: s.seq + 1,
+            timestamp_ns: s.timestamp_ns + (dt * 1e9) as u64,
+            x: s.x + c.u_ref * s.psi.cos() * dt,
+            y: s.y + c.u_ref * s.psi.sin() * dt,
+            psi: s.psi + c.w_ref * dt,
+            u: c.u_ref,
+            w: c.w_ref,
+            ..*s
+        }
+    }
+
+    #[test]
+    fn a_snapshot_continues_bit_for_bit_with_adaptation_and_a_mission_in_force() {
+        use shared_types::config::AdaptationConfig;
+        use shared_types::mission::{MissionRequest, MissionSpec, PathSpec};
+        let cfg = ControllerConfig {
+            limits: Some(Limits::default()),
+            adaptation: AdaptationConfig { enabled: true, start_s: 1.0, ..Default::default() },
+            ..Default::default()
+        };
+        let mut a = Controller::new(&cfg, &TrajectoryConfig::default(), Path::new(".")).unwrap();
+        let mut s =
+            RobotState { seq: 1, timestamp_ns: 1_000_000_000, session_start_ns: 1_000_000_000, ..Default::default() };
+        let mut buf = vec![0u8; shared_types::messages::SNAPSHOT_BYTES];
+        for k in 0..300 {
+            if k == 100 {
+                let spec = MissionSpec {
+                    path: Some(PathSpec { waypoints: vec![vec![1.0, 0.0], vec![1.0, 1.0], vec![0.0, 1.0, 3.0]] }),
+                    ..Default::default()
+                };
+                assert!(a.handle_request(&MissionRequest::send(1, &spec).unwrap()).accepted != 0);
+            }
+            let c = a.step(s.timestamp_ns, &s);
+            s = drive(&s, &c, 0.1);
+        }
+        let n = a.snapshot_into(&mut buf).expect("fits");
+        let mut b = Controller::from_snapshot(&buf[..n]).unwrap();
+        assert!(a.snapshot_into(&mut [0u8; 16]).is_none(), "too small a buffer is refused, not overrun");
+        for _ in 0..300 {
+            let (ca, cb) = (a.step(s.timestamp_ns, &s), b.step(s.timestamp_ns, &s));
+            assert_eq!(
+                (ca.seq, ca.u_ref.to_bits(), ca.w_ref.to_bits()),
+                (cb.seq, cb.u_ref.to_bits(), cb.w_ref.to_bits())
+            );
+            assert_eq!(a.telemetry(), b.telemetry());
+            s = drive(&s, &ca, 0.1);
+        }
+        assert_eq!(a.mission_status(0).mission_id, b.mission_status(0).mission_id);
+        assert_ne!(
+            a.theta_hat().0,
+            Controller::new(&cfg, &TrajectoryConfig::default(), Path::new(".")).unwrap().theta_hat().0
+        );
+        eprintln!("snapshot of a controller with a path mission in force: {n} bytes");
     }
 
     #[test]

@@ -11,7 +11,7 @@ use shared_types::config::{DerivativeConfig, DerivativeKind};
 use crate::Vec2;
 
 /// State of a sampled differentiator for a 2-vector.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
 pub struct Differentiator {
     kind: DerivativeKind,
     tau_s: f64,

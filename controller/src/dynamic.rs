@@ -19,7 +19,7 @@ use shared_types::config::{CompensationForm, DynamicConfig};
 use crate::{Regressor, Vec2, Vec6};
 
 /// The compensation with its form and gains k_u, k_w (and l_u, l_w for the later form).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
 pub struct DynamicCompensation {
     cfg: DynamicConfig,
 }

@@ -13,7 +13,7 @@ use shared_types::config::KinematicGains;
 use crate::{RefPoint, Vec2};
 
 /// Eq. (4) with its gains and the distance a.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
 pub struct KinematicLaw {
     gains: KinematicGains,
     a: f64,

@@ -21,7 +21,7 @@ pub mod telemetry_log;
 pub mod tracking;
 pub mod trajectory;
 
-pub use controller::{Controller, ControllerError};
+pub use controller::{Controller, ControllerError, SNAPSHOT_FORMAT};
 pub use trajectory::{RefPoint, Reference, Trajectory, TrajectoryError};
 
 /// nalgebra shorthands used throughout.

@@ -8,8 +8,8 @@
 //! waits, publishes and logs. No allocation, no I/O.
 
 use shared_types::messages::{TELEMETRY_FRAME_RESET, TELEMETRY_NONFINITE};
-use shared_types::mission::{MissionRecord, MissionReply, MissionRequest, MissionStatus};
-use shared_types::{RobotState, Telemetry, TeleopCommand, VelocityCommand};
+use shared_types::mission::{op, MissionRecord, MissionReply, MissionRequest, MissionStatus, Text};
+use shared_types::{ControllerSnapshot, RobotState, Telemetry, TeleopCommand, VelocityCommand};
 
 use crate::Controller;
 
@@ -82,7 +82,16 @@ pub struct ControlNode {
     teleop_active: bool,
     /// Operator commands refused (not finite).
     pub teleop_refused: u64,
+    snapshot_requested: bool,
+    /// The state time of the last snapshot [ns].
+    last_snapshot_ns: Option<u64>,
+    /// Snapshots that did not fit [`shared_types::messages::SNAPSHOT_BYTES`].
+    pub snapshots_too_large: u64,
 }
+
+/// A snapshot of the controller goes out every this much of the states' time [ns] (simulated
+/// time in a time-scaled or lock-step run), and when asked.
+pub const SNAPSHOT_EVERY_NS: u64 = 5_000_000_000;
 
 /// How long an operator's command stays in force without a newer one, by default [ns].
 pub const TELEOP_TIMEOUT_NS: u64 = 500_000_000;
@@ -108,6 +117,9 @@ impl ControlNode {
             teleop_timeout_ns: TELEOP_TIMEOUT_NS,
             teleop_active: false,
             teleop_refused: 0,
+            snapshot_requested: false,
+            last_snapshot_ns: None,
+            snapshots_too_large: 0,
         }
     }
 
@@ -138,9 +150,48 @@ impl ControlNode {
         &mut self.ctl
     }
 
-    /// Answers a mission request.
+    /// Answers a mission request (and the snapshot request, op `SNAPSHOT`, itself).
     pub fn handle_request(&mut self, req: &MissionRequest) -> MissionReply {
+        if req.op == op::SNAPSHOT {
+            self.snapshot_requested = true;
+            let status = self.ctl.mission_status(0);
+            return MissionReply {
+                request_id: req.request_id,
+                mission_id: status.mission_id,
+                accepted: 1,
+                state: status.state,
+                reason: Text::new("a snapshot follows the next step"),
+            };
+        }
         self.ctl.handle_request(req)
+    }
+
+    /// After answering a state: whether a snapshot is due (every [`SNAPSHOT_EVERY_NS`] of the
+    /// states' time, the first at the first state, and whenever one was asked for); if so it is
+    /// written into `out` (false if it did not fit: counted). No allocation.
+    pub fn snapshot(&mut self, out: &mut ControllerSnapshot) -> bool {
+        let Some(last) = self.last else { return false };
+        let due = self.snapshot_requested
+            || self.last_snapshot_ns.is_none_or(|t| last.timestamp_ns.saturating_sub(t) >= SNAPSHOT_EVERY_NS);
+        if !due {
+            return false;
+        }
+        self.snapshot_requested = false;
+        self.last_snapshot_ns = Some(last.timestamp_ns);
+        match self.ctl.snapshot_into(&mut out.bytes) {
+            Some(n) => {
+                out.len = n as u32;
+                out.state_seq = last.seq;
+                out.command_seq = self.ctl.command_seq();
+                out.format = crate::SNAPSHOT_FORMAT;
+                out.timestamp_ns = last.timestamp_ns;
+                true
+            }
+            None => {
+                self.snapshots_too_large += 1;
+                false
+            }
+        }
     }
 
     /// The mission status at `now`.

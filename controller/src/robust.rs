@@ -27,7 +27,7 @@ use crate::{Regressor, Vec2, Vec6};
 pub const HISTORY: usize = 128;
 
 /// What one control step produced, remembered for the delay pairing and the predictor.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct StepRecord {
     /// Trajectory time of the step [s].
     pub t: f64,
@@ -54,11 +54,29 @@ impl Default for StepRecord {
 }
 
 /// A fixed ring of the last [`HISTORY`] steps.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct History {
+    #[serde(with = "ring")]
     records: Box<[StepRecord; HISTORY]>,
     next: usize,
     len: usize,
+}
+
+/// The ring as a sequence of its records (serde takes arrays of up to 32).
+mod ring {
+    use super::{StepRecord, HISTORY};
+    use serde::de::Error;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(r: &[StepRecord; HISTORY], s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(r.iter())
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Box<[StepRecord; HISTORY]>, D::Error> {
+        let v = Vec::<StepRecord>::deserialize(d)?;
+        let n = v.len();
+        v.into_boxed_slice().try_into().map_err(|_| D::Error::invalid_length(n, &"the history's 128 records"))
+    }
 }
 
 impl Default for History {
@@ -124,7 +142,7 @@ pub fn default_bounds(theta0: &Vec6, cfg: &RobustConfig) -> Bounds {
 }
 
 /// The robust law's per-step decision and gradient.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
 pub struct RobustLaw {
     cfg: RobustConfig,
 }

@@ -12,7 +12,7 @@ use shared_types::config::OnReset;
 use shared_types::RobotState;
 
 /// A rigid transform of the plane: the robot's odometry frame into the controller's.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Frame {
     cos: f64,
     sin: f64,
@@ -78,7 +78,7 @@ pub struct Framed {
 }
 
 /// The session and frame part of the controller.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Session {
     on_reset: OnReset,
     /// The odometry epoch of the last state.

@@ -47,7 +47,7 @@ pub struct Tracked {
 }
 
 /// The paper's cascade with the adaptation law, and the little history its parts need.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct TrackingLaw {
     kinematic: KinematicLaw,
     dynamic: DynamicCompensation,

@@ -14,6 +14,7 @@
 //! - [`fields`]: every message's fields in one table, for the CSV and MCAP exports.
 //! - [`mcap_export`]: a recording as MCAP with Foxglove's well-known schemas.
 
+pub mod continuity;
 pub mod fields;
 pub mod frame;
 pub mod mcap_export;

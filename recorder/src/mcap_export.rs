@@ -180,7 +180,7 @@ impl Converter {
             Record::Diagnostics { rx_ns, msg: m } => {
                 out.push(("/diagnostics", *rx_ns, m.timestamp_ns, fields::json(&fields::diagnostics(m))))
             }
-            Record::Header(_) | Record::Clock { .. } => {}
+            Record::Header(_) | Record::Clock { .. } | Record::Snapshot { .. } => {}
         }
     }
 }

@@ -114,7 +114,7 @@ impl Ros2Converter {
                 };
                 out.push((4, unix(&self.time, d.timestamp_ns), ros2_msgs::cdr::encode(&a)?));
             }
-            Record::Header(_) | Record::Clock { .. } => {}
+            Record::Header(_) | Record::Clock { .. } | Record::Snapshot { .. } => {}
         }
         Ok(())
     }

@@ -73,6 +73,20 @@ pub enum Record {
         /// The Unix time at that moment [ns].
         unix_ns: u64,
     },
+    /// `<robot>/snapshot`: the controller's whole state after answering state `state_seq`
+    /// (replay starts from one).
+    Snapshot {
+        /// Received [ns].
+        rx_ns: u64,
+        /// The state it answered last.
+        state_seq: u64,
+        /// Its last command's sequence number.
+        command_seq: u64,
+        /// `controller::SNAPSHOT_FORMAT` of the bytes.
+        format: u32,
+        /// The postcard bytes of the controller.
+        bytes: Vec<u8>,
+    },
 }
 
 impl Record {
@@ -92,6 +106,7 @@ impl Record {
             Record::Telemetry { .. } => "telemetry",
             Record::Diagnostics { .. } => "diagnostics",
             Record::Clock { .. } => "clock",
+            Record::Snapshot { .. } => "snapshot",
         }
     }
 }

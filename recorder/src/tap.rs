@@ -1,11 +1,13 @@
 //! A tap on a robot's services: a subscriber to each (state, commands, telemetry,
-//! diagnostics) and the wake-up on new states, drained as [`Record`]s. The recorder and the
+//! diagnostics, the controller's snapshots) and the wake-up on new states, drained as
+//! [`Record`]s. The recorder and the
 //! live view both read the bus through it.
 
 use std::time::Duration;
 
 use runtime::bus::{
-    CommandSubscriber, DiagnosticsSubscriber, StateSubscriber, TelemetrySubscriber, WakeupListener, TAP_BUFFER,
+    CommandSubscriber, DiagnosticsSubscriber, SnapshotSubscriber, StateSubscriber, TelemetrySubscriber, WakeupListener,
+    TAP_BUFFER,
 };
 use runtime::{Bus, BusError};
 
@@ -17,6 +19,7 @@ pub struct Tap {
     cmds: CommandSubscriber,
     tel: TelemetrySubscriber,
     diag: DiagnosticsSubscriber,
+    snap: SnapshotSubscriber,
     wake: WakeupListener,
 }
 
@@ -28,6 +31,7 @@ impl Tap {
             cmds: bus.command_subscriber(TAP_BUFFER)?,
             tel: bus.telemetry_subscriber(TAP_BUFFER)?,
             diag: bus.diagnostics_subscriber(TAP_BUFFER)?,
+            snap: bus.snapshot_subscriber()?,
             wake: bus.state_ready_listener()?,
         })
     }
@@ -51,6 +55,15 @@ impl Tap {
         }
         while let Some(msg) = self.diag.receive()? {
             f(Record::Diagnostics { rx_ns: now(), msg });
+        }
+        while let Some(m) = self.snap.receive()? {
+            f(Record::Snapshot {
+                rx_ns: now(),
+                state_seq: m.state_seq,
+                command_seq: m.command_seq,
+                format: m.format,
+                bytes: m.used().to_vec(),
+            });
         }
         Ok(())
     }

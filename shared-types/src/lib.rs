@@ -12,5 +12,5 @@ pub mod mission;
 pub mod params;
 
 pub use error::{ConfigError, Shown};
-pub use messages::{Diagnostics, RobotState, Telemetry, TeleopCommand, VelocityCommand};
+pub use messages::{ControllerSnapshot, Diagnostics, RobotState, Telemetry, TeleopCommand, VelocityCommand};
 pub use params::{Preset, Theta};

@@ -183,3 +183,58 @@ pub struct Diagnostics {
     /// Commands dropped for a timestamp before their state or ahead of the clock.
     pub misstamped_commands: u64,
 }
+
+/// Bytes a controller snapshot may take.
+pub const SNAPSHOT_BYTES: usize = 256 * 1024;
+
+/// The controller's whole state after answering state `state_seq` (`<robot>/snapshot`): its
+/// estimates theta^, filters and histories, session and frame, missions, as postcard bytes of
+/// `controller::Controller`. Published every few seconds and on request (mission op
+/// `SNAPSHOT`); the recorder keeps them, and replay starts from one bit for bit.
+#[repr(C)]
+#[derive(Clone, Copy)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("pioneer::ControllerSnapshot"))]
+pub struct ControllerSnapshot {
+    /// Monotonic time it was taken [ns].
+    pub timestamp_ns: u64,
+    /// The state the controller answered last.
+    pub state_seq: u64,
+    /// The sequence number of its last command.
+    pub command_seq: u64,
+    /// Bytes used in `bytes`.
+    pub len: u32,
+    /// The layout of the bytes (`controller::SNAPSHOT_FORMAT`): a reader of another refuses it.
+    pub format: u32,
+    /// The postcard bytes.
+    pub bytes: [u8; SNAPSHOT_BYTES],
+}
+
+impl Default for ControllerSnapshot {
+    fn default() -> Self {
+        ControllerSnapshot {
+            timestamp_ns: 0,
+            state_seq: 0,
+            command_seq: 0,
+            len: 0,
+            format: 0,
+            bytes: [0; SNAPSHOT_BYTES],
+        }
+    }
+}
+
+impl std::fmt::Debug for ControllerSnapshot {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ControllerSnapshot")
+            .field("state_seq", &self.state_seq)
+            .field("command_seq", &self.command_seq)
+            .field("len", &self.len)
+            .finish_non_exhaustive()
+    }
+}
+
+impl ControllerSnapshot {
+    /// The used bytes (bounded by the buffer, whatever `len` claims).
+    pub fn used(&self) -> &[u8] {
+        &self.bytes[..(self.len as usize).min(SNAPSHOT_BYTES)]
+    }
+}

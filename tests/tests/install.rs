@@ -249,15 +249,18 @@ fn the_installed_units_run_as_a_non_root_user_and_append_to_their_logs() {
     bridge.interrupt();
     assert!(bridge.wait_exit(10 * S).is_some_and(|s| s.success()), "bridge:\n{}", bridge.stderr());
     let recording = state.join("recording");
-    // the first controller session replays bit for bit; the restarted one took up the kept
-    // mission record, which the recording lacks: replay says so and calls it incomplete
+    // both controller sessions replay bit for bit: the restarted one took up the kept mission
+    // record, which the recording lacks, but it sent a snapshot at its first state and replay
+    // takes it up from there (issue 20)
     let r = Command::new(bin("replay")).arg(&recording).output().unwrap();
     let out = text(&r.stdout);
     assert!(out.contains("2 controller sessions") && out.contains("kept mission record"), "{out}");
-    let first = out.lines().find(|l| l.contains("session 1:")).unwrap_or_else(|| panic!("{out}"));
-    assert!(first.contains("session 1: 0 of "), "the first session is bit-identical: {out}");
-    let want = if out.contains("all bit-identical") { 0 } else { 5 };
-    assert_eq!(r.status.code(), Some(want), "{out}{}", text(&r.stderr));
+    for k in [1, 2] {
+        let l = out.lines().find(|l| l.contains(&format!("session {k}:"))).unwrap_or_else(|| panic!("{out}"));
+        assert!(l.contains(&format!("session {k}: 0 of ")), "session {k} is bit-identical: {out}");
+    }
+    assert!(out.contains("replayed from the controller's snapshots"), "{out}");
+    assert_eq!(r.status.code(), Some(0), "{out}{}", text(&r.stderr));
     // everything the processes made is the service user's
     use std::os::unix::fs::MetadataExt;
     for p in [log, recording, root.join("run/pioneer/iceoryx2")] {

@@ -357,7 +357,9 @@ fn a_lockstep_run_is_recorded_without_a_miss_and_replays_bit_identically() {
 }
 
 /// Issue 19: a recording with a gap (the recorder paused with SIGSTOP longer than its buffers
-/// hold at 1 kHz) gets the gap named by replay, which replays up to it and says so (exit 5).
+/// hold at 1 kHz) gets the gap named by replay (exit 5). The recorder asked the controller for
+/// a snapshot when it saw the gap (issue 20), so replay takes up again from it: bit-identical
+/// before the gap and after the snapshot.
 #[test]
 fn a_recorder_paused_too_long_leaves_a_gap_that_replay_names() {
     let _g = serial();
@@ -382,7 +384,18 @@ fn a_recorder_paused_too_long_leaves_a_gap_that_replay_names() {
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert_eq!(o.status.code(), Some(5), "{stdout}");
     assert!(stdout.contains("the recording has gaps") && stdout.contains("states missing"), "{stdout}");
-    assert!(stdout.contains("up to the first gap: all bit-identical"), "{stdout}");
+    assert!(r.stderr().contains("asked the controller for a snapshot"), "{}", r.stderr());
+    assert!(stdout.contains("replayed from the controller's snapshots after states"), "{stdout}");
+    assert!(stdout.contains("replayed around the gaps: all bit-identical"), "{stdout}");
+    // more than the stretch before the gap was replayed: the second after it too
+    let n: u64 = stdout
+        .split("replayed around the gaps")
+        .next()
+        .and_then(|h| h.rsplit("  ").next())
+        .and_then(|l| l.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
+    assert!(n > 1500, "{n} commands replayed: {stdout}");
 }
 
 /// A recorder started after the others records everything from its start at 1 kHz.
@@ -404,9 +417,15 @@ fn a_recorder_started_late_misses_nothing_from_its_start() {
     let (states, states_missed, cmds, cmds_missed) = recorded(&r);
     assert!(states > 2500 && cmds > 2500, "{states} {cmds}");
     assert_eq!((states_missed, cmds_missed), (0, 0), "{}", r.stderr());
-    // the controller ran a second before the recording: replay says why it cannot reproduce it
+    // the controller ran a second before the recording: the recorder asked it for a snapshot,
+    // and replay reproduces everything from it bit for bit (issue 20)
     let o = Command::new(bin("replay")).arg(&out).output().unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(stdout.contains("the recording starts mid-run") && stdout.contains("is not in it"), "{stdout}");
-    assert_eq!(o.status.code(), Some(5), "incomplete, not a changed controller:\n{stdout}");
+    assert!(
+        stdout.contains("the recording starts mid-run") && stdout.contains("replayed from the snapshot"),
+        "{stdout}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(stdout.contains("all bit-identical to the recording"), "{stdout}");
+    assert_eq!(o.status.code(), Some(0), "{stdout}");
 }

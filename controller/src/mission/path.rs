@@ -16,7 +16,7 @@ use crate::mission::timing::Trapezoid;
 use crate::{RefPoint, Vec2};
 
 /// The bounds a path is timed within.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PathLimits {
     /// Speed of h along a straight [m/s].
     pub v_max: f64,
@@ -50,7 +50,7 @@ pub enum PathError {
     NonFinite(usize),
 }
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 enum Motion {
     /// h from `from` along `dir` (unit).
     Straight { from: Vec2, dir: Vec2 },
@@ -58,7 +58,7 @@ enum Motion {
     Turn { axle: Vec2, psi0: f64, sign: f64 },
 }
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 struct Segment {
     t0: f64,
     motion: Motion,
@@ -105,7 +105,7 @@ impl Builder {
 }
 
 /// A timed path for h.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TimedPath {
     segments: Vec<Segment>,
     a: f64,

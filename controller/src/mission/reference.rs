@@ -22,7 +22,7 @@ use crate::trajectory::CsvPath;
 use crate::{RefPoint, Reference, Trajectory, Vec2};
 
 /// Where the robot is when the mission starts (in the controller's frame).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Start {
     /// The axle centre [m].
     pub axle: Vec2,
@@ -42,7 +42,7 @@ impl Start {
 }
 
 /// world = R p + t, or nothing.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 struct Transform {
     cos: f64,
     sin: f64,
@@ -79,7 +79,7 @@ impl Transform {
 }
 
 /// What the main part follows.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 enum Main {
     /// A built-in trajectory (or a held point), through the transform.
     Trajectory(Trajectory),
@@ -90,7 +90,7 @@ enum Main {
 }
 
 /// A mission's reference.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct MissionReference {
     approach: Option<TimedPath>,
     approach_s: f64,

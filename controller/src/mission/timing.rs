@@ -9,7 +9,7 @@
 //! tau = t - t_0 exactly, so the scenario's trajectory is followed bit for bit as before.
 
 /// A linear ramp of the time rate s toward a target, from (t0, tau0, s0).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TimeMap {
     /// Session time of the last change [s].
     pub t0: f64,
@@ -93,7 +93,7 @@ impl TimeMap {
 }
 
 /// A rest-to-rest trapezoidal (or triangular) profile over a distance.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Trapezoid {
     distance: f64,
     accel: f64,

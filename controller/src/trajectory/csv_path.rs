@@ -43,7 +43,7 @@ pub enum TrajectoryError {
 }
 
 /// Natural cubic spline coefficients for one axis: values and second derivatives at the knots.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 struct Spline {
     y: Vec<f64>,
     m: Vec<f64>,
@@ -93,7 +93,7 @@ const MAX_T_S: f64 = 1e7;
 const MIN_DT_S: f64 = 1e-3;
 
 /// The loaded path.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct CsvPath {
     t: Vec<f64>,
     x: Spline,

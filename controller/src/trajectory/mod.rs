@@ -14,7 +14,7 @@ pub use csv_path::{CsvPath, TrajectoryError};
 use crate::Vec2;
 
 /// h_d, h_d', h_d'' at one instant.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RefPoint {
     /// Position [m].
     pub pos: Vec2,
@@ -37,7 +37,7 @@ impl Reference for Trajectory {
 }
 
 /// A reference trajectory.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub enum Trajectory {
     /// controller-reference.md section 4: x_d = R sin(2 wf t), y_d = R cos(wf t) - R.
     Eight {

@@ -169,7 +169,7 @@ fn run(args: Args) -> Result<(), String> {
             Record::Command { rx_ns, msg } => row(&mut cmd, *rx_ns, &fields::command(msg))?,
             Record::Telemetry { rx_ns, msg } => row(&mut tel, *rx_ns, &fields::telemetry(msg))?,
             Record::Diagnostics { rx_ns, msg } => row(&mut diag, *rx_ns, &fields::diagnostics(msg))?,
-            Record::Header(_) | Record::Clock { .. } => {}
+            Record::Header(_) | Record::Clock { .. } | Record::Snapshot { .. } => {}
         }
     }
     for o in [state, cmd, tel, diag] {

@@ -81,6 +81,10 @@ impl Stream {
     }
 }
 
+fn snapshot_request() -> shared_types::mission::MissionRequest {
+    shared_types::mission::MissionRequest::simple(0, shared_types::mission::op::SNAPSHOT)
+}
+
 /// Writes records; a failed write (a full disk) is counted and warned about, and the
 /// recorder carries on.
 struct Sink {
@@ -140,6 +144,12 @@ struct Robot {
     tap: recorder::tap::Tap,
     w: Writer,
     streams: [Stream; 4],
+    /// Asks the controller for a snapshot when the recording starts and after a gap, so that
+    /// replay can take up again from there.
+    client: Option<runtime::bus::MissionClient>,
+    /// States and commands missed at the last snapshot request.
+    missed_at_ask: u64,
+    ask_limit: RateLimit,
 }
 
 impl Robot {
@@ -157,8 +167,17 @@ impl Robot {
         let unix =
             std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
         w.set_clock(monotonic_ns(), unix)?;
+        // a controller already running is asked for a snapshot, so that a recording that
+        // starts mid-run replays from its start (one that starts later sends its first anyway)
+        let client = bus.mission_client().ok();
+        if let Some(c) = client.as_ref().filter(|c| c.served()) {
+            if c.ask(&snapshot_request()).is_ok() {
+                info!(robot = bus.robot(), "asked the running controller for a snapshot");
+            }
+        }
         info!(robot = bus.robot(), out = %out.display(), file = %w.path().display(), "recording");
-        Ok(Robot { bus, tap, w, streams: Default::default() })
+        let ask_limit = RateLimit::new(500_000_000);
+        Ok(Robot { bus, tap, w, streams: Default::default(), client, missed_at_ask: 0, ask_limit })
     }
 
     /// Drains the tap into one batch and writes it.
@@ -170,11 +189,21 @@ impl Robot {
                 Record::Command { msg, .. } => s_cmd.seen(msg.seq),
                 Record::Telemetry { .. } => s_tel.n += 1,
                 Record::Diagnostics { .. } => s_diag.n += 1,
-                Record::Header(_) | Record::Clock { .. } => {}
+                Record::Header(_) | Record::Clock { .. } | Record::Snapshot { .. } => {}
             }
             batch.push(r);
         })?;
         sink.put(&mut self.w, batch);
+        // a gap: ask for a snapshot at once, so that replay takes up again right after it
+        let missed = s_st.missed + s_cmd.missed;
+        if missed > self.missed_at_ask {
+            if let Some(c) = self.client.as_ref().filter(|c| c.served()) {
+                if self.ask_limit.allow(monotonic_ns()).is_some() && c.ask(&snapshot_request()).is_ok() {
+                    self.missed_at_ask = missed;
+                    info!(robot = self.bus.robot(), missed, "missed messages: asked the controller for a snapshot");
+                }
+            }
+        }
         Ok(())
     }
 

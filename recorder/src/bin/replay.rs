@@ -8,20 +8,20 @@
 //! or real time with nothing lost) replays bit-identically, and replay says so.
 //!
 //! It checks the recording's continuity first: a gap in the states' or the commands' sequence
-//! numbers (a recorder that could not keep up, or was paused) is named, and the replay stops at
-//! the first one: the commands before it are compared, those after it cannot be (the
-//! controller's state is unknown there). Exit codes: 0 complete and bit-identical; 1 a command
-//! differs where nothing is missing; 5 gaps: bit-identical up to the first, the rest not
-//! replayed; 2 bad input.
+//! numbers (a recorder that could not keep up, or was paused) is named. After a gap the
+//! controller's state is unknown, so the replay pauses there and takes up again at the next
+//! controller snapshot in the recording (`Record::Snapshot`: the controller publishes its whole
+//! state every 5 s of the states' time and when a recorder asks), or stops if none follows.
+//! Exit codes: 0 complete and bit-identical; 1 a command differs where nothing is missing; 5
+//! gaps: bit-identical where replayed, the stretches without a snapshot not; 2 bad input.
 //!
-//! A controller restarted within the recording (its commands' sequence starts over) is replayed
-//! by a fresh controller from its first command, as the restarted process was one; but the
-//! restarted process took up the robot side's kept mission record, which the recording does
-//! not hold, so its session may differ: replay counts each session's differences, and a
-//! difference only after a restart is an incomplete recording (exit 5). A recording
-//! that starts after the controller did (its first command is not the controller's first)
-//! cannot be reproduced: the controller's state then (theta^, filters, frame, mission) is not
-//! in it. Replay says so, compares anyway, and exits 5 (incomplete) if a command differs.
+//! A recording that starts after the controller did (its first command is not the
+//! controller's first), or a controller restarted within it (its commands' sequence starts
+//! over, and the restarted process took up the robot side's kept mission record), is replayed
+//! from the first snapshot of that controller: bit-identical from there, exit 0; the commands
+//! before it are counted, not compared. Without a snapshot (a recording made before they
+//! existed) a fresh controller is compared anyway, and a difference there is an incomplete
+//! recording (exit 5), not a controller that changed.
 //!
 //! With `--config` (and `--run`) it is a what-if: the same states through another scenario or
 //! other gains. It prints both runs' metrics side by side. With `--out DIR` it writes the CSV
@@ -33,6 +33,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use controller::Controller;
+use recorder::continuity::{self, Continuity};
 use recorder::record::Record;
 use shared_types::config::Scenario;
 use shared_types::{RobotState, VelocityCommand};
@@ -94,51 +95,13 @@ const LOOK_AHEAD: usize = 4 * 2048;
 /// Exit code: gaps in the recording; replayed (bit-identical) up to the first.
 const EXIT_GAPS: u8 = 5;
 
-/// The gaps in one stream's sequence numbers: (last seen, next seen) pairs. A sequence that
-/// starts over (a restarted process) is a new run of it, not a gap.
-fn gaps(seqs: impl Iterator<Item = u64>) -> Vec<(u64, u64)> {
-    let mut out = vec![];
-    let mut last: Option<u64> = None;
-    for s in seqs {
-        if let Some(l) = last {
-            if s > l + 1 {
-                out.push((l, s));
-            }
-        }
-        last = Some(s);
-    }
-    out
-}
-
-fn describe_gaps(what: &str, g: &[(u64, u64)]) -> String {
-    let missing: u64 = g.iter().map(|(a, b)| b - a - 1).sum();
-    let first = g.iter().take(3).map(|(a, b)| format!("{}-{}", a + 1, b - 1)).collect::<Vec<_>>().join(", ");
-    format!("{missing} {what} missing in {} gaps ({first}{})", g.len(), if g.len() > 3 { ", ..." } else { "" })
-}
-
 fn run(args: Args) -> Result<ExitCode, String> {
     let rec = recorder::reader::read(&args.recording)?;
-    // continuity first: where the recording has gaps, the replay stops at the first
-    let state_gaps = gaps(rec.records.iter().filter_map(|r| match r {
-        Record::State { msg, .. } => Some(msg.seq),
-        _ => None,
-    }));
-    let cmd_gaps = gaps(rec.records.iter().filter_map(|r| match r {
-        Record::Command { msg, .. } => Some(msg.seq),
-        _ => None,
-    }));
-    // the first command that follows a gap in either stream: replay stops before it
-    let cut = {
-        let first_missing_state = state_gaps.first().map(|g| g.0 + 1);
-        let first_missing_cmd = cmd_gaps.first().map(|g| g.0 + 1);
-        rec.records.iter().position(|r| match r {
-            Record::Command { msg, .. } => {
-                first_missing_cmd.is_some_and(|c| msg.seq >= c)
-                    || first_missing_state.is_some_and(|s| msg.state_seq >= s)
-            }
-            _ => false,
-        })
-    };
+    // continuity first: after each gap the replay waits for the next snapshot
+    let cont = Continuity::of(&rec.records);
+    let (state_gaps, cmd_gaps) = (&cont.state_gaps, &cont.cmd_gaps);
+    let snapshot_within =
+        |from: usize| rec.records[from..].iter().take(LOOK_AHEAD).any(|r| matches!(r, Record::Snapshot { .. }));
     let header = rec.header_of(&args.recording)?.clone();
     let what_if = args.config.is_some() || args.run.is_some();
     let (scenario, base_dir) = match &args.config {
@@ -172,7 +135,18 @@ fn run(args: Args) -> Result<ExitCode, String> {
     let mut answered: Option<u64> = None;
     let (mut steps, mut stops, mut missing, mut differ) = (vec![], 0u64, 0u64, 0u64);
     let mut first_diff: Option<String> = None;
-    for (i, r) in rec.records[..cut.unwrap_or(rec.records.len())].iter().enumerate() {
+    // whether the replayed controller is the recorded one's twin; not after a gap, nor before
+    // the first snapshot of a controller whose start the recording lacks
+    let mut synced = true;
+    // commands skipped while not synced, and the snapshots replay took up (state seq)
+    let (mut unreplayed, mut resumed_at) = (0u64, Vec::<u64>::new());
+    let mut prev_cmd_state: Option<u64> = None;
+    let mut next_cut = cont.cuts.iter().peekable();
+    for (i, r) in rec.records.iter().enumerate() {
+        if next_cut.peek().is_some_and(|&&c| c == i) {
+            next_cut.next();
+            synced = false;
+        }
         match r {
             Record::State { msg, .. } => {
                 // a sequence that starts over is a new session of the robot side: its states
@@ -188,17 +162,57 @@ fn run(args: Args) -> Result<ExitCode, String> {
                         sessions = 1;
                         per_session.push((0, 0));
                         late_from = (msg.seq > 1).then_some(msg.seq);
+                        // a late start with a snapshot to come: wait for it
+                        if late_from.is_some() && !what_if && snapshot_within(i) {
+                            synced = false;
+                        }
                     }
                     Some(l) if msg.seq < l => {
-                        // a restarted controller: a new process, so a fresh controller
+                        // a restarted controller: a new process, so a fresh controller, or its
+                        // first snapshot when the recording has one
                         ctl = fresh()?;
                         answered = None;
                         sessions += 1;
                         per_session.push((0, 0));
+                        if !what_if && snapshot_within(i) {
+                            synced = false;
+                        }
                     }
                     _ => {}
                 }
                 last_cmd_seq = Some(msg.seq);
+                // the state the command before this one answered (in any session)
+                let prev_state = prev_cmd_state.replace(msg.state_seq);
+                if !synced {
+                    // the snapshot the controller took right after the command before this one
+                    // (near it in the file, before or after: the recorder drains the snapshots
+                    // after the commands, in whichever drain they fell)
+                    let near = &rec.records[i.saturating_sub(LOOK_AHEAD)..(i + LOOK_AHEAD).min(rec.records.len())];
+                    let snap = near.iter().find_map(|r| match r {
+                        Record::Snapshot { state_seq, command_seq, format, bytes, .. }
+                            if *command_seq + 1 == msg.seq && Some(*state_seq) == prev_state =>
+                        {
+                            Some((*state_seq, *format, bytes))
+                        }
+                        _ => None,
+                    });
+                    let Some((state_seq, format, bytes)) = snap else {
+                        unreplayed += 1;
+                        continue;
+                    };
+                    if format != controller::SNAPSHOT_FORMAT {
+                        return Err(format!(
+                            "{}: a snapshot in layout {format}; this replay reads layout {} (another version of the \
+                             controller made it)",
+                            args.recording.display(),
+                            controller::SNAPSHOT_FORMAT
+                        ));
+                    }
+                    ctl = Controller::from_snapshot(bytes)?;
+                    answered = Some(state_seq);
+                    synced = true;
+                    resumed_at.push(state_seq);
+                }
                 let new_state = answered != Some(msg.state_seq);
                 let replayed = if new_state {
                     // the recorder drains each stream in turn, so a command can come before its
@@ -252,16 +266,29 @@ fn run(args: Args) -> Result<ExitCode, String> {
         return Err(format!("{}: no command answers a recorded state: nothing to replay", args.recording.display()));
     }
     println!("replay: {}", rec.describe(&args.recording));
-    let gapped = !state_gaps.is_empty() || !cmd_gaps.is_empty();
+    let gapped = cont.gapped();
     if gapped {
         let mut what = vec![];
         if !state_gaps.is_empty() {
-            what.push(describe_gaps("states", &state_gaps));
+            what.push(continuity::describe("states", state_gaps));
         }
         if !cmd_gaps.is_empty() {
-            what.push(describe_gaps("commands", &cmd_gaps));
+            what.push(continuity::describe("commands", cmd_gaps));
         }
-        println!("  the recording has gaps: {}; replayed up to the first", what.join("; "));
+        println!(
+            "  the recording has gaps: {}; after each, replay takes up again at the next snapshot",
+            what.join("; ")
+        );
+    }
+    if !resumed_at.is_empty() {
+        let at = resumed_at.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ");
+        println!("  replayed from the controller's snapshots after states {at}");
+    }
+    if unreplayed > 0 {
+        println!(
+            "  {unreplayed} commands not replayed: after a gap or before the first snapshot of a controller whose \
+             start the recording lacks, with no snapshot yet to take up"
+        );
     }
     if missing > 0 {
         println!("  {missing} commands answer states the recording lacks: those steps cannot be replayed");
@@ -275,7 +302,13 @@ fn run(args: Args) -> Result<ExitCode, String> {
             println!("  session {}: {d} of {n} commands differ", k + 1);
         }
     }
-    if let Some(k) = late_from {
+    let late_unsynced = late_from.is_some() && resumed_at.is_empty();
+    if let (Some(k), false) = (late_from, late_unsynced) {
+        println!(
+            "  the recording starts mid-run (its first command is the controller's {k}th): replayed from the snapshot"
+        );
+    }
+    if let (Some(k), true) = (late_from, late_unsynced) {
         println!(
             "  the recording starts mid-run: its first command is the controller's {k}th (the recorder attached \
              after the controller started), and the controller's state then (theta^, filters, frame, mission) \
@@ -309,7 +342,7 @@ fn run(args: Args) -> Result<ExitCode, String> {
         println!("  commands that differ: {differ} of {n}");
     } else if differ == 0 && missing == 0 && gapped {
         println!(
-            "  {n} commands ({} steps, {stops} stops) up to the first gap: all bit-identical to the recording",
+            "  {n} commands ({} steps, {stops} stops) replayed around the gaps: all bit-identical to the recording",
             steps.len()
         );
     } else if differ == 0 && missing == 0 {
@@ -358,9 +391,9 @@ fn run(args: Args) -> Result<ExitCode, String> {
         _ if what_if => ExitCode::SUCCESS,
         _ if differ == 0 && missing == 0 && gapped => ExitCode::from(EXIT_GAPS),
         _ if differ == 0 && missing == 0 => ExitCode::SUCCESS,
-        // a recording that starts mid-run, or differs only after a restart, is incomplete, not
-        // a controller that changed
-        _ if late_from.is_some() || per_session.first().is_some_and(|p| p.1 == 0) && sessions > 1 => {
+        // a recording that starts mid-run without a snapshot, or differs only after a restart,
+        // is incomplete, not a controller that changed
+        _ if late_unsynced || per_session.first().is_some_and(|p| p.1 == 0) && sessions > 1 => {
             ExitCode::from(EXIT_GAPS)
         }
         _ => ExitCode::FAILURE,

@@ -64,6 +64,12 @@ impl MissionClient {
         self.factory.dynamic_config().number_of_servers() > 0
     }
 
+    /// Sends `req` without waiting for its answer (a snapshot request: the answer is the
+    /// snapshot itself, on `<robot>/snapshot`).
+    pub fn ask(&self, req: &MissionRequest) -> Result<(), BusError> {
+        self.client.send_copy(*req).map(drop).map_err(iox("send a request"))
+    }
+
     /// Sends `req` and waits up to `timeout` for its answer (`None`: no answer in time).
     pub fn request(&self, req: &MissionRequest, timeout: Duration) -> Result<Option<MissionReply>, BusError> {
         let pending = self.client.send_copy(*req).map_err(iox("send a mission request"))?;

@@ -30,7 +30,7 @@ use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
-use shared_types::{Diagnostics, RobotState, Telemetry, TeleopCommand, VelocityCommand};
+use shared_types::{ControllerSnapshot, Diagnostics, RobotState, Telemetry, TeleopCommand, VelocityCommand};
 
 #[macro_use]
 mod ports;
@@ -246,6 +246,44 @@ impl Bus {
             }
             Err(e) => Err(iox(format!("create {stream} publisher"))(e)),
         }
+    }
+
+    /// `<robot>/snapshot`: 256 KiB samples, so few subscribers and a short buffer (a recorder
+    /// and a tool or two; a snapshot every few seconds).
+    fn snapshot_service(&self) -> Result<publish_subscribe::PortFactory<Svc, ControllerSnapshot, ()>, BusError> {
+        let name = Self::service_name(&format!("{}/snapshot", self.robot))?;
+        let mut last = None;
+        for _ in 0..50 {
+            match self
+                .node
+                .service_builder(&name)
+                .publish_subscribe::<ControllerSnapshot>()
+                .max_publishers(1)
+                .max_subscribers(3)
+                .history_size(1)
+                .subscriber_max_buffer_size(2)
+                .enable_safe_overflow(true)
+                .open_or_create()
+            {
+                Ok(f) => return Ok(f),
+                Err(e) => last = Some(e),
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        Err(iox("open the snapshot service")(last))
+    }
+
+    /// The controller's snapshot publisher.
+    pub fn snapshot_publisher(&self) -> Result<SnapshotPublisher, BusError> {
+        let f = self.snapshot_service()?;
+        Ok(SnapshotPublisher(self.publisher(&f, "snapshot", "controller")?))
+    }
+
+    /// A snapshot subscriber (the newest first: history 1).
+    pub fn snapshot_subscriber(&self) -> Result<SnapshotSubscriber, BusError> {
+        let f = self.snapshot_service()?;
+        let s = f.subscriber_builder().buffer_size(2).create().map_err(iox("create snapshot subscriber"))?;
+        Ok(SnapshotSubscriber(s))
     }
 
     /// The teleoperation publisher (the ROS 2 gateway with `--allow-teleop`; one per robot).

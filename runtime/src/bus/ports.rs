@@ -7,7 +7,7 @@ use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
-use shared_types::{Diagnostics, RobotState, Telemetry, TeleopCommand, VelocityCommand};
+use shared_types::{ControllerSnapshot, Diagnostics, RobotState, Telemetry, TeleopCommand, VelocityCommand};
 
 use super::{iox, BusError, Svc};
 
@@ -67,6 +67,8 @@ subscriber_port!(DiagnosticsSubscriber, Diagnostics, "Receives robot-link diagno
 subscriber_port!(StateSubscriber, RobotState, "Receives robot states.");
 subscriber_port!(CommandSubscriber, VelocityCommand, "Receives velocity commands.");
 subscriber_port!(TelemetrySubscriber, Telemetry, "Receives controller telemetry.");
+publisher_port!(SnapshotPublisher, ControllerSnapshot, "Publishes controller snapshots.");
+subscriber_port!(SnapshotSubscriber, ControllerSnapshot, "Receives controller snapshots.");
 publisher_port!(TeleopPublisher, TeleopCommand, "Publishes an operator's velocities (the ROS 2 gateway).");
 subscriber_port!(TeleopSubscriber, TeleopCommand, "Receives an operator's velocities (the controller).");
 

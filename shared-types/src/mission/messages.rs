@@ -8,7 +8,7 @@ use super::*;
 
 /// A mission's lifecycle (ROS 2 actions' and managed nodes' words where they fit).
 #[repr(u32)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum MissionState {
     /// No mission: the robot holds still.
     Idle = 0,
@@ -92,6 +92,19 @@ impl Text {
     }
 }
 
+impl serde::Serialize for Text {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.as_str())
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for Text {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Text, D::Error> {
+        let s = <std::borrow::Cow<'de, str>>::deserialize(d)?;
+        Ok(Text::new(&s))
+    }
+}
+
 impl std::fmt::Debug for Text {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "{:?}", self.as_str())
@@ -110,6 +123,9 @@ pub mod op {
     pub const CANCEL: u32 = 4;
     /// Just the status.
     pub const STATUS: u32 = 5;
+    /// Publish a controller snapshot after the next step (`<robot>/snapshot`: a recorder that
+    /// just started asks for one).
+    pub const SNAPSHOT: u32 = 6;
 }
 
 /// A request to the controller's mission service (`<robot>/mission`).

@@ -258,7 +258,7 @@ impl MissionSpec {
 
 /// The kind of a mission, as the status reports it.
 #[repr(u32)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum MissionKind {
     /// A built-in trajectory (the scenario's default mission is one).
     Trajectory = 1,

@@ -23,7 +23,7 @@ runtime::loop_stages! {
     WAIT = "wait for the state",
     RECEIVE = "receive the state",
     STEP = "step the law and publish the command",
-    TELEMETRY = "publish the telemetry",
+    TELEMETRY = "publish the telemetry (and a snapshot when due)",
     MISSIONS = "answer mission requests and publish the mission status",
     REPORT = "log and report",
     CLOSE = "send the final zero and close the ports",
@@ -55,6 +55,9 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     // the command publisher first: a second controller for this robot stops here
     let (cmd_pub, cmd_ready) = (bus.command_publisher()?, bus.command_ready_notifier()?);
     let tel_pub = bus.telemetry_publisher()?;
+    // the controller's state every few seconds and on request, into one buffer made here
+    let snap_pub = bus.snapshot_publisher()?;
+    let mut snap = Box::<shared_types::ControllerSnapshot>::default();
     let (state_sub, state_ready) = (bus.state_subscriber(1)?, bus.state_ready_listener()?);
     let teleop_sub = bus.teleop_subscriber()?;
     let per_step = loaded.run.controller.mission.requests_per_step as usize;
@@ -103,6 +106,9 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
             a.telemetry.compute_ns = sent - now;
             watch.enter(TELEMETRY);
             tel_pub.send(a.telemetry)?;
+            if node.snapshot(&mut snap) {
+                snap_pub.send(*snap)?;
+            }
             watch.enter(REPORT);
             report.answered(newest.map_or(now, |s| s.timestamp_ns), now, sent, &a);
             log.as_mut().map(|l| l.row(&a.telemetry, &a.command)).transpose()?;
@@ -131,7 +137,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     cmd_ready.notify()?;
     log.map(TelemetryLog::close).transpose()?;
     // the ports and the janitor go while the watch still looks
-    drop((cmd_pub, cmd_ready, tel_pub, state_sub, state_ready, teleop_sub, missions, janitor));
+    drop((cmd_pub, cmd_ready, tel_pub, snap_pub, state_sub, state_ready, teleop_sub, missions, janitor));
     drop(watch);
     Report::stopped(&node);
     Ok(())

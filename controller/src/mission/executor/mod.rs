@@ -37,7 +37,7 @@ use crate::{RefPoint, Reference, Trajectory, Vec2};
 pub const SCENARIO_ID: u64 = 1;
 
 /// A mission accepted into the queue.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 struct Pending {
     id: u64,
     spec: MissionSpec,
@@ -45,7 +45,7 @@ struct Pending {
 }
 
 /// The mission in force.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 struct Current {
     id: u64,
     spec: MissionSpec,
@@ -103,7 +103,7 @@ impl Current {
 }
 
 /// How the last mission ended, for the status once none is in force.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 struct Ended {
     id: u64,
     state: u32,
@@ -132,7 +132,7 @@ impl Reference for MissionView<'_> {
 }
 
 /// The missions of one controller.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Missions {
     cfg: MissionConfig,
     limits: Limits,
@@ -145,6 +145,8 @@ pub struct Missions {
     last_start: Option<Start>,
     restart: bool,
     record_due: bool,
+    /// Consumed at the first state; a snapshot is taken after it.
+    #[serde(skip)]
     restore: Option<Box<MissionRecord>>,
     scenario_trajectory: Option<Trajectory>,
     seen_state: bool,
