@@ -161,4 +161,11 @@ fn following_a_runtime_mission_allocates_nothing_per_step() {
     }
     let n = mine() - before;
     assert_eq!(n, 0, "{n} allocations while following, pausing and resuming a path");
+    // a snapshot of the controller with the mission in force goes into a buffer made before
+    let mut buf = vec![0u8; shared_types::messages::SNAPSHOT_BYTES];
+    let before = mine();
+    let used = ctl.snapshot_into(&mut buf).expect("fits");
+    let n = mine() - before;
+    assert_eq!(n, 0, "{n} allocations writing a snapshot of {used} bytes");
+    assert!(used > 100);
 }
