@@ -244,23 +244,18 @@ impl Controller {
         } else {
             (0.0, 0.0)
         };
-        let h = self.tracking.kinematic().point_of_interest(state.x, state.y, state.psi);
-        self.telemetry = Telemetry {
-            timestamp_ns: now_ns,
-            state_seq: state.seq,
-            t: placed.t,
-            h_d: h.into(),
-            h: h.into(),
-            theta_hat: self.tracking.theta_hat().0,
-            flags: TELEMETRY_TELEOP,
-            saturated_steps: self.tracking.saturated_steps(),
-            ..Telemetry::default()
-        };
+        self.untracked_telemetry(now_ns, placed.t, state, TELEMETRY_TELEOP);
         VelocityCommand { timestamp_ns: now_ns, seq: self.seq, state_seq: state.seq, u_ref: u, w_ref: w }
     }
 
     /// No mission in force: a zero command, and the telemetry of a robot holding still.
     fn hold(&mut self, now_ns: u64, t: f64, state: &RobotState) -> VelocityCommand {
+        self.untracked_telemetry(now_ns, t, state, TELEMETRY_IDLE);
+        VelocityCommand::zero(now_ns, self.seq, state.seq)
+    }
+
+    /// The telemetry of a step no law ran in (idle, teleoperation): h as the reference too.
+    fn untracked_telemetry(&mut self, now_ns: u64, t: f64, state: &RobotState, flags: u32) {
         let h = self.tracking.kinematic().point_of_interest(state.x, state.y, state.psi);
         self.telemetry = Telemetry {
             timestamp_ns: now_ns,
@@ -269,11 +264,10 @@ impl Controller {
             h_d: h.into(),
             h: h.into(),
             theta_hat: self.tracking.theta_hat().0,
-            flags: TELEMETRY_IDLE,
+            flags,
             saturated_steps: self.tracking.saturated_steps(),
             ..Telemetry::default()
         };
-        VelocityCommand::zero(now_ns, self.seq, state.seq)
     }
 }
 

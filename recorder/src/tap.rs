@@ -19,7 +19,8 @@ pub struct Tap {
     cmds: CommandSubscriber,
     tel: TelemetrySubscriber,
     diag: DiagnosticsSubscriber,
-    snap: SnapshotSubscriber,
+    /// The controller's snapshots (the recorder's tap only: the service takes few subscribers).
+    snap: Option<SnapshotSubscriber>,
     wake: WakeupListener,
 }
 
@@ -31,9 +32,14 @@ impl Tap {
             cmds: bus.command_subscriber(TAP_BUFFER)?,
             tel: bus.telemetry_subscriber(TAP_BUFFER)?,
             diag: bus.diagnostics_subscriber(TAP_BUFFER)?,
-            snap: bus.snapshot_subscriber()?,
+            snap: None,
             wake: bus.state_ready_listener()?,
         })
+    }
+
+    /// [`Tap::open`] with the controller's snapshots too (the recorder).
+    pub fn open_with_snapshots(bus: &Bus) -> Result<Tap, BusError> {
+        Ok(Tap { snap: Some(bus.snapshot_subscriber()?), ..Tap::open(bus)? })
     }
 
     /// Waits for a new state, at most `timeout`.
@@ -56,7 +62,7 @@ impl Tap {
         while let Some(msg) = self.diag.receive()? {
             f(Record::Diagnostics { rx_ns: now(), msg });
         }
-        while let Some(m) = self.snap.receive()? {
+        while let Some(m) = self.snap.as_ref().map(|s| s.receive()).transpose()?.flatten() {
             f(Record::Snapshot {
                 rx_ns: now(),
                 state_seq: m.state_seq,

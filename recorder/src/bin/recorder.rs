@@ -161,7 +161,7 @@ impl Robot {
         rotation: Rotation,
         started: u64,
     ) -> Result<Robot, Box<dyn std::error::Error>> {
-        let tap = recorder::tap::Tap::open(&bus)?;
+        let tap = recorder::tap::Tap::open_with_snapshots(&bus)?;
         let mut w = Writer::create(out, header, rotation, started)?;
         // the monotonic clock on the Unix clock, read once and kept: exports stamp in Unix time
         let unix =

@@ -195,6 +195,17 @@ impl Bus {
         history: usize,
         max_buffer: usize,
     ) -> Result<publish_subscribe::PortFactory<Svc, T, ()>, BusError> {
+        self.pubsub_for(name, history, max_buffer, 8)
+    }
+
+    /// [`Bus::pubsub`] with at most `max_subscribers` (a service of large samples keeps it small).
+    fn pubsub_for<T: core::fmt::Debug + ZeroCopySend>(
+        &self,
+        name: &str,
+        history: usize,
+        max_buffer: usize,
+        max_subscribers: usize,
+    ) -> Result<publish_subscribe::PortFactory<Svc, T, ()>, BusError> {
         let service_name = Self::service_name(name)?;
         // open_or_create can lose a race with a peer creating the same service: retry briefly
         let mut last = None;
@@ -204,7 +215,7 @@ impl Bus {
                 .service_builder(&service_name)
                 .publish_subscribe::<T>()
                 .max_publishers(1)
-                .max_subscribers(8)
+                .max_subscribers(max_subscribers)
                 .history_size(history)
                 .subscriber_max_buffer_size(max_buffer)
                 .enable_safe_overflow(true)
@@ -251,26 +262,7 @@ impl Bus {
     /// `<robot>/snapshot`: 256 KiB samples, so few subscribers and a short buffer (a recorder
     /// and a tool or two; a snapshot every few seconds).
     fn snapshot_service(&self) -> Result<publish_subscribe::PortFactory<Svc, ControllerSnapshot, ()>, BusError> {
-        let name = Self::service_name(&format!("{}/snapshot", self.robot))?;
-        let mut last = None;
-        for _ in 0..50 {
-            match self
-                .node
-                .service_builder(&name)
-                .publish_subscribe::<ControllerSnapshot>()
-                .max_publishers(1)
-                .max_subscribers(3)
-                .history_size(1)
-                .subscriber_max_buffer_size(2)
-                .enable_safe_overflow(true)
-                .open_or_create()
-            {
-                Ok(f) => return Ok(f),
-                Err(e) => last = Some(e),
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        Err(iox("open the snapshot service")(last))
+        self.pubsub_for(&format!("{}/snapshot", self.robot), 1, 2, 3)
     }
 
     /// The controller's snapshot publisher.
