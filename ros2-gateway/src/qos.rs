@@ -5,11 +5,13 @@
 //! |---|---|---|---|
 //! | `odom`, `cmd_vel_out` (sensor data) | best effort | volatile | keep last 5 |
 //! | `tf` | reliable | volatile | keep last 100 |
-//! | `diagnostics`, `plan`, `cmd_vel` (default) | reliable | volatile | keep last 10 |
+//! | `diagnostics` (default) | reliable | volatile | keep last 10 |
 //! | `mission_status` | reliable | transient local | keep last 1 |
+//! | `plan`, `cmd_vel` (subscribed) | reliable | volatile | keep last 4 |
 //!
-//! A best-effort subscriber takes a reliable publisher's samples, so `plan` and `cmd_vel`
-//! subscribe best effort: any publisher's QoS matches them.
+//! `plan` and `cmd_vel` are subscribed reliable: Nav2's planner and the teleop tools publish
+//! with the default (reliable) QoS, and a path lost on the wire is sent again (a best-effort
+//! reader lost one across the veth test's link).
 
 use ros2_client::qos::{Durability, History, Reliability, WhenFull};
 use ros2_client::QosProfile;
@@ -46,11 +48,11 @@ pub fn latched() -> QosProfile {
         .history(History::KeepLast { depth: 1 })
 }
 
-/// What the gateway subscribes to (`plan`, `cmd_vel`): best effort, so that any publisher
-/// matches; a few deep (a flood is dropped by the history, not buffered without bound).
+/// What the gateway subscribes to (`plan`, `cmd_vel`): reliable, as ROS 2's default
+/// publishers are; a few deep (a flood is dropped by the history, not buffered without bound).
 pub fn inbound() -> QosProfile {
     QosProfile::subscription_default()
-        .reliability(Reliability::BestEffort)
+        .reliability_reliable(WhenFull::Fail)
         .durability(Durability::Volatile)
         .history(History::KeepLast { depth: 4 })
 }

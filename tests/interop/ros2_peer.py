@@ -252,7 +252,9 @@ def send_path(args):
         return 1
     for _ in range(args.repeat):
         writer.write(msg)
-    time.sleep(0.5)
+    # reliable: wait until the gateway acknowledged it (a lost packet is sent again)
+    writer.wait_for_acks(5_000_000_000)
+    time.sleep(0.2)
     print(json.dumps({"matched": True, "sent": args.repeat, "poses": len(poses)}), flush=True)
     return 0
 
