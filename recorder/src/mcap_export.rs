@@ -22,6 +22,8 @@ use std::io::{Seek, Write};
 
 use serde_json::{json, Value};
 
+use ros2_msgs::odometry::TimeMap;
+
 use crate::fields;
 use crate::record::Record;
 
@@ -235,7 +237,9 @@ pub fn clock(records: &[Record]) -> Option<(u64, u64)> {
 pub fn write<W: Write + Seek>(w: W, records: &[Record], info: &ExportInfo) -> Result<BTreeMap<String, u64>, String> {
     let err = |e: mcap::McapError| e.to_string();
     let clock = clock(records);
-    let to_unix = |ns: u64| clock.map_or(ns, |(m, u)| Record::unix_of(ns, m, u));
+    // without a clock record the mapping is the identity: the times stay monotonic
+    let time = clock.map_or(TimeMap::new(0, 0), |(m, u)| TimeMap::new(u as i128, m));
+    let to_unix = |ns: u64| time.unix_ns_u64(ns);
     let robot = info.robot.clone();
     let mut out = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
@@ -262,8 +266,6 @@ pub fn write<W: Write + Seek>(w: W, records: &[Record], info: &ExportInfo) -> Re
             let sid = out.add_schema(ty, "ros2msg", schema.as_bytes()).map_err(err)?;
             ids.push((topic.clone(), out.add_channel(sid, &topic, "cdr", &BTreeMap::new()).map_err(err)?));
         }
-        let (m0, u0) = clock.unwrap_or((0, 0));
-        let time = ros2_msgs::odometry::TimeMap::new(u0 as i128, m0);
         let mut conv = crate::mcap_ros2::Ros2Converter::new(&robot, time);
         let mut samples = vec![];
         for r in records {

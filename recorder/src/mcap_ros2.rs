@@ -52,7 +52,7 @@ impl Ros2Converter {
 
     /// The samples of one record: (channel index, publish time [Unix ns], CDR bytes).
     pub fn convert(&mut self, r: &Record, out: &mut Vec<(usize, u64, Vec<u8>)>) -> Result<(), String> {
-        let unix = |t: &TimeMap, ns: u64| t.unix_ns(ns).clamp(0, u64::MAX as i128) as u64;
+        let unix = |t: &TimeMap, ns: u64| t.unix_ns_u64(ns);
         match r {
             Record::State { msg, .. } => {
                 let t = unix(&self.time, msg.timestamp_ns);

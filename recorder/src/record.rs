@@ -90,13 +90,6 @@ pub enum Record {
 }
 
 impl Record {
-    /// A monotonic time [ns] on the Unix clock of a [`Record::Clock`] mapping.
-    pub fn unix_of(mono_ns: u64, map_mono_ns: u64, map_unix_ns: u64) -> u64 {
-        (map_unix_ns as i128 + mono_ns as i128 - map_mono_ns as i128).clamp(0, u64::MAX as i128) as u64
-    }
-}
-
-impl Record {
     /// The stream's name (CSV file and MCAP topic).
     pub fn stream(&self) -> &'static str {
         match self {

@@ -59,6 +59,11 @@ impl TimeMap {
         mono_ns as i128 + self.offset_ns
     }
 
+    /// [`TimeMap::unix_ns`] as a `u64` (clamped at the epoch), as MCAP's times are.
+    pub fn unix_ns_u64(&self, mono_ns: u64) -> u64 {
+        self.unix_ns(mono_ns).clamp(0, u64::MAX as i128) as u64
+    }
+
     /// A monotonic time [ns] as a ROS stamp.
     pub fn stamp(&self, mono_ns: u64) -> Time {
         Time::from_unix_ns(self.unix_ns(mono_ns))
