@@ -106,18 +106,30 @@ pub fn cells(fields: &[Field<'_>], out: &mut Vec<String>) {
     }
 }
 
-/// `fields` as one JSON object (a vector as an array; a non-finite float as null).
-pub fn json(fields: &[Field<'_>]) -> serde_json::Value {
-    let mut map = serde_json::Map::new();
-    for (name, v) in fields {
-        let value = match v {
-            U(u) => serde_json::Value::from(*u),
-            F(x) => serde_json::Value::from(*x),
-            A(_, xs) => xs.iter().map(|x| serde_json::Value::from(*x)).collect(),
-        };
-        map.insert(name.to_string(), value);
+/// `fields` as one JSON object (a vector as an array; a non-finite float as null), keys in the
+/// table's order. Written with `serde_json::to_writer` into a reused buffer it allocates
+/// nothing (the live view, the MCAP export).
+#[derive(Debug, Clone, Copy)]
+pub struct Json<'f, 'a>(pub &'f [Field<'a>]);
+
+impl serde::Serialize for Json<'_, '_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut m = s.serialize_map(Some(self.0.len()))?;
+        for (name, v) in self.0 {
+            match v {
+                U(u) => m.serialize_entry(name, u)?,
+                F(x) => m.serialize_entry(name, x)?,
+                A(_, xs) => m.serialize_entry(name, xs)?,
+            }
+        }
+        m.end()
     }
-    serde_json::Value::Object(map)
+}
+
+/// `fields` as a JSON value ([`Json`] where a tree is wanted).
+pub fn json(fields: &[Field<'_>]) -> serde_json::Value {
+    serde_json::to_value(Json(fields)).unwrap_or(serde_json::Value::Null)
 }
 
 /// The JSON Schema of `fields`' object, titled `title`.
@@ -149,6 +161,11 @@ mod tests {
         assert_eq!(j["theta_hat"][1], 2.0);
         assert!(j["theta_hat"][5].is_null(), "NaN is null in JSON");
         assert_eq!(c[columns(&f).iter().position(|n| *n == "theta_6").unwrap()], "NaN");
+        let mut buf = vec![];
+        serde_json::to_writer(&mut buf, &Json(&f)).unwrap();
+        let back: serde_json::Value = serde_json::from_slice(&buf).unwrap();
+        assert_eq!(back, j, "the writer and the tree agree");
+        assert!(buf.starts_with(br#"{"timestamp_ns":0,"state_seq":0"#), "the table's order");
     }
 
     #[test]

@@ -20,21 +20,86 @@
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};
 
-use serde_json::{json, Value};
+use serde::Serialize;
 
 use ros2_msgs::odometry::TimeMap;
 
 use crate::fields;
 use crate::record::Record;
 
-/// The pose of a planar robot as a Foxglove pose (z = 0, yaw about z).
-pub fn pose(x: f64, y: f64, yaw: f64) -> Value {
-    let (s, c) = (yaw / 2.0).sin_cos();
-    json!({"position": {"x": x, "y": y, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": s, "w": c}})
+#[derive(Debug, Clone, Copy, Serialize)]
+struct Stamp {
+    sec: u64,
+    nsec: u64,
 }
 
-fn stamp(ns: u64) -> Value {
-    json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
+fn stamp(ns: u64) -> Stamp {
+    Stamp { sec: ns / 1_000_000_000, nsec: ns % 1_000_000_000 }
+}
+
+#[derive(Debug, Clone, Copy, Serialize)]
+struct Vec3 {
+    x: f64,
+    y: f64,
+    z: f64,
+}
+
+#[derive(Debug, Clone, Copy, Serialize)]
+struct Quaternion {
+    x: f64,
+    y: f64,
+    z: f64,
+    w: f64,
+}
+
+/// The pose of a planar robot as a Foxglove pose (z = 0, yaw about z).
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Pose {
+    position: Vec3,
+    orientation: Quaternion,
+}
+
+/// The pose at (x, y) heading `yaw`.
+pub fn pose(x: f64, y: f64, yaw: f64) -> Pose {
+    let (s, c) = (yaw / 2.0).sin_cos();
+    Pose { position: Vec3 { x, y, z: 0.0 }, orientation: Quaternion { x: 0.0, y: 0.0, z: s, w: c } }
+}
+
+/// foxglove.PoseInFrame.
+#[derive(Debug, Clone, Copy, Serialize)]
+struct PoseInFrame {
+    timestamp: Stamp,
+    frame_id: &'static str,
+    pose: Pose,
+}
+
+/// foxglove.PosesInFrame over a path's points, at most 2000 of them (serialised as they are
+/// taken, nothing collected).
+struct PosesInFrame<'a> {
+    timestamp: Stamp,
+    h_d: &'a [[f64; 2]],
+}
+
+impl Serialize for PosesInFrame<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct;
+        let stride = self.h_d.len().div_ceil(2000).max(1);
+        let poses = Seq(self.h_d.iter().step_by(stride).map(|p| pose(p[0], p[1], 0.0)));
+        let mut st = s.serialize_struct("PosesInFrame", 3)?;
+        st.serialize_field("timestamp", &self.timestamp)?;
+        st.serialize_field("frame_id", "world")?;
+        st.serialize_field("poses", &poses)?;
+        st.end()
+    }
+}
+
+/// An iterator serialised as a sequence.
+struct Seq<I>(I);
+
+impl<I: Iterator<Item = Pose> + Clone> Serialize for Seq<I> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(self.0.clone())
+    }
 }
 
 const TIME: &str =
@@ -96,121 +161,198 @@ fn latency_fields(state_seq: u64, round_trip_us: f64, compute_us: f64) -> [field
     [("state_seq", U(state_seq)), ("round_trip_us", F(round_trip_us)), ("compute_us", F(compute_us))]
 }
 
-/// One message: topic, log time [ns], publish time [ns], JSON.
-pub type Message = (&'static str, u64, u64, Value);
+/// Messages in one reused buffer: the converter appends each message's JSON, the caller reads
+/// them and clears. Once the buffer has grown to a cycle's size nothing is allocated again (the
+/// live view at 10 Hz and more: `tests/tests/alloc.rs`).
+#[derive(Debug, Default)]
+pub struct Messages {
+    buf: Vec<u8>,
+    /// Topic, log time [ns], publish time [ns], the message's bytes in `buf`.
+    items: Vec<(&'static str, u64, u64, std::ops::Range<usize>)>,
+}
+
+impl Messages {
+    /// Room for `messages` messages of `bytes` bytes in all.
+    pub fn with_capacity(messages: usize, bytes: usize) -> Self {
+        Messages { buf: Vec::with_capacity(bytes), items: Vec::with_capacity(messages) }
+    }
+
+    /// Forgets the messages, keeping the room.
+    pub fn clear(&mut self) {
+        self.buf.clear();
+        self.items.clear();
+    }
+
+    /// How many messages there are.
+    pub fn len(&self) -> usize {
+        self.items.len()
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.items.is_empty()
+    }
+
+    /// Each message: topic, log time [ns], publish time [ns], JSON.
+    pub fn iter(&self) -> impl Iterator<Item = (&'static str, u64, u64, &[u8])> + '_ {
+        self.items.iter().map(|(t, l, p, r)| (*t, *l, *p, &self.buf[r.clone()]))
+    }
+
+    /// Appends `value` as the JSON of one message.
+    pub fn push(&mut self, topic: &'static str, log_time: u64, publish_time: u64, value: &impl Serialize) {
+        let start = self.buf.len();
+        // writing into a Vec fails only if a Serialize impl does; such a message is left out
+        if serde_json::to_writer(&mut self.buf, value).is_ok() {
+            self.items.push((topic, log_time, publish_time, start..self.buf.len()));
+        } else {
+            self.buf.truncate(start);
+        }
+    }
+}
+
+/// Entries kept for pairing (older ones never pair: stop commands, lost states).
+const PAIRING: usize = 4096;
+
+/// A map from state seq to a time [ns] over the latest [`PAIRING`] seqs: a fixed ring, the slot
+/// of seq `k` is `k % PAIRING` and holds `k` (a newer seq overwrites an older one).
+#[derive(Debug)]
+struct Pairing(Box<[Option<(u64, u64)>]>);
+
+impl Pairing {
+    fn new() -> Self {
+        Pairing(vec![None; PAIRING].into_boxed_slice())
+    }
+    fn slot(&mut self, k: u64) -> &mut Option<(u64, u64)> {
+        &mut self.0[(k % PAIRING as u64) as usize]
+    }
+    fn get(&mut self, k: u64) -> Option<u64> {
+        self.slot(k).filter(|(s, _)| *s == k).map(|(_, v)| v)
+    }
+    fn insert(&mut self, k: u64, v: u64) {
+        *self.slot(k) = Some((k, v));
+    }
+    fn remove(&mut self, k: u64) {
+        if self.get(k).is_some() {
+            *self.slot(k) = None;
+        }
+    }
+}
 
 /// Turns records into messages one by one, as they come (the live view) or from a file.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct Converter {
     a: f64,
     /// Recorded states' stamps by seq.
-    state_at: BTreeMap<u64, u64>,
-    /// Per state: the answering command's stamp, or the step's compute time, whichever came
+    state_at: Pairing,
+    /// Per state: the answering command's stamp and the step's compute time, whichever came
     /// first; the latency message goes out when both are known.
-    cmd_at: BTreeMap<u64, u64>,
-    compute: BTreeMap<u64, u64>,
-}
-
-/// Entries kept for pairing, per map (older ones never pair: stop commands, lost states).
-const PAIRING: usize = 4096;
-
-fn bounded(m: &mut BTreeMap<u64, u64>, k: u64, v: u64) {
-    m.insert(k, v);
-    while m.len() > PAIRING {
-        m.pop_first();
-    }
+    cmd_at: Pairing,
+    compute: Pairing,
 }
 
 impl Converter {
     /// `a` places the point of interest ahead of the axle (the pose channel shows h, as the
     /// reference does).
     pub fn new(a: f64) -> Self {
-        Self { a, ..Default::default() }
+        Self { a, state_at: Pairing::new(), cmd_at: Pairing::new(), compute: Pairing::new() }
     }
 
-    fn latency(&mut self, seq: u64, log_time: u64, out: &mut Vec<Message>) {
-        let (Some(&ts), Some(&cmd), Some(&c)) =
-            (self.state_at.get(&seq), self.cmd_at.get(&seq), self.compute.get(&seq))
+    fn latency(&mut self, seq: u64, log_time: u64, out: &mut Messages) {
+        let (Some(ts), Some(cmd), Some(c)) = (self.state_at.get(seq), self.cmd_at.get(seq), self.compute.get(seq))
         else {
             return;
         };
-        self.cmd_at.remove(&seq);
-        self.compute.remove(&seq);
+        self.cmd_at.remove(seq);
+        self.compute.remove(seq);
         // lock-step and time-scaled runs stamp states with simulated time: no round trip
         if cmd >= ts && cmd - ts < 10_000_000_000 {
-            out.push((
-                "/latency",
-                log_time,
-                cmd,
-                fields::json(&latency_fields(seq, (cmd - ts) as f64 / 1e3, c as f64 / 1e3)),
-            ));
+            let f = latency_fields(seq, (cmd - ts) as f64 / 1e3, c as f64 / 1e3);
+            out.push("/latency", log_time, cmd, &fields::Json(&f));
         }
     }
 
-    /// The messages of one record.
-    pub fn convert(&mut self, r: &Record, out: &mut Vec<Message>) {
+    /// Appends the messages of one record to `out`.
+    pub fn convert(&mut self, r: &Record, out: &mut Messages) {
         match r {
             Record::State { rx_ns, msg: m } => {
-                bounded(&mut self.state_at, m.seq, m.timestamp_ns);
+                self.state_at.insert(m.seq, m.timestamp_ns);
                 let (hx, hy) = (m.x + self.a * m.psi.cos(), m.y + self.a * m.psi.sin());
-                out.push((
-                    "/robot/pose",
-                    *rx_ns,
-                    m.timestamp_ns,
-                    json!({"timestamp": stamp(m.timestamp_ns), "frame_id": "world", "pose": pose(hx, hy, m.psi)}),
-                ));
-                out.push(("/state", *rx_ns, m.timestamp_ns, fields::json(&fields::state(m))));
+                let p = PoseInFrame { timestamp: stamp(m.timestamp_ns), frame_id: "world", pose: pose(hx, hy, m.psi) };
+                out.push("/robot/pose", *rx_ns, m.timestamp_ns, &p);
+                out.push("/state", *rx_ns, m.timestamp_ns, &fields::Json(&fields::state(m)));
             }
             Record::Command { rx_ns, msg: m } => {
-                out.push(("/cmd", *rx_ns, m.timestamp_ns, fields::json(&fields::command(m))));
-                if self.state_at.contains_key(&m.state_seq) && !self.cmd_at.contains_key(&m.state_seq) {
-                    bounded(&mut self.cmd_at, m.state_seq, m.timestamp_ns);
+                out.push("/cmd", *rx_ns, m.timestamp_ns, &fields::Json(&fields::command(m)));
+                if self.state_at.get(m.state_seq).is_some() && self.cmd_at.get(m.state_seq).is_none() {
+                    self.cmd_at.insert(m.state_seq, m.timestamp_ns);
                     self.latency(m.state_seq, *rx_ns, out);
                 }
             }
             Record::Telemetry { rx_ns, msg: m } => {
-                out.push((
-                    "/reference/pose",
-                    *rx_ns,
-                    m.timestamp_ns,
-                    json!({"timestamp": stamp(m.timestamp_ns), "frame_id": "world", "pose": pose(m.h_d[0], m.h_d[1], 0.0)}),
-                ));
-                out.push(("/telemetry", *rx_ns, m.timestamp_ns, fields::json(&fields::telemetry(m))));
-                bounded(&mut self.compute, m.state_seq, m.compute_ns);
+                let p = PoseInFrame {
+                    timestamp: stamp(m.timestamp_ns),
+                    frame_id: "world",
+                    pose: pose(m.h_d[0], m.h_d[1], 0.0),
+                };
+                out.push("/reference/pose", *rx_ns, m.timestamp_ns, &p);
+                out.push("/telemetry", *rx_ns, m.timestamp_ns, &fields::Json(&fields::telemetry(m)));
+                self.compute.insert(m.state_seq, m.compute_ns);
                 self.latency(m.state_seq, *rx_ns, out);
             }
             Record::Diagnostics { rx_ns, msg: m } => {
-                out.push(("/diagnostics", *rx_ns, m.timestamp_ns, fields::json(&fields::diagnostics(m))))
+                out.push("/diagnostics", *rx_ns, m.timestamp_ns, &fields::Json(&fields::diagnostics(m)))
             }
             Record::Header(_) | Record::Clock { .. } | Record::Snapshot { .. } => {}
         }
     }
 }
 
-/// The reference path as one `foxglove.PosesInFrame` from the steps' h_d (at most 2000 poses),
-/// stamped `at` [ns].
-pub fn reference_path(h_d: &[[f64; 2]], at: u64) -> Value {
-    let stride = h_d.len().div_ceil(2000).max(1);
-    let poses: Vec<Value> = h_d.iter().step_by(stride).map(|p| pose(p[0], p[1], 0.0)).collect();
-    json!({"timestamp": stamp(at), "frame_id": "world", "poses": poses})
+/// Appends the reference path as one `foxglove.PosesInFrame` from the steps' h_d (at most 2000
+/// poses), stamped `at` [ns].
+pub fn reference_path(h_d: &[[f64; 2]], at: u64, out: &mut Messages) {
+    out.push("/reference/path", at, at, &PosesInFrame { timestamp: stamp(at), h_d });
 }
 
-/// The messages of a whole recording, in order: the reference path first, then each record's.
-pub fn messages(records: &[Record], a: f64) -> Vec<Message> {
-    let mut out = vec![];
-    let h_d: Vec<[f64; 2]> = records
-        .iter()
-        .filter_map(|r| if let Record::Telemetry { msg, .. } = r { Some(msg.h_d) } else { None })
-        .collect();
-    let first = records.iter().find_map(|r| if let Record::Telemetry { rx_ns, .. } = r { Some(*rx_ns) } else { None });
-    if let Some(first) = first {
-        out.push(("/reference/path", first, first, reference_path(&h_d, first)));
+/// The reference path so far in a fixed room: when it fills, every other point is dropped and
+/// the steps are taken half as often from then on (the live view's `/reference/path`).
+#[derive(Debug)]
+pub struct PathTrace {
+    points: Vec<[f64; 2]>,
+    /// One point per `stride` steps.
+    stride: u64,
+    seen: u64,
+}
+
+impl PathTrace {
+    /// Room for `room` points (at least 2).
+    pub fn new(room: usize) -> Self {
+        PathTrace { points: Vec::with_capacity(room.max(2)), stride: 1, seen: 0 }
     }
-    let mut c = Converter::new(a);
-    for r in records {
-        c.convert(r, &mut out);
+
+    /// Takes one step's h_d.
+    pub fn push(&mut self, h_d: [f64; 2]) {
+        self.seen += 1;
+        if !(self.seen - 1).is_multiple_of(self.stride) {
+            return;
+        }
+        if self.points.len() == self.points.capacity() {
+            let kept = self.points.len().div_ceil(2);
+            for i in 0..kept {
+                self.points[i] = self.points[2 * i];
+            }
+            self.points.truncate(kept);
+            self.stride *= 2;
+            if !(self.seen - 1).is_multiple_of(self.stride) {
+                return;
+            }
+        }
+        self.points.push(h_d);
     }
-    out
+
+    /// The points kept.
+    pub fn points(&self) -> &[[f64; 2]] {
+        &self.points
+    }
 }
 
 /// What goes into an MCAP export besides the records.
@@ -300,18 +442,121 @@ pub fn write<W: Write + Seek>(w: W, records: &[Record], info: &ExportInfo) -> Re
         let cid = out.add_channel(sid, topic, "json", &BTreeMap::new()).map_err(err)?;
         ids.insert(topic, cid);
     }
-    for (topic, log_time, publish_time, v) in messages(records, info.a) {
-        let n = counts.entry(topic.to_string()).or_default();
-        let header = mcap::records::MessageHeader {
-            channel_id: ids[topic],
-            sequence: *n as u32,
-            log_time: to_unix(log_time),
-            publish_time: to_unix(publish_time),
-        };
-        let data = serde_json::to_vec(&v).map_err(|e| e.to_string())?;
-        out.write_to_known_channel(&header, &data).map_err(err)?;
-        *n += 1;
+    let mut put = |msgs: &Messages, out: &mut mcap::Writer<W>| -> Result<(), String> {
+        for (topic, log_time, publish_time, data) in msgs.iter() {
+            let n = counts.entry(topic.to_string()).or_default();
+            let header = mcap::records::MessageHeader {
+                channel_id: ids[topic],
+                sequence: *n as u32,
+                log_time: to_unix(log_time),
+                publish_time: to_unix(publish_time),
+            };
+            out.write_to_known_channel(&header, data).map_err(err)?;
+            *n += 1;
+        }
+        Ok(())
+    };
+    let mut msgs = Messages::default();
+    // the reference path first, stamped at the first step
+    let h_d: Vec<[f64; 2]> = records
+        .iter()
+        .filter_map(|r| if let Record::Telemetry { msg, .. } = r { Some(msg.h_d) } else { None })
+        .collect();
+    let first = records.iter().find_map(|r| if let Record::Telemetry { rx_ns, .. } = r { Some(*rx_ns) } else { None });
+    if let Some(first) = first {
+        reference_path(&h_d, first, &mut msgs);
+        put(&msgs, &mut out)?;
+    }
+    let mut conv = Converter::new(info.a);
+    for r in records {
+        msgs.clear();
+        conv.convert(r, &mut msgs);
+        put(&msgs, &mut out)?;
     }
     out.finish().map_err(err)?;
     Ok(counts)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared_types::{RobotState, Telemetry, VelocityCommand};
+
+    fn records(n: u64) -> Vec<Record> {
+        let mut v = vec![];
+        for k in 0..n {
+            let t = 1_000_000 + k * 100_000_000;
+            let state = RobotState { seq: k, timestamp_ns: t, x: k as f64, psi: 0.5, ..Default::default() };
+            v.push(Record::State { rx_ns: t + 10, msg: state });
+            let cmd = VelocityCommand { seq: k, state_seq: k, timestamp_ns: t + 2_000, ..Default::default() };
+            v.push(Record::Command { rx_ns: t + 2_010, msg: cmd });
+            let tel = Telemetry { state_seq: k, compute_ns: 700, h_d: [k as f64, 1.0], ..Default::default() };
+            v.push(Record::Telemetry { rx_ns: t + 2_020, msg: tel });
+        }
+        v
+    }
+
+    #[test]
+    fn every_message_is_json_of_its_channel_and_latency_pairs_state_command_and_step() {
+        let mut c = Converter::new(0.15);
+        let mut m = Messages::default();
+        for r in records(5) {
+            c.convert(&r, &mut m);
+        }
+        let by = |t: &str| m.iter().filter(|x| x.0 == t).count();
+        assert_eq!((by("/robot/pose"), by("/state"), by("/cmd"), by("/telemetry"), by("/latency")), (5, 5, 5, 5, 5));
+        let lat: Vec<serde_json::Value> =
+            m.iter().filter(|x| x.0 == "/latency").map(|x| serde_json::from_slice(x.3).unwrap()).collect();
+        assert_eq!(lat[3]["state_seq"], 3);
+        assert_eq!(lat[3]["round_trip_us"], 2.0);
+        assert_eq!(lat[3]["compute_us"], 0.7);
+        let pose: serde_json::Value = serde_json::from_slice(m.iter().next().unwrap().3).unwrap();
+        assert_eq!(pose["frame_id"], "world");
+        assert!(
+            (pose["pose"]["position"]["x"].as_f64().unwrap() - 0.15 * 0.5f64.cos()).abs() < 1e-12,
+            "h, not the axle"
+        );
+        assert!((pose["pose"]["orientation"]["z"].as_f64().unwrap() - 0.25f64.sin()).abs() < 1e-12);
+        m.clear();
+        assert!(m.is_empty());
+    }
+
+    #[test]
+    fn a_command_for_a_state_older_than_the_pairing_window_gives_no_latency() {
+        let mut c = Converter::new(0.0);
+        let mut m = Messages::default();
+        let rs = records(PAIRING as u64 + 10);
+        // every state first, then the first state's command and step: its slot holds a newer seq
+        for r in rs.iter().filter(|r| matches!(r, Record::State { .. })) {
+            c.convert(r, &mut m);
+        }
+        for r in rs.iter().filter(|r| !matches!(r, Record::State { .. })).take(2) {
+            c.convert(r, &mut m);
+        }
+        assert_eq!(m.iter().filter(|x| x.0 == "/latency").count(), 0);
+        // the newest state's do pair
+        for r in rs.iter().rev().take(2) {
+            c.convert(r, &mut m);
+        }
+        assert_eq!(m.iter().filter(|x| x.0 == "/latency").count(), 1);
+    }
+
+    #[test]
+    fn the_path_trace_keeps_a_fixed_room_and_an_even_spacing() {
+        let mut p = PathTrace::new(8);
+        for k in 0..100 {
+            p.push([k as f64, 0.0]);
+            assert!(p.points().len() <= 8);
+        }
+        let xs: Vec<f64> = p.points().iter().map(|q| q[0]).collect();
+        let d: Vec<f64> = xs.windows(2).map(|w| w[1] - w[0]).collect();
+        assert_eq!(xs[0], 0.0, "the start is kept");
+        assert!(d.iter().all(|s| *s == d[0]), "even spacing: {xs:?}");
+        assert!(*xs.last().unwrap() > 80.0, "recent points are taken: {xs:?}");
+        let mut m = Messages::default();
+        reference_path(p.points(), 5, &mut m);
+        let v: serde_json::Value = serde_json::from_slice(m.iter().next().unwrap().3).unwrap();
+        assert_eq!(v["poses"].as_array().unwrap().len(), p.points().len());
+        assert_eq!(v["timestamp"]["nsec"], 5);
+    }
 }

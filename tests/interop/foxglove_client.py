@@ -3,20 +3,24 @@ SUBPROTOCOL (default foxglove.sdk.v1, the Foxglove SDK's name for the ws-protoco
 former name foxglove.websocket.v1, as Lichtblick and the ws-protocol libraries ask), checks the
 advertised channels and their schemas, subscribes to some and decodes the messages that arrive.
 
-usage: foxglove_client.py PORT [SUBPROTOCOL]
+Then it counts the poses that arrive over 3 s and fails if they come slower than MIN_HZ (the
+viewer keeping up with the robot's rate while other clients are served).
+
+usage: foxglove_client.py PORT [SUBPROTOCOL [MIN_HZ]]
 """
 
 import asyncio
 import json
 import struct
 import sys
+import time
 
 import websockets
 
 WANTED = ["/robot/pose", "/reference/pose", "/telemetry", "/cmd", "/latency"]
 
 
-async def main(port: int, subprotocol: str) -> int:
+async def main(port: int, subprotocol: str, min_hz: float) -> int:
     uri = f"ws://127.0.0.1:{port}"
     async with websockets.connect(uri, subprotocols=[subprotocol], max_size=None) as ws:
         if ws.subprotocol != subprotocol:
@@ -59,9 +63,19 @@ async def main(port: int, subprotocol: str) -> int:
             if topic == "/latency":
                 assert body["round_trip_us"] > 0, body
             got[topic] += 1
-        print(f"foxglove client ({subprotocol}): ok, {len(channels)} channels, received {got}")
+        poses, t0 = 0, time.monotonic()
+        while time.monotonic() - t0 < 3.0:
+            data = await asyncio.wait_for(ws.recv(), 10)
+            if isinstance(data, bytes) and data[0] == 1 and struct.unpack_from("<I", data, 1)[0] == 0:
+                poses += 1
+        hz = poses / (time.monotonic() - t0)
+        if hz < min_hz:
+            print(f"{hz:.1f} poses/s where the robot sends at least {min_hz}")
+            return 1
+        print(f"foxglove client ({subprotocol}): ok, {len(channels)} channels, received {got}, {hz:.1f} poses/s")
         return 0
 
 
 if __name__ == "__main__":
-    sys.exit(asyncio.run(main(int(sys.argv[1]), sys.argv[2] if len(sys.argv) > 2 else "foxglove.sdk.v1")))
+    sub = sys.argv[2] if len(sys.argv) > 2 else "foxglove.sdk.v1"
+    sys.exit(asyncio.run(main(int(sys.argv[1]), sub, float(sys.argv[3]) if len(sys.argv) > 3 else 0.0)))

@@ -1,5 +1,6 @@
 //! A counting global allocator shows that a control step (controller and plant) allocates
-//! nothing, with every option on and a CSV trajectory.
+//! nothing, with every option on and a CSV trajectory; so do a runtime mission, a snapshot and
+//! the live view's conversion of messages.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -168,4 +169,67 @@ fn following_a_runtime_mission_allocates_nothing_per_step() {
     let n = mine() - before;
     assert_eq!(n, 0, "{n} allocations writing a snapshot of {used} bytes");
     assert!(used > 100);
+}
+
+/// The live view's per-message path (`viewer`): each record converted to its channels' JSON in
+/// one reused buffer, the latency pairing in its fixed ring, the reference path thinned in
+/// place and served once a second. Once warm, hours of messages allocate nothing.
+#[test]
+fn the_live_views_messages_allocate_nothing_once_warm() {
+    use recorder::mcap_export::{reference_path, Converter, Messages, PathTrace};
+    use recorder::record::Record;
+    use shared_types::{Diagnostics, RobotState, Telemetry, VelocityCommand};
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let mut conv = Converter::new(0.15);
+    let mut msgs = Messages::with_capacity(64, 16 * 1024);
+    let mut path = PathTrace::new(4096);
+    let mut path_msg = Messages::with_capacity(1, 256 * 1024);
+    let mut sent = 0usize;
+    let mut cycle = |k: u64, conv: &mut Converter, msgs: &mut Messages, path: &mut PathTrace| {
+        let t = k * 100_000_000;
+        msgs.clear();
+        let s = RobotState { seq: k, timestamp_ns: t, x: (k as f64 * 0.01).sin(), psi: 0.3, ..Default::default() };
+        let c = VelocityCommand { seq: k, state_seq: k, timestamp_ns: t + 900, u_ref: 0.2, ..Default::default() };
+        let tel = Telemetry {
+            state_seq: k,
+            timestamp_ns: t + 950,
+            compute_ns: 800,
+            h_d: [k as f64 * 1e-3, 1.0 / (k as f64 + 1.0)],
+            theta_hat: [0.2, 0.2, -0.001, 1.0, 0.003, 1.1],
+            ..Default::default()
+        };
+        let d = Diagnostics { timestamp_ns: t + 990, battery_v: 12.5, packets: k, ..Default::default() };
+        for r in [
+            Record::State { rx_ns: t + 10, msg: s },
+            Record::Command { rx_ns: t + 1000, msg: c },
+            Record::Telemetry { rx_ns: t + 1010, msg: tel },
+            Record::Diagnostics { rx_ns: t + 1020, msg: d },
+        ] {
+            if let Record::Telemetry { msg, .. } = &r {
+                path.push(msg.h_d);
+            }
+            conv.convert(&r, msgs);
+        }
+        for (_, _, _, bytes) in msgs.iter() {
+            sent += std::hint::black_box(bytes).len();
+        }
+        if k.is_multiple_of(10) {
+            path_msg.clear();
+            reference_path(path.points(), t, &mut path_msg);
+            std::hint::black_box(path_msg.iter().count());
+        }
+        msgs.len()
+    };
+    // warm: the buffers reach a cycle's size, the path trace its room (and halves once)
+    for k in 0..5000 {
+        cycle(k, &mut conv, &mut msgs, &mut path);
+    }
+    let before = mine();
+    let mut n_msgs = 0;
+    for k in 5000..20_000 {
+        n_msgs += cycle(k, &mut conv, &mut msgs, &mut path);
+    }
+    let n = mine() - before;
+    assert_eq!(n, 0, "{n} allocations for {n_msgs} messages");
+    assert_eq!(n_msgs, 15_000 * 7, "pose, state, cmd, reference pose, telemetry, latency, diagnostics per cycle");
 }

@@ -243,7 +243,7 @@ fn the_mcap_export_passes_the_official_reader() {
 /// The viewer speaks the protocol under both its names, to several clients at once: the
 /// current `foxglove.sdk.v1` and the former `foxglove.websocket.v1` (Lichtblick, older
 /// Foxglove clients, the ws-protocol libraries), and a client that connects and says nothing
-/// costs the others nothing.
+/// costs the others nothing; each client keeps up with the robot's rate.
 #[test]
 fn the_live_view_serves_decodable_messages_to_foxglove_websocket_clients_of_both_subprotocols() {
     let _g = serial();
@@ -260,7 +260,14 @@ fn the_live_view_serves_decodable_messages_to_foxglove_websocket_clients_of_both
     let clients: Vec<_> = ["foxglove.sdk.v1", "foxglove.websocket.v1", "foxglove.websocket.v1"]
         .iter()
         .map(|sub| {
-            let c = Command::new(&py).arg(&script).arg(&port).arg(sub).stdout(std::process::Stdio::piped()).spawn();
+            // the robot sends 20 states a second; each client must get at least 16 poses a second
+            let c = Command::new(&py)
+                .arg(&script)
+                .arg(&port)
+                .arg(sub)
+                .arg("16")
+                .stdout(std::process::Stdio::piped())
+                .spawn();
             (sub, c.unwrap())
         })
         .collect();
@@ -269,6 +276,7 @@ fn the_live_view_serves_decodable_messages_to_foxglove_websocket_clients_of_both
         let stdout = String::from_utf8_lossy(&o.stdout);
         assert!(o.status.success(), "{sub}: {stdout}\nviewer:\n{}", v.stderr());
         assert!(stdout.contains(&format!("foxglove client ({sub}): ok, 8 channels")), "{stdout}");
+        eprint!("{stdout}");
     }
     drop(stalled);
     stop(&mut ctl);

@@ -16,7 +16,7 @@ use std::time::Duration;
 
 use clap::Parser;
 use foxglove::{ChannelBuilder, RawChannel, Schema};
-use recorder::mcap_export::{channels, reference_path, Converter};
+use recorder::mcap_export::{channels, reference_path, Converter, Messages, PathTrace};
 use recorder::record::Record;
 use runtime::clock::monotonic_ns;
 use runtime::monitor::Every;
@@ -77,43 +77,40 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         args.host,
         port
     );
+    // the per-message path allocates nothing once its buffers have grown to a cycle's size
+    // (tests/tests/alloc.rs): records are converted as the tap hands them over, into one buffer
     let mut conv = Converter::new(loaded.run.controller.a);
-    let mut out = Vec::with_capacity(16);
-    let mut h_d: Vec<[f64; 2]> = Vec::with_capacity(4096);
+    let mut msgs = Messages::with_capacity(64, 16 * 1024);
+    let mut path = PathTrace::new(4096);
+    let mut path_msg = Messages::with_capacity(1, 256 * 1024);
     let mut path_every = Every::new(monotonic_ns(), 1_000_000_000);
     let mut sent = 0u64;
     while !stop.requested() {
         tap.wait(Duration::from_millis(10))?;
         let now = monotonic_ns();
-        let mut records: Vec<Record> = vec![];
+        msgs.clear();
         tap.drain(
             || now,
             |r| {
                 if let Record::Telemetry { msg, .. } = &r {
-                    // the path so far, halved in density whenever it grows past its bound
-                    if h_d.len() == h_d.capacity() {
-                        h_d = h_d.iter().step_by(2).copied().collect();
-                        h_d.reserve(4096 - h_d.len());
-                    }
-                    h_d.push(msg.h_d);
+                    path.push(msg.h_d);
                 }
-                records.push(r);
+                conv.convert(&r, &mut msgs);
             },
         )?;
-        for r in &records {
-            out.clear();
-            conv.convert(r, &mut out);
-            for (topic, _, _, v) in &out {
-                if let (Some(ch), Ok(bytes)) = (channel(topic), serde_json::to_vec(v)) {
-                    ch.log(&bytes);
-                    sent += 1;
-                }
+        for (topic, _, _, bytes) in msgs.iter() {
+            if let Some(ch) = channel(topic) {
+                ch.log(bytes);
+                sent += 1;
             }
         }
-        if path_every.due(now) && !h_d.is_empty() {
-            if let (Some(ch), Ok(bytes)) = (channel("/reference/path"), serde_json::to_vec(&reference_path(&h_d, now)))
-            {
-                ch.log(&bytes);
+        if path_every.due(now) && !path.points().is_empty() {
+            path_msg.clear();
+            reference_path(path.points(), now, &mut path_msg);
+            for (topic, _, _, bytes) in path_msg.iter() {
+                if let Some(ch) = channel(topic) {
+                    ch.log(bytes);
+                }
             }
         }
     }
