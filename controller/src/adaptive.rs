@@ -34,8 +34,8 @@ impl Adaptation {
             enabled: cfg.enabled,
             law: cfg.law,
             start_s: cfg.start_s,
-            gamma: Vec6::from(cfg.gamma),
-            sigma: Vec6::from(cfg.sigma),
+            gamma: Vec6::from(cfg.gamma) * if cfg.law == UpdateLaw::Robust { cfg.robust.gamma_scale } else { 1.0 },
+            sigma: Vec6::from(cfg.sigma) * if cfg.law == UpdateLaw::Robust { cfg.robust.sigma_scale } else { 1.0 },
             bounds: cfg.projection.map(|p| (Vec6::from(p.min), Vec6::from(p.max))),
         }
     }

@@ -37,7 +37,7 @@ pub enum ControllerError {
 
 /// The layout of [`Controller::snapshot_into`]'s bytes: changed whenever a field of the
 /// controller's state changes, so that a snapshot is never read into another layout.
-pub const SNAPSHOT_FORMAT: u32 = 1;
+pub const SNAPSHOT_FORMAT: u32 = 2;
 
 /// The whole controller: the session, the missions, the tracking law.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]

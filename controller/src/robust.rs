@@ -3,23 +3,32 @@
 //! part is switchable in `RobustConfig`:
 //!
 //! ```text
-//! pairing:        (R, v_c) of the step t - D that produced the motion measured now, D = delay_s;
+//! pairing:        (R, v_c) of the step t - D that produced the motion measured now,
+//!                 D = delay_s + measurement_delay_s;
 //!                 v~ = v_c(t - D) - v(t)             (D = 0: the paper's own v~ and R)
-//! anti-windup:    no update when that step's command was clamped, or when the wheels were
-//!                 at an acceleration limit over the last period (measured) (Karason &
-//!                 Annaswamy 1994, "Adaptive control in the presence of input constraints",
-//!                 IEEE TAC 39(11))
+//! anti-windup:    when that step's command was clamped, no update that would drive the
+//!                 clamped channel of v_ref = R theta^ further beyond its limit (an update that
+//!                 brings it back is let through: a wrong estimate that itself saturates the
+//!                 command is still corrected); optionally none while the wheels were at an
+//!                 acceleration limit over the last period (Karason & Annaswamy 1994,
+//!                 "Adaptive control in the presence of input constraints", IEEE TAC 39(11))
+//! decorrelation:  the regressor of the step before the paired one (`decorrelate`), so that
+//!                 the measurement noise in R (through s) and in v~ are independent and
+//!                 E[R^T v~] carries no noise bias (the errors-in-variables bias of a gradient
+//!                 law, Ioannou & Sun 1996, sec. 4.11; the same idea as an instrumental variable,
+//!                 Ljung 1999, sec. 7.6)
 //! dead zone:      no update while ||v~|| < d_0 (Peterson & Narendra 1982, IEEE TAC 27(6))
 //! normalisation:  theta^' = gamma R^T v~ / (1 + mu ||R||^2) - sigma theta^
 //!                 (Ioannou & Sun 1996, "Robust Adaptive Control", sec. 4.3)
-//! projection:     theta^ kept in a box around theta^(0) (Ioannou & Sun 1996, sec. 8.5.1;
-//!                 discrete clamp after each Euler step); theta^_1, theta^_2 stay > 0
+//! projection:     theta^ kept in a box that holds every robot of the kind ([`bounds`]; or
+//!                 around theta^(0) alone) (Ioannou & Sun 1996, sec. 8.5.1; discrete clamp
+//!                 after each Euler step); theta^_1, theta^_2 stay > 0
 //! ```
 //!
 //! The paper's law (`sigma`, `gradient`) stays in `adaptive.rs`, exactly as published.
 //! Allocation-free: the history is a fixed ring allocated with the controller.
 
-use shared_types::config::RobustConfig;
+use shared_types::config::{BoundsKind, RobustConfig};
 
 use crate::{Regressor, Vec2, Vec6};
 
@@ -39,6 +48,8 @@ pub struct StepRecord {
     pub command: Vec2,
     /// The command was clamped to a velocity limit.
     pub saturated: bool,
+    /// How far the law's command was beyond the limits: v_ref - command (zero unclamped).
+    pub excess: Vec2,
 }
 
 impl Default for StepRecord {
@@ -49,6 +60,7 @@ impl Default for StepRecord {
             v_c: Vec2::zeros(),
             command: Vec2::zeros(),
             saturated: false,
+            excess: Vec2::zeros(),
         }
     }
 }
@@ -111,6 +123,18 @@ impl History {
         found
     }
 
+    /// The step before the newest one taken at or before `t` (see [`History::at`]).
+    pub fn before(&self, t: f64) -> Option<&StepRecord> {
+        let mut i = 0;
+        while i < self.len {
+            if self.back(i)?.t <= t + 1e-9 {
+                break;
+            }
+            i += 1;
+        }
+        self.back(i + 1)
+    }
+
     /// Steps taken in (from, to), oldest first, as (time, command). Walks only the steps newer
     /// than `from`.
     pub fn commands_between(&self, from: f64, to: f64) -> impl Iterator<Item = (f64, Vec2)> + '_ {
@@ -122,23 +146,52 @@ impl History {
 /// Box bounds on the estimates.
 pub type Bounds = (Vec6, Vec6);
 
-/// The default box around theta^(0): [theta^_i/f, f theta^_i] for the positive parameters
-/// (1, 2, 4, 6), theta^_i +- offset for theta_3 and theta_5, which are near zero.
-pub fn default_bounds(theta0: &Vec6, cfg: &RobustConfig) -> Bounds {
+/// The box `[p_i / f, f p_i]` for the positive parameters (1, 2, 4, 6), `p_i +- offset` for
+/// theta_3 and theta_5, which are near zero.
+fn box_around(p: &Vec6, cfg: &RobustConfig) -> Bounds {
     let mut lo = Vec6::zeros();
     let mut hi = Vec6::zeros();
     for i in 0..6 {
         if i == 2 || i == 4 {
-            lo[i] = theta0[i] - cfg.bound_offset;
-            hi[i] = theta0[i] + cfg.bound_offset;
+            lo[i] = p[i] - cfg.bound_offset;
+            hi[i] = p[i] + cfg.bound_offset;
         } else {
-            let a = theta0[i] / cfg.bound_factor;
-            let b = theta0[i] * cfg.bound_factor;
+            let a = p[i] / cfg.bound_factor;
+            let b = p[i] * cfg.bound_factor;
             lo[i] = a.min(b);
             hi[i] = a.max(b);
         }
     }
     (lo, hi)
+}
+
+/// The box around theta^(0) alone (`bounds = "estimate"`).
+pub fn default_bounds(theta0: &Vec6, cfg: &RobustConfig) -> Bounds {
+    box_around(theta0, cfg)
+}
+
+/// The projection box of `cfg.bounds`. `physical` (the default) is the hull of the boxes
+/// around every preset (controller-reference.md section 2: a Khepera III, the P2 and P3-DX
+/// robots, two wheelchairs) and around theta^(0). With f = 3 it spans theta_1 in
+/// [0.0076, 1.60] s, theta_2 in [0.0063, 0.83] s, theta_4 in [0.32, 3.01], theta_6 in
+/// [0.33, 3.23]: a P3-DX with 23 kg aboard (theta_1 0.63, theta_2 0.48) is inside, and so
+/// is the truth when theta^(0) is another robot's preset or 3x off, the two cases a box around
+/// theta^(0) alone gets wrong (the robustness benchmark's `preset` and `estimate-3x` rows).
+pub fn bounds(theta0: &Vec6, cfg: &RobustConfig) -> Bounds {
+    let (mut lo, mut hi) = box_around(theta0, cfg);
+    if cfg.bounds == BoundsKind::Physical {
+        for p in shared_types::params::PRESETS {
+            let (l, h) = box_around(&Vec6::from(p.theta.0), cfg);
+            lo = lo.inf(&l);
+            hi = hi.sup(&h);
+        }
+    }
+    (lo, hi)
+}
+
+/// Whether `theta` is within `b`.
+pub fn inside(theta: &Vec6, b: &Bounds) -> bool {
+    (0..6).all(|i| theta[i] >= b.0[i] && theta[i] <= b.1[i])
 }
 
 /// The robust law's per-step decision and gradient.
@@ -150,8 +203,8 @@ pub struct RobustLaw {
 /// What the robust law decided for one step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Update {
-    /// theta^' = gamma (this) - sigma theta^: the normalised R^T v~ of the paired step.
-    Gradient(Vec6),
+    /// theta^' = this: `rate` of the normalised R^T v~ of the paired step.
+    Rate(Vec6),
     /// No update this step (anti-windup or dead zone).
     Frozen,
 }
@@ -167,19 +220,42 @@ impl RobustLaw {
         &self.cfg
     }
 
+    /// From a command sent to the motion it shows in a measurement: D = command delay +
+    /// measurement delay [s].
+    pub fn total_delay_s(&self) -> f64 {
+        self.cfg.delay_s + self.cfg.measurement_delay_s
+    }
+
     /// The update for the motion `v` measured at time `t`, given the steps so far (the current
-    /// step already pushed).
-    pub fn update(&self, t: f64, v: Vec2, history: &History) -> Update {
-        let Some(paired) = history.at(t - self.cfg.delay_s) else { return Update::Frozen };
-        if self.cfg.anti_windup && paired.saturated {
-            return Update::Frozen;
-        }
+    /// step already pushed); `rate` turns the normalised gradient R^T v~ into theta^' (eq. 17:
+    /// gamma g - sigma theta^).
+    pub fn update(&self, t: f64, v: Vec2, history: &History, rate: impl Fn(&Vec6) -> Vec6) -> Update {
+        let Some(paired) = history.at(t - self.total_delay_s()) else { return Update::Frozen };
         let v_tilde = paired.v_c - v;
         if v_tilde.norm() < self.cfg.dead_zone {
             return Update::Frozen;
         }
-        let norm = 1.0 + self.cfg.normalization * paired.regressor.norm_squared();
-        Update::Gradient(paired.regressor.transpose() * v_tilde / norm)
+        // decorrelated: the regressor of the step before, whose measurement noise is independent
+        // of this v~'s (the same step's s holds tanh(k v~) and so the same noise: R^T v~ then
+        // has a bias of about k var(v) that grows theta^_1 and theta^_2 without bound)
+        let regressor = match self.cfg.decorrelate {
+            true => match history.before(t - self.total_delay_s()) {
+                Some(b) => &b.regressor,
+                None => return Update::Frozen,
+            },
+            false => &paired.regressor,
+        };
+        let norm = 1.0 + self.cfg.normalization * regressor.norm_squared();
+        let r = rate(&(regressor.transpose() * v_tilde / norm));
+        if self.cfg.anti_windup && paired.saturated {
+            // d/dt v_ref of the paired step under this update, against its excess
+            let drift = paired.regressor * r;
+            let deeper = |j: usize| paired.excess[j] != 0.0 && drift[j] * paired.excess[j] > 0.0;
+            if !paired.excess.iter().all(|e| e.is_finite()) || deeper(0) || deeper(1) {
+                return Update::Frozen;
+            }
+        }
+        Update::Rate(r)
     }
 }
 
@@ -188,7 +264,19 @@ mod tests {
     use super::*;
 
     fn record(t: f64, saturated: bool) -> StepRecord {
-        StepRecord { t, regressor: Regressor::repeat(t), v_c: Vec2::new(t, 0.0), command: Vec2::new(t, t), saturated }
+        let excess = if saturated { Vec2::new(1.0, 0.0) } else { Vec2::zeros() };
+        StepRecord {
+            t,
+            regressor: Regressor::repeat(t),
+            v_c: Vec2::new(t, 0.0),
+            command: Vec2::new(t, t),
+            saturated,
+            excess,
+        }
+    }
+
+    fn plain(g: &Vec6) -> Vec6 {
+        *g
     }
 
     #[test]
@@ -208,27 +296,74 @@ mod tests {
     }
 
     #[test]
-    fn a_saturated_paired_step_freezes_and_the_dead_zone_holds() {
-        let law = RobustLaw::new(RobustConfig { delay_s: 0.2, dead_zone: 0.05, ..Default::default() });
+    fn a_saturated_paired_step_freezes_only_updates_that_deepen_it_and_the_dead_zone_holds() {
+        let law =
+            RobustLaw::new(RobustConfig { delay_s: 0.2, dead_zone: 0.05, decorrelate: false, ..Default::default() });
         let mut h = History::default();
         h.push(record(1.0, true));
         h.push(record(1.1, false));
         h.push(record(1.2, false));
-        assert_eq!(law.update(1.2, Vec2::zeros(), &h), Update::Frozen, "the step at 1.0 was saturated");
+        // v~ = (1.0, 0) - 0 > 0: the update raises u_ref, already beyond its limit
+        assert_eq!(law.update(1.2, Vec2::zeros(), &h, plain), Update::Frozen, "deeper into saturation");
+        // v measured faster than v_c: the update lowers u_ref, back toward the limit
+        assert!(matches!(law.update(1.2, Vec2::new(2.0, 0.0), &h, plain), Update::Rate(_)), "back out of it");
         h.push(record(1.3, false));
         // paired with 1.1: v_c = (1.1, 0); v = (1.08, 0) lies in the dead zone
-        assert_eq!(law.update(1.3, Vec2::new(1.08, 0.0), &h), Update::Frozen);
-        assert!(matches!(law.update(1.3, Vec2::new(1.0, 0.0), &h), Update::Gradient(_)));
+        assert_eq!(law.update(1.3, Vec2::new(1.08, 0.0), &h, plain), Update::Frozen);
+        assert!(matches!(law.update(1.3, Vec2::new(1.0, 0.0), &h, plain), Update::Rate(_)));
+    }
+
+    #[test]
+    fn decorrelation_pairs_v_tilde_with_the_regressor_of_the_step_before() {
+        let law = RobustLaw::new(RobustConfig::default());
+        assert!(law.config().decorrelate, "on by default");
+        let mut h = History::default();
+        h.push(record(1.0, false));
+        assert_eq!(law.update(1.0, Vec2::zeros(), &h, plain), Update::Frozen, "no step before the first");
+        h.push(record(1.1, false));
+        // v~ from the step at 1.1 (v_c = (1.1, 0)), the regressor of 1.0 (all ones)
+        let Update::Rate(g) = law.update(1.1, Vec2::zeros(), &h, plain) else { panic!("updates") };
+        assert!((g - Regressor::repeat(1.0).transpose() * Vec2::new(1.1, 0.0)).norm() < 1e-12, "{g}");
+        assert_eq!(h.before(1.1).unwrap().t, 1.0);
+        assert!(h.before(1.0).is_none());
+    }
+
+    /// The bias decorrelation removes: with white noise n on the measured u, the same step's
+    /// s_u = lu tanh(ku/lu v~_u) holds -n too, so E[s_u v~_u] >= ku var(n) even on the
+    /// reference; the previous step's s_u is independent of this step's n.
+    #[test]
+    fn with_noise_the_same_steps_regressor_is_biased_and_the_previous_ones_is_not() {
+        // uniform white noise of standard deviation sd (xorshift64)
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        let mut uniform = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (ku, lu, sd) = (4.0f64, 1.0f64, 0.014f64);
+        let n: Vec<f64> = (0..200_000).map(|_| sd * (uniform() * 2.0 - 1.0) * 3f64.sqrt()).collect();
+        let v_tilde: Vec<f64> = n.iter().map(|x| -x).collect();
+        let s: Vec<f64> = v_tilde.iter().map(|v| lu * (ku / lu * v).tanh()).collect();
+        let same = (0..n.len()).map(|k| s[k] * v_tilde[k]).sum::<f64>() / n.len() as f64;
+        let before = (1..n.len()).map(|k| s[k - 1] * v_tilde[k]).sum::<f64>() / (n.len() - 1) as f64;
+        assert!(same > 0.9 * ku * sd * sd, "same step: {same}");
+        assert!(before.abs() < 0.05 * ku * sd * sd, "step before: {before}");
     }
 
     #[test]
     fn normalisation_divides_by_one_plus_mu_r_squared() {
         let mut h = History::default();
         h.push(record(1.0, false));
-        let plain = RobustLaw::new(RobustConfig::default()).update(1.0, Vec2::zeros(), &h);
-        let norm =
-            RobustLaw::new(RobustConfig { normalization: 2.0, ..Default::default() }).update(1.0, Vec2::zeros(), &h);
-        let (Update::Gradient(a), Update::Gradient(b)) = (plain, norm) else { panic!("both update") };
+        let cfg = RobustConfig { decorrelate: false, ..Default::default() };
+        let unnormalised = RobustLaw::new(cfg).update(1.0, Vec2::zeros(), &h, plain);
+        let norm = RobustLaw::new(RobustConfig { normalization: 2.0, ..cfg }).update(
+            1.0,
+            Vec2::zeros(),
+            &h,
+            plain,
+        );
+        let (Update::Rate(a), Update::Rate(b)) = (unnormalised, norm) else { panic!("both update") };
         let factor = 1.0 + 2.0 * 12.0;
         assert!((a / factor - b).norm() < 1e-12);
     }
@@ -239,5 +374,24 @@ mod tests {
         let (lo, hi) = default_bounds(&th0, &RobustConfig::default());
         assert!(lo[0] > 0.0 && lo[1] > 0.0 && (hi[0] - 0.51).abs() < 1e-12);
         assert!((lo[2] + 0.1003).abs() < 1e-12 && (hi[4] - 0.1018).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_physical_box_holds_every_preset_from_any_other_presets_start() {
+        let cfg = RobustConfig::default();
+        for start in shared_types::params::PRESETS {
+            let b = bounds(&Vec6::from(start.theta.0), &cfg);
+            assert!(b.0[0] > 0.0 && b.0[1] > 0.0 && b.0[3] > 0.0 && b.0[5] > 0.0, "theta_1,2,4,6 stay positive");
+            for truth in shared_types::params::PRESETS {
+                assert!(inside(&Vec6::from(truth.theta.0), &b), "{} from {}", truth.name, start.name);
+            }
+        }
+        // 3x the truth, and a P3-DX with 23 kg aboard (the `load` row's theta)
+        let p3 = Vec6::from(shared_types::params::preset("p3dx-laser").unwrap().theta.0);
+        let b = bounds(&(p3 * 3.0), &cfg);
+        assert!(inside(&p3, &b) && inside(&Vec6::new(0.63, 0.48, 0.0, 1.0, 0.0, 1.08), &b));
+        // the estimate's own box shuts the truth out of it from a wheelchair's start
+        let w = Vec6::from(shared_types::params::preset("wheelchair-55").unwrap().theta.0);
+        assert!(!inside(&p3, &default_bounds(&w, &cfg)) && inside(&p3, &bounds(&w, &cfg)));
     }
 }

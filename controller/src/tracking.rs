@@ -16,7 +16,7 @@ use crate::derivative::Differentiator;
 use crate::dynamic::DynamicCompensation;
 use crate::kinematic::KinematicLaw;
 use crate::predictor::{predict, Pose};
-use crate::robust::{default_bounds, History, RobustLaw, StepRecord, Update};
+use crate::robust::{bounds, History, RobustLaw, StepRecord, Update};
 use crate::trajectory::Reference;
 use crate::{Vec2, Vec6};
 
@@ -73,7 +73,7 @@ impl TrackingLaw {
         let robust = (cfg.adaptation.law == UpdateLaw::Robust).then(|| RobustLaw::new(cfg.adaptation.robust));
         if let Some(r) = &robust {
             if cfg.adaptation.projection.is_none() && r.config().projection {
-                adaptation.set_bounds(Some(default_bounds(&Vec6::from(theta0.0), r.config())));
+                adaptation.set_bounds(Some(bounds(&Vec6::from(theta0.0), r.config())));
             }
         }
         Self {
@@ -131,9 +131,12 @@ impl TrackingLaw {
         let h_measured = self.kinematic.point_of_interest(state.x, state.y, state.psi);
         // with a predictor the law acts at t + D, on the pose the robot will have when its
         // command arrives
-        let (lead, p) = match self.robust.as_ref().map(|r| *r.config()) {
-            Some(c) if c.predictor != Predictor::None && c.delay_s > 0.0 => {
-                (c.delay_s, predict(measured, t, c.delay_s, &self.history, c.predictor, &self.theta_hat, &self.limits))
+        // (a measurement delay is carried over too, but the reference is taken only the command
+        // delay ahead: the predicted pose is the robot's when its command acts)
+        let (lead, p) = match self.robust.as_ref() {
+            Some(r) if r.config().predictor != Predictor::None && r.total_delay_s() > 0.0 => {
+                let (c, d) = (r.config(), r.total_delay_s());
+                (c.delay_s, predict(measured, t, d, &self.history, c.predictor, &self.theta_hat, &self.limits))
             }
             _ => (0.0, measured),
         };
@@ -183,17 +186,17 @@ impl TrackingLaw {
                     v_c: kin.v_c,
                     command,
                     saturated: clamped,
+                    excess: if non_finite { Vec2::zeros() } else { raw - command },
                 });
                 if adapting {
-                    let update = match robust.update(t, measured.v, &self.history) {
-                        _ if accel_exceeded && robust.config().freeze_at_accel_limit => Update::Frozen,
-                        u => u,
-                    };
+                    let (adaptation, theta_hat) = (&self.adaptation, &self.theta_hat);
+                    let update =
+                        match robust.update(t, measured.v, &self.history, |g| adaptation.rate_from(g, theta_hat)) {
+                            _ if accel_exceeded && robust.config().freeze_at_accel_limit => Update::Frozen,
+                            u => u,
+                        };
                     match update {
-                        Update::Gradient(g) => {
-                            let rate = self.adaptation.rate_from(&g, &self.theta_hat);
-                            self.adaptation.integrate(&mut self.theta_hat, &rate, dt);
-                        }
+                        Update::Rate(rate) => self.adaptation.integrate(&mut self.theta_hat, &rate, dt),
                         Update::Frozen => frozen = true,
                     }
                 }
@@ -204,7 +207,7 @@ impl TrackingLaw {
             }
             None => {}
         }
-        let h_d = if lead > 0.0 { reference.sample(t).pos } else { r.pos };
+        let h_d = if lead != 0.0 { reference.sample(t).pos } else { r.pos };
         Tracked {
             command,
             clamped,

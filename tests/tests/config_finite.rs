@@ -35,6 +35,9 @@ const KEYS: &[(&str, &str)] = &[
     ("controller.adaptation.robust", "dead_zone"),
     ("controller.adaptation.robust", "normalization"),
     ("controller.adaptation.robust", "delay_s"),
+    ("controller.adaptation.robust", "measurement_delay_s"),
+    ("controller.adaptation.robust", "gamma_scale"),
+    ("controller.adaptation.robust", "sigma_scale"),
     ("controller.initial_estimate", "divide_by"),
     ("trajectory", "radius"),
     ("trajectory", "omega"),
@@ -94,7 +97,7 @@ fn scenario_text(picks: &[(usize, f64)], arrays: &[(usize, usize, f64)], law: &s
 /// Runs the first 100 steps of every run of an accepted scenario; Err names the bad step.
 fn closed_loop_is_finite(s: &Scenario, text: &str) -> Result<(), String> {
     for run in s.resolved_runs() {
-        let mut ctl = Controller::new(&run.controller, &s.trajectory, std::path::Path::new(".")).unwrap();
+        let mut ctl = Controller::new(&run.controller, &run.trajectory, std::path::Path::new(".")).unwrap();
         let mut plant = Plant::new(&run.plant, run.controller.a).unwrap();
         for k in 0..100u64 {
             let now = k * (s.control_period_s * 1e9) as u64;

@@ -85,7 +85,7 @@ pub enum ExperimentError {
 /// Runs one resolved run of `scenario`; CSV trajectories are resolved against `base_dir`.
 pub fn run_one(scenario: &Scenario, run: &ResolvedRun, base_dir: &Path) -> Result<RunResult, ExperimentError> {
     let started = Instant::now();
-    let mut ctl = Controller::new(&run.controller, &scenario.trajectory, base_dir)?;
+    let mut ctl = Controller::new(&run.controller, &run.trajectory, base_dir)?;
     let mut plant = Plant::new(&run.plant, run.controller.a)?;
     let period = scenario.control_period_s;
     let period_ns = (period * 1e9).round() as u64;

@@ -116,7 +116,7 @@ fn run(args: Args) -> Result<ExitCode, String> {
     };
     let run_name = args.run.clone().or_else(|| (!what_if).then(|| header.run.clone()));
     let run = scenario.run_named(run_name.as_deref()).map_err(|e| e.to_string())?;
-    let fresh = || Controller::new(&run.controller, &scenario.trajectory, &base_dir).map_err(|e| e.to_string());
+    let fresh = || Controller::new(&run.controller, &run.trajectory, &base_dir).map_err(|e| e.to_string());
     let mut ctl = fresh()?;
     // the controller's sessions (a restart starts its commands' sequence over), and whether
     // the recording began after the first of them

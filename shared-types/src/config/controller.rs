@@ -187,11 +187,12 @@ pub struct AdaptationConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RobustConfig {
-    /// Projection into physical bounds (Ioannou & Sun 1996, sec. 8.5.1): theta^_1,2,4,6 within
-    /// [theta^(0)_i / bound_factor, bound_factor theta^(0)_i], theta^_3,5 within
-    /// theta^(0)_i +- bound_offset. An explicit `adaptation.projection` replaces these bounds.
+    /// Projection into a box (Ioannou & Sun 1996, sec. 8.5.1), the box of `bounds`. An
+    /// explicit `adaptation.projection` replaces it.
     pub projection: bool,
-    /// Width of the bounds of the positive parameters (> 1).
+    /// Which box: around every known robot (default) or around theta^(0) alone.
+    pub bounds: BoundsKind,
+    /// Width of the bounds of the positive parameters (> 1): [p_i / f, f p_i].
     pub bound_factor: f64,
     /// Half-width of the bounds of theta^_3 and theta^_5 (near zero, poorly excited).
     pub bound_offset: f64,
@@ -204,8 +205,13 @@ pub struct RobustConfig {
     pub freeze_at_accel_limit: bool,
     /// Clip the commanded acceleration s of the compensation to the acceleration limits, so that
     /// the command never asks for what the wheels cannot do and the regressor holds the
-    /// acceleration actually asked for.
+    /// acceleration actually asked for. Off by default: where the robot is not saturated it
+    /// costs accuracy (a line at 0.69 m/s: 1.54 m against 0.018 m without it; the robustness
+    /// benchmark's `line` rows), and without it no row is worse.
     pub clip_acceleration: bool,
+    /// Pair v~ with the regressor of the step before (`controller::robust`): measurement noise
+    /// then adds no bias to the update.
+    pub decorrelate: bool,
     /// Dead zone (Peterson & Narendra 1982): no update while ||v~|| is below this [m/s, rad/s
     /// mixed norm]; 0 turns it off.
     pub dead_zone: f64,
@@ -215,26 +221,58 @@ pub struct RobustConfig {
     /// Command-to-measurement delay the controller assumes [s] (from `identify`, or known). The
     /// update pairs the regressor of the step that produced the measured motion with it.
     pub delay_s: f64,
-    /// Predict the state `delay_s` ahead from the commands in flight (a Smith predictor) and run
-    /// the control law on the prediction (only when `delay_s` > 0).
+    /// Measurement delay the controller assumes [s]: a state arrives this long after the robot
+    /// was where it says (odometry over a slow link, a filter's lag). The update pairs over
+    /// `delay_s + measurement_delay_s`, and the predictor carries the state over both, while
+    /// the reference is taken `delay_s` ahead only: the robot is brought to where the reference
+    /// is when the command acts, not the measurement delay ahead of it.
+    pub measurement_delay_s: f64,
+    /// Predict the state `delay_s` (+ `measurement_delay_s`) ahead from the commands in flight
+    /// (a Smith predictor) and run the control law on the prediction (only when a delay is
+    /// set).
     pub predictor: Predictor,
+    /// The robust law's adaptation gains are `adaptation.gamma` times this (3: chosen by the
+    /// sweep `lab/sweeps/robust_gains.py` over the robustness benchmark).
+    pub gamma_scale: f64,
+    /// The robust law's leakage is `adaptation.sigma` times this.
+    pub sigma_scale: f64,
 }
 
 impl Default for RobustConfig {
     fn default() -> Self {
         Self {
             projection: true,
+            bounds: BoundsKind::Physical,
             bound_factor: 3.0,
             bound_offset: 0.1,
             anti_windup: true,
             freeze_at_accel_limit: false,
-            clip_acceleration: true,
+            clip_acceleration: false,
+            decorrelate: true,
             dead_zone: 0.0,
             normalization: 0.0,
             delay_s: 0.0,
+            measurement_delay_s: 0.0,
             predictor: Predictor::Model,
+            gamma_scale: 3.0,
+            sigma_scale: 1.0,
         }
     }
+}
+
+/// The projection box of the robust law (`controller::robust::bounds`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BoundsKind {
+    /// The hull of [p_i / f, f p_i] (theta_1,2,4,6) and p_i +- offset (theta_3,5) over every
+    /// preset of `shared_types::params::PRESETS` (a 0.7 kg Khepera III to a 125 kg
+    /// wheelchair) and theta^(0): a box that contains any robot of the kind, so that a wrong
+    /// initial estimate cannot shut the truth out.
+    #[default]
+    Physical,
+    /// The same box around theta^(0) alone (tight: right only when theta^(0) is within a
+    /// factor f of the truth).
+    Estimate,
 }
 
 /// The model the predictor propagates the state with over the delay.
@@ -309,6 +347,9 @@ impl ControllerConfig {
         check::within(&format!("{k}.robust.dead_zone"), r.dead_zone, 0.0, 10.0)?;
         check::within(&format!("{k}.robust.normalization"), r.normalization, 0.0, 1e6)?;
         check::within(&format!("{k}.robust.delay_s"), r.delay_s, 0.0, 5.0)?;
+        check::within(&format!("{k}.robust.measurement_delay_s"), r.measurement_delay_s, 0.0, 5.0)?;
+        check::within(&format!("{k}.robust.gamma_scale"), r.gamma_scale, 0.0, 1e3)?;
+        check::within(&format!("{k}.robust.sigma_scale"), r.sigma_scale, 0.0, 1e3)?;
         if let Some(l) = &self.limits {
             l.validate(&format!("{key}.limits"))?;
         }

@@ -18,7 +18,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 pub use controller::{
-    AdaptationConfig, CompensationForm, ControllerConfig, DerivativeConfig, DerivativeKind, DynamicConfig,
+    AdaptationConfig, BoundsKind, CompensationForm, ControllerConfig, DerivativeConfig, DerivativeKind, DynamicConfig,
     KinematicGains, OnReset, Predictor, Projection, RobustConfig, UpdateLaw,
 };
 pub use mission::{MissionConfig, OnNewSession};
@@ -139,6 +139,10 @@ pub struct RunConfig {
     /// `controller = { adaptation = { law = "robust" } }`.
     #[serde(default)]
     pub controller: Option<toml::Table>,
+    /// Replaces the scenario's `[trajectory]` for this run, e.g.
+    /// `trajectory = { kind = "line", velocity = [0.69, 0.0] }`.
+    #[serde(default)]
+    pub trajectory: Option<TrajectoryConfig>,
 }
 
 /// `base` with the keys of `over` merged in, sub-tables merged recursively.
@@ -228,6 +232,8 @@ pub struct ResolvedRun {
     pub plant: PlantConfig,
     /// Controller settings of this run.
     pub controller: ControllerConfig,
+    /// The reference trajectory of this run.
+    pub trajectory: TrajectoryConfig,
 }
 
 impl Scenario {
@@ -296,7 +302,8 @@ impl Scenario {
         }
         for (i, run) in self.try_resolved_runs()?.iter().enumerate() {
             let prefix = if self.runs.is_empty() { String::new() } else { format!("runs[{i}] ({}): ", run.name) };
-            run.plant.validate("plant").and_then(|_| run.controller.validate("controller")).map_err(|e| match e {
+            let checked = run.plant.validate("plant").and_then(|_| run.controller.validate("controller"));
+            checked.and_then(|_| run.trajectory.validate("trajectory")).map_err(|e| match e {
                 ConfigError::Invalid { key, value, allowed } if !prefix.is_empty() => {
                     ConfigError::Invalid { key: format!("{prefix}{key}"), value, allowed }
                 }
@@ -320,7 +327,12 @@ impl Scenario {
         };
         if self.runs.is_empty() {
             let (plant, controller) = with_limits(self.plant.clone(), self.controller.clone());
-            return Ok(vec![ResolvedRun { name: "default".into(), plant, controller }]);
+            return Ok(vec![ResolvedRun {
+                name: "default".into(),
+                plant,
+                controller,
+                trajectory: self.trajectory.clone(),
+            }]);
         }
         self.runs
             .iter()
@@ -350,7 +362,8 @@ impl Scenario {
                     controller = merged(&controller, t, &format!("runs[{i}] ({}).controller", r.name))?;
                 }
                 let (plant, controller) = with_limits(plant, controller);
-                Ok(ResolvedRun { name: r.name.clone(), plant, controller })
+                let trajectory = r.trajectory.clone().unwrap_or_else(|| self.trajectory.clone());
+                Ok(ResolvedRun { name: r.name.clone(), plant, controller, trajectory })
             })
             .collect()
     }

@@ -342,7 +342,7 @@ fn config(input: &[u8], _rng: &mut Pcg64Mcg) -> Result<(), String> {
     let Ok(s) = Scenario::from_toml_str(&text, "fuzz.toml") else { return Ok(()) };
     let dir = PathBuf::from(".");
     for run in s.resolved_runs() {
-        let Ok(mut ctl) = controller::Controller::new(&run.controller, &s.trajectory, &dir) else { continue };
+        let Ok(mut ctl) = controller::Controller::new(&run.controller, &run.trajectory, &dir) else { continue };
         let mut plant = plant_sim::Plant::new(&run.plant, run.controller.a).map_err(|e| e.to_string())?;
         for k in 0..20u64 {
             let now = k * (s.control_period_s * 1e9) as u64;

@@ -40,7 +40,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
         period_s,
     )?;
     let wait = if args.busy_poll { WaitMode::BusyPoll } else { scenario.runtime.wait };
-    let ctl = Controller::new(&loaded.run.controller, &scenario.trajectory, &loaded.base_dir)?;
+    let ctl = Controller::new(&loaded.run.controller, &loaded.run.trajectory, &loaded.base_dir)?;
     let plant = &loaded.run.plant;
     let ctl = ctl.expect_start(plant.initial_h, plant.initial_psi);
     let ctl = if args.idle { ctl.without_mission() } else { ctl };
