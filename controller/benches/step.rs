@@ -59,6 +59,12 @@ fn laws(c: &mut Criterion) {
     let mut robust = base.clone();
     robust.adaptation.law = UpdateLaw::Robust;
     bench_law(c, "step: robust law", robust.clone());
+    // the robust law as it was before issue 17 (same-step regressor, box around theta^(0),
+    // s clipped), for the table
+    let mut before = robust.clone();
+    let r = &mut before.adaptation.robust;
+    (r.decorrelate, r.bounds, r.clip_acceleration) = (false, shared_types::config::BoundsKind::Estimate, true);
+    bench_law(c, "step: robust law, issue 7's defaults", before);
     robust.adaptation.robust.delay_s = 0.2;
     bench_law(c, "step: robust law, 0.2 s delay with predictor", robust);
     let mut kinematic = base;

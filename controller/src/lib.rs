@@ -11,6 +11,7 @@ pub mod adaptive;
 pub mod controller;
 pub mod derivative;
 pub mod dynamic;
+pub mod health;
 pub mod kinematic;
 pub mod mission;
 pub mod node;

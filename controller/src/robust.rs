@@ -357,12 +357,7 @@ mod tests {
         h.push(record(1.0, false));
         let cfg = RobustConfig { decorrelate: false, ..Default::default() };
         let unnormalised = RobustLaw::new(cfg).update(1.0, Vec2::zeros(), &h, plain);
-        let norm = RobustLaw::new(RobustConfig { normalization: 2.0, ..cfg }).update(
-            1.0,
-            Vec2::zeros(),
-            &h,
-            plain,
-        );
+        let norm = RobustLaw::new(RobustConfig { normalization: 2.0, ..cfg }).update(1.0, Vec2::zeros(), &h, plain);
         let (Update::Rate(a), Update::Rate(b)) = (unnormalised, norm) else { panic!("both update") };
         let factor = 1.0 + 2.0 * 12.0;
         assert!((a / factor - b).norm() < 1e-12);

@@ -31,6 +31,32 @@ struct Args {
     /// A known command-to-motion delay [s] (no search).
     #[arg(long)]
     delay_s: Option<f64>,
+    /// The scenario the log is a run of: its limits (windows where one binds are dropped) and
+    /// its duration (the stop after it is left out). A recording names its own; without either,
+    /// the Pioneer's limits and the whole log.
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// With --scenario: the run (default: the first).
+    #[arg(long)]
+    run: Option<String>,
+    /// Leave out the rows after this time [s] (default: the scenario's duration, if known).
+    #[arg(long)]
+    until_s: Option<f64>,
+}
+
+/// What the log's scenario says: the robot's limits and the run's duration.
+struct Context {
+    limits: shared_types::config::Limits,
+    duration_s: Option<f64>,
+    origin: String,
+}
+
+impl Context {
+    fn of(scenario: &shared_types::config::Scenario, run: Option<&str>, origin: String) -> Result<Context, String> {
+        let r = scenario.run_named(run).map_err(|e| format!("{origin}: {e}"))?;
+        let limits = r.controller.limits.unwrap_or(r.plant.limits);
+        Ok(Context { limits, duration_s: Some(scenario.duration_s), origin })
+    }
 }
 
 fn main() -> ExitCode {
@@ -85,15 +111,34 @@ fn snippet(log: &Path, id: &Identified) -> String {
         "# residual: u row {:.2e} (of {:.2e}), w row {:.2e} (of {:.2e})",
         id.u_row.rms, id.u_row.rms_lhs, id.w_row.rms, id.w_row.rms_lhs
     );
+    for &i in &id.not_pinned {
+        let _ = writeln!(
+            t,
+            "# theta_{} is NOT pinned down by this log ({:.4} +- {:.4}): prefer a preset's value for it",
+            i + 1,
+            id.theta[i],
+            id.std[i]
+        );
+    }
     let _ = writeln!(t, "initial_estimate = {{ values = [{}] }}", id.theta.map(|v| format!("{v:.6}")).join(", "));
     t
 }
 
-/// The signals of a recording: every state the controller answered, with its command.
-fn recording_signals(path: &Path) -> Result<Signals, String> {
+/// The signals of a recording: every state the controller answered, with its command; and what
+/// its header's scenario says.
+fn recording_signals(path: &Path) -> Result<(Signals, Option<Context>), String> {
     use recorder::record::Record;
     let rec = recorder::reader::read(path)?;
-    rec.header_of(path)?;
+    let h = rec.header_of(path)?;
+    let origin = format!("{} (the scenario in its header)", path.display());
+    let scenario = if h.scenario_toml.is_empty() {
+        Ok(shared_types::config::Scenario::default())
+    } else {
+        shared_types::config::Scenario::from_toml_str(&h.scenario_toml, &origin).map_err(|e| e.to_string())
+    };
+    // a header whose scenario no longer parses (an older version's keys) leaves the defaults
+    let context =
+        scenario.ok().and_then(|sc| Context::of(&sc, Some(h.run.as_str()).filter(|r| !r.is_empty()), origin).ok());
     let mut states = std::collections::HashMap::new();
     let mut answered = std::collections::HashSet::new();
     let mut s = Signals::default();
@@ -124,15 +169,60 @@ fn recording_signals(path: &Path) -> Result<Signals, String> {
             path.display()
         ));
     }
-    Ok(s)
+    Ok((s, context))
+}
+
+/// `s` without its rows after `until_s`.
+fn cut(s: &mut Signals, until_s: f64) -> usize {
+    let keep = s.t.iter().take_while(|t| **t <= until_s + 1e-9).count();
+    let cut = s.t.len() - keep;
+    for v in [&mut s.t, &mut s.u, &mut s.w, &mut s.u_ref, &mut s.w_ref] {
+        v.truncate(keep);
+    }
+    cut
 }
 
 fn run(args: Args) -> Result<(), String> {
     let is_recording = args.log.is_dir() || args.log.extension().is_some_and(|e| e == "rec");
-    let signals = if is_recording { recording_signals(&args.log)? } else { read_signals(&args.log)? };
-    let opt = Options { window_s: args.window_s, max_delay_s: args.max_delay_s, delay_s: args.delay_s };
+    let (mut signals, from_header) =
+        if is_recording { recording_signals(&args.log)? } else { (read_signals(&args.log)?, None) };
+    let context = match &args.scenario {
+        Some(p) => {
+            let sc = shared_types::config::Scenario::load(p).map_err(|e| e.to_string())?;
+            Some(Context::of(&sc, args.run.as_deref(), p.display().to_string())?)
+        }
+        None => from_header,
+    };
+    let limits = context.as_ref().map_or_else(Default::default, |c| c.limits);
+    match &context {
+        Some(c) => println!(
+            "limits from {}: u_max {} m/s, w_max {} rad/s, du_max {} m/s^2, dw_max {} rad/s^2",
+            c.origin, limits.u_max, limits.w_max, limits.du_max, limits.dw_max
+        ),
+        None => println!(
+            "limits: the Pioneer's defaults (u_max {} m/s, w_max {} rad/s, du_max {} m/s^2, dw_max {} rad/s^2; \
+             --scenario gives the run's)",
+            limits.u_max, limits.w_max, limits.du_max, limits.dw_max
+        ),
+    }
+    if let Some(until) = args.until_s.or(context.as_ref().and_then(|c| c.duration_s)) {
+        let n = cut(&mut signals, until);
+        if n > 0 {
+            println!("left out the {n} rows after {until} s (the stop after the run)");
+        }
+    }
+    let opt = Options { window_s: args.window_s, max_delay_s: args.max_delay_s, delay_s: args.delay_s, limits };
     let id = identify(&signals, &opt).map_err(|e| format!("{}: {e}", args.log.display()))?;
-    println!("identified from {} ({} rows, period {:.3} s)", args.log.display(), signals.t.len(), id.period_s);
+    println!("identified from {} ({} rows, period {:.4} s)", args.log.display(), signals.t.len(), id.period_s);
+    if id.stop_rows > 0 {
+        println!(
+            "  left out the last {} rows: the robot brought to rest after the run while the log still shows commands",
+            id.stop_rows
+        );
+    }
+    if let Some(j) = id.resampled {
+        println!("  resampled onto an even grid of {:.4} s (the steps jittered by up to {:.4} s)", id.period_s, j);
+    }
     for i in 0..6 {
         println!("  theta_{} = {:>10.6} +- {:.6}", i + 1, id.theta[i], id.std[i]);
     }
@@ -147,6 +237,10 @@ fn run(args: Args) -> Result<(), String> {
             r.dropped
         );
     }
+    let (bound, periods) = id.bound_periods;
+    println!("  {bound} of {periods} periods left out before the fit: a limit bound in them");
+    let servo = id.servo.map_or(String::new(), |s| format!(" (a velocity servo's: {:.2}%)", 100.0 * s.error()));
+    println!("  output error {:.2}%{servo}", 100.0 * id.output_error);
     for w in &id.warnings {
         eprintln!("identify: warning: {w}");
     }

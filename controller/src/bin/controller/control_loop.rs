@@ -67,7 +67,10 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     info!(robot = bus.robot(), scenario = %scenario.name, run = %loaded.run.name, mode = ?wait, state_timeout_ms = timeout_ms, "controller ready; waiting for the first state");
 
     let wait_slice = Duration::from_secs_f64(timeout_s.min(0.1));
-    let mut report = Report::new(monotonic_ns(), scenario.runtime.summary_every_s, timeout_ms);
+    let theta0 =
+        controller::Vec6::from(loaded.run.controller.initial_estimate.resolve("controller.initial_estimate")?.0);
+    let health = controller::health::Health::new(&loaded.run.controller, &theta0);
+    let mut report = Report::new(monotonic_ns(), scenario.runtime.summary_every_s, timeout_ms, health);
     let mut flush = Every::new(monotonic_ns(), 1_000_000_000);
     let mut mission_tick = Every::new(monotonic_ns(), 50_000_000);
     let limits = Limits { warn_after: Duration::from_secs(1), exit_after: Duration::from_secs(3) };

@@ -1,7 +1,8 @@
 //! What the controller process says: the notes of each answer, the state timeout, and the live
 //! summary every few seconds (compute time, the state's age at wake-up, states, losses, clamped
-//! commands, the mean distance error).
+//! commands, the mean distance error, and the adaptation's health while it is not well).
 
+use controller::health::Health;
 use controller::node::{Answer, ControlNode};
 use runtime::monitor::{Every, Latency, RateLimit};
 use runtime::summary::Summary;
@@ -17,11 +18,14 @@ pub struct Report {
     clamped_before: u64,
     nonfinite_warn: RateLimit,
     timeout_ms: f64,
+    /// The adaptation's health (`controller::health`).
+    health: Health,
 }
 
 impl Report {
-    /// A summary every `every_s` from `now`; the state timeout is `timeout_ms`.
-    pub fn new(now: u64, every_s: f64, timeout_ms: f64) -> Self {
+    /// A summary every `every_s` from `now`; the state timeout is `timeout_ms`; `health` watches
+    /// the adaptation.
+    pub fn new(now: u64, every_s: f64, timeout_ms: f64, health: Health) -> Self {
         Self {
             compute: Latency::new(),
             age: Latency::new(),
@@ -30,6 +34,7 @@ impl Report {
             clamped_before: 0,
             nonfinite_warn: RateLimit::new(1_000_000_000),
             timeout_ms,
+            health,
         }
     }
 
@@ -64,6 +69,9 @@ impl Report {
         }
         if let Some(held_back) = notes.non_finite.then(|| self.nonfinite_warn.allow(sent)).flatten() {
             warn!(seq, held_back, "the control law gave a non-finite command for state {seq}: sent a zero instead");
+        }
+        for f in self.health.observe(&a.telemetry).into_iter().flatten() {
+            warn!(seq, "adaptation: {}", f.explain(self.health.law()));
         }
         self.compute.record_ns(sent - now);
         // the age of a state at wake-up, in real time only (lock-step stamps simulated time)
@@ -100,7 +108,11 @@ impl Report {
             let done = if st.fraction.is_finite() { format!(" {:.0}%", 100.0 * st.fraction) } else { String::new() };
             let mission =
                 if st.mission_id == 0 { "none".to_string() } else { format!("{} {state}{done}", st.mission_id) };
-            l.text("mission", "mission", &mission).emit();
+            l.text("mission", "mission", &mission);
+            if let Some(v) = self.health.verdict() {
+                l.text("warning", "warning", &v);
+            }
+            l.emit();
         }
         self.clamped_before = clamped;
         self.compute.reset();

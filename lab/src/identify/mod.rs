@@ -1,0 +1,637 @@
+//! Identification of eq. (1) from a log (`identify`): theta_1..theta_6 by least squares, and
+//! the command-to-motion delay by a search over candidate delays.
+//!
+//! Eq. (1)'s velocity rows, integrated over a window [t_j, t_j + W] (the window integral is the
+//! derivative filter: it turns u' into a difference, so no sample is differentiated):
+//!
+//! ```text
+//! int u_ref(t - tau) dt = theta_1 (u(t_j+W) - u(t_j)) - theta_3 int w^2 dt + theta_4 int u dt
+//! int w_ref(t - tau) dt = theta_2 (w(t_j+W) - w(t_j)) + theta_5 int u w dt + theta_6 int w dt
+//! ```
+//!
+//! Commands are held over each period (zero-order hold) and delayed by tau, so their integral is
+//! exact for any tau; the state integrals use the trapezoid rule. Windows do not overlap, so the
+//! equations' errors are independent. The estimator is instrumental-variable least squares with
+//! the regressor of an earlier window as the instrument: in closed loop the command answers the
+//! measurement noise, which biases plain least squares (Ljung 1999, sec. 7.6 and 13.4); the
+//! standard deviations are the IV estimator's. Windows whose residual exceeds 4 sigma (an acceleration or velocity limit was hit:
+//! eq. (1) did not hold) are dropped and the fit repeated. The delay is the candidate on a grid
+//! of a tenth of the period whose fit, simulated from the commands alone, stays closest to the
+//! measured velocities (output error).
+//!
+//! Before the fit (each in its own file):
+//! - `grid.rs`: a real-time log's jittered steps are resampled onto the grid of its median
+//!   period;
+//! - `screen.rs`: windows where a limit of the robot binds (eq. (1) cannot hold there) are
+//!   dropped and counted; a log made mostly of them is refused;
+//! - `servo.rs`: a velocity-servo model is fitted too, and a log it describes far better than
+//!   eq. (1) is refused with the servo's delay and time constants.
+//!
+//! The standard deviations are the larger of the IV estimator's and a jackknife's over ten
+//! blocks of windows: the analytic ones assume independent window errors, which closed-loop
+//! noise and the model's own error break (they were 5-12 times too small on noisy logs).
+
+pub mod grid;
+pub mod screen;
+pub mod servo;
+
+use nalgebra::{Matrix3, Vector3};
+use shared_types::config::Limits;
+
+pub use servo::ServoFit;
+
+/// A log whose periods are more than this fraction limit-bound is refused.
+pub const MAX_BOUND_FRACTION: f64 = 0.5;
+/// A servo whose output error is below this fraction of eq. (1)'s (with eq. (1)'s above
+/// [`SERVO_MIN_ERROR`]) describes the robot: eq. (1) does not. So does a servo that merely fits
+/// better on a log that eq. (1) finds mostly limit-bound (with noise both errors share a floor).
+pub const SERVO_RATIO: f64 = 0.25;
+/// Eq. (1)'s output error below which it is taken to describe the robot whatever the servo does.
+pub const SERVO_MIN_ERROR: f64 = 5e-4;
+/// Only a servo faster than this fraction of the period counts: a slower first-order servo is
+/// eq. (1) itself (theta_3 = theta_5 = 0, theta_4 = theta_6 = 1, theta_1 = theta_2 = T_s), and a
+/// saturated eq. (1) robot looks like one.
+pub const SERVO_MAX_TAU_PERIODS: f64 = 0.5;
+
+/// Why a log cannot be identified.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum IdentifyError {
+    /// Too few rows.
+    #[error("the log has {rows} rows; identification needs at least {needed} (at least {needed} control periods)")]
+    TooShort {
+        /// Rows found.
+        rows: usize,
+        /// Rows needed.
+        needed: usize,
+    },
+    /// A step the grid cannot bridge.
+    #[error(
+        "row {row}: the time step is {dt} s where the log's period is {period} s (steps of up to 5 periods are \
+         resampled; time going back or a longer gap is not: identify the stretch before or after it)"
+    )]
+    Irregular {
+        /// The 1-based data row.
+        row: usize,
+        /// Its step [s].
+        dt: f64,
+        /// The median step [s].
+        period: f64,
+    },
+    /// Most periods had a limit binding.
+    #[error(
+        "{dropped} of {periods} periods ({percent:.0}%) have a velocity or acceleration limit binding, where eq. (1) \
+         does not hold: too few are left to identify it (drive the robot well inside its limits: a slower \
+         trajectory, the adaptation off, lower gains)"
+    )]
+    Saturated {
+        /// Periods left out.
+        dropped: usize,
+        /// Periods in all.
+        periods: usize,
+        /// dropped / periods in percent.
+        percent: f64,
+    },
+    /// The log is a velocity servo's, not eq. (1)'s.
+    #[error(
+        "the robot is a velocity servo: eq. (1) does not describe it ({eq1}; a servo with time constants {tau_u:.2} \
+         s (u) and {tau_w:.2} s (w) along the acceleration limits, after a delay of {delay_s:.2} s, has an output \
+         error of {servo:.2}%). No initial_estimate is written: {remedy}"
+    )]
+    Servo {
+        /// The servo's delay [s].
+        delay_s: f64,
+        /// Its time constants [s].
+        tau_u: f64,
+        /// Of w.
+        tau_w: f64,
+        /// How eq. (1) fared.
+        eq1: String,
+        /// The servo's output error [%].
+        servo: f64,
+        /// What to use instead.
+        remedy: String,
+    },
+    /// A parameter's regressor never moves.
+    #[error("{params}: too poorly excited ({why})")]
+    NotExcited {
+        /// The parameters, e.g. "theta_2, theta_5, theta_6".
+        params: String,
+        /// What the log lacks.
+        why: String,
+    },
+}
+
+/// The samples identification needs, one per control period.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Signals {
+    /// Time [s].
+    pub t: Vec<f64>,
+    /// Measured u [m/s].
+    pub u: Vec<f64>,
+    /// Measured w [rad/s].
+    pub w: Vec<f64>,
+    /// Command u_ref held over the period that follows [m/s].
+    pub u_ref: Vec<f64>,
+    /// Command w_ref [rad/s].
+    pub w_ref: Vec<f64>,
+}
+
+/// Settings of the fit.
+#[derive(Debug, Clone, Copy)]
+pub struct Options {
+    /// Window length W [s].
+    pub window_s: f64,
+    /// Largest delay tried [s].
+    pub max_delay_s: f64,
+    /// A known delay [s]: no search.
+    pub delay_s: Option<f64>,
+    /// The robot's limits (the scenario's, or the Pioneer's defaults): windows where one binds
+    /// are dropped.
+    pub limits: Limits,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Self { window_s: 2.0, max_delay_s: 1.0, delay_s: None, limits: Limits::default() }
+    }
+}
+
+/// One velocity row of eq. (1), fitted.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RowFit {
+    /// Estimates, in the row's parameter order.
+    pub theta: [f64; 3],
+    /// Their standard deviations.
+    pub std: [f64; 3],
+    /// RMS residual of the window equations [m/s s or rad/s s].
+    pub rms: f64,
+    /// RMS of the left-hand side, for scale.
+    pub rms_lhs: f64,
+    /// Windows used and windows dropped as outliers.
+    pub used: usize,
+    /// Windows dropped.
+    pub dropped: usize,
+    /// The IV estimator's own standard deviations (`std` is the larger of these and the
+    /// jackknife's).
+    pub std_analytic: [f64; 3],
+}
+
+/// The result of identification.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Identified {
+    /// theta_1..theta_6.
+    pub theta: [f64; 6],
+    /// Standard deviations of theta_1..theta_6.
+    pub std: [f64; 6],
+    /// Command-to-motion delay [s] beyond the zero-order hold.
+    pub delay_s: f64,
+    /// The log's period [s].
+    pub period_s: f64,
+    /// The u row (theta_1, theta_3, theta_4).
+    pub u_row: RowFit,
+    /// The w row (theta_2, theta_5, theta_6).
+    pub w_row: RowFit,
+    /// Parameters whose estimate the log does not pin down (relative standard deviation above
+    /// 10%), with the reason.
+    pub warnings: Vec<String>,
+    /// Indices (0-based) of those parameters.
+    pub not_pinned: Vec<usize>,
+    /// The log was resampled onto an even grid, and its largest step jitter [s].
+    pub resampled: Option<f64>,
+    /// Periods left out because a limit bound in them, of the periods in all.
+    pub bound_periods: (usize, usize),
+    /// Eq. (1)'s output error at the result (normalised, both rows).
+    pub output_error: f64,
+    /// The best velocity servo for the log, for comparison.
+    pub servo: Option<ServoFit>,
+    /// Rows left out at the end as the stop after the run (`screen::stop_tail`).
+    pub stop_rows: usize,
+}
+
+/// Integral over period i (from t_i to t_i+1) of a held command delayed by tau = (m + f) T.
+fn held_integral(c: &[f64], i: usize, m: usize, f: f64, period: f64) -> Option<f64> {
+    let now = i.checked_sub(m)?;
+    let before = if f > 0.0 { c[now.checked_sub(1)?] } else { 0.0 };
+    Some(period * (f * before + (1.0 - f) * c[now]))
+}
+
+type Row = ([f64; 3], f64);
+
+/// The window equations of both rows for delay (m + f) periods. With a first estimate `theta`,
+/// each period's trapezoid is corrected to third order by the endpoint-derivative term
+/// (T^2/12)(g'(t_i+) - g'(t_i+1-)), the derivatives taken from eq. (1) with that estimate (the
+/// command is held within the period, so both one-sided derivatives are known).
+/// Windows hold no period of `bound`: one starts after the last such period it would hold. The
+/// last value counts the periods of `bound` (left out).
+fn equations(
+    s: &Signals,
+    n: usize,
+    m: usize,
+    f: f64,
+    period: f64,
+    theta: Option<&[f64; 6]>,
+    bound: Option<&[bool]>,
+) -> (Vec<Row>, Vec<Row>, usize) {
+    let skipped = bound.map_or(0, |b| b.iter().skip(m + 1).filter(|x| **x).count());
+    let (mut eu, mut ew) = (vec![], vec![]);
+    let len = s.t.len();
+    // eq. (1)'s u', w' at sample i under the command sent at j
+    let rates = |th: &[f64; 6], i: usize, j: usize| {
+        let (u, w) = (s.u[i], s.w[i]);
+        ((th[2] * w * w - th[3] * u + s.u_ref[j]) / th[0], (-th[4] * u * w - th[5] * w + s.w_ref[j]) / th[1])
+    };
+    let mut j = m + 1;
+    while j + n < len {
+        // a window starts after the last limit-bound period it would hold
+        if let Some(b) = bound.and_then(|b| b[j..j + n].iter().rposition(|x| *x)) {
+            j += b + 1;
+            continue;
+        }
+        let (mut iu, mut iw, mut iw2, mut iuw) = (0.0, 0.0, 0.0, 0.0);
+        for i in j..j + n {
+            iu += 0.5 * period * (s.u[i] + s.u[i + 1]);
+            iw += 0.5 * period * (s.w[i] + s.w[i + 1]);
+            iw2 += 0.5 * period * (s.w[i] * s.w[i] + s.w[i + 1] * s.w[i + 1]);
+            iuw += 0.5 * period * (s.u[i] * s.w[i] + s.u[i + 1] * s.w[i + 1]);
+            if let Some(th) = theta {
+                let start = if f > 0.0 { i - m - 1 } else { i - m };
+                let (du0, dw0) = rates(th, i, start);
+                let (du1, dw1) = rates(th, i + 1, i - m);
+                let c = period * period / 12.0;
+                let (u0, w0, u1, w1) = (s.u[i], s.w[i], s.u[i + 1], s.w[i + 1]);
+                iu += c * (du0 - du1);
+                iw += c * (dw0 - dw1);
+                iw2 += c * (2.0 * w0 * dw0 - 2.0 * w1 * dw1);
+                iuw += c * ((du0 * w0 + u0 * dw0) - (du1 * w1 + u1 * dw1));
+            }
+        }
+        let ur: Option<f64> = (j..j + n).map(|i| held_integral(&s.u_ref, i, m, f, period)).sum();
+        let wr: Option<f64> = (j..j + n).map(|i| held_integral(&s.w_ref, i, m, f, period)).sum();
+        if let (Some(ur), Some(wr)) = (ur, wr) {
+            eu.push(([s.u[j + n] - s.u[j], -iw2, iu], ur));
+            ew.push(([s.w[j + n] - s.w[j], iuw, iw], wr));
+        }
+        j += n;
+    }
+    (eu, ew, skipped)
+}
+
+/// Instrumental-variable least squares on `rows` (instrument: the regressor of the window two
+/// before, which shares no sample with this one, so measurement noise fed back through the
+/// closed loop does not bias the estimate), dropping 4-sigma outliers; None if singular.
+fn fit(rows: &[Row]) -> Option<RowFit> {
+    fit_lagged(rows, 2)
+}
+
+fn fit_lagged(rows: &[Row], lag: usize) -> Option<RowFit> {
+    let solve = |keep: &dyn Fn(usize) -> bool| -> Option<(Vector3<f64>, Matrix3<f64>, f64, usize)> {
+        let (mut zx, mut zz, mut zy, mut k) = (Matrix3::zeros(), Matrix3::zeros(), Vector3::zeros(), 0usize);
+        for i in (lag..rows.len()).filter(|&i| keep(i)) {
+            let (x, y) = rows[i];
+            let (x, z) = (Vector3::from(x), Vector3::from(rows[i - lag].0));
+            zx += z * x.transpose();
+            zz += z * z.transpose();
+            zy += z * y;
+            k += 1;
+        }
+        let inv = zx.try_inverse()?;
+        let theta = inv * zy;
+        let rss: f64 = (lag..rows.len())
+            .filter(|&i| keep(i))
+            .map(|i| (rows[i].1 - Vector3::from(rows[i].0).dot(&theta)).powi(2))
+            .sum();
+        // Cov = sigma^2 (Z^T X)^-1 Z^T Z (X^T Z)^-1
+        Some((theta, inv * zz * inv.transpose(), rss, k))
+    };
+    // reject 4-sigma windows, re-estimating sigma from the inliers, until the set settles: a
+    // window where a limit was hit has a residual far above the others
+    let mut inliers = vec![true; rows.len()];
+    let mut current = solve(&|_| true)?;
+    for _ in 0..10 {
+        let (theta, _, rss, k) = current;
+        let sigma = (rss / (k.saturating_sub(3).max(1)) as f64).sqrt();
+        let next: Vec<bool> =
+            rows.iter().map(|(x, y)| (y - Vector3::from(*x).dot(&theta)).abs() <= 4.0 * sigma).collect();
+        if next == inliers {
+            break;
+        }
+        inliers = next;
+        current = solve(&|i| inliers[i] && i >= lag && inliers[i - lag])?;
+    }
+    let (theta, cov, rss, k) = current;
+    let var = rss / k.saturating_sub(3).max(1) as f64;
+    let rms_lhs = (rows.iter().map(|(_, y)| y * y).sum::<f64>() / rows.len().max(1) as f64).sqrt();
+    let analytic = [(var * cov[(0, 0)]).sqrt(), (var * cov[(1, 1)]).sqrt(), (var * cov[(2, 2)]).sqrt()];
+    // delete-a-block jackknife over contiguous blocks of windows: variability the analytic
+    // formula misses (closed-loop noise correlated across windows, the model's own error)
+    const BLOCKS: usize = 10;
+    let size = rows.len().div_ceil(BLOCKS).max(1);
+    let leave_out: Vec<Vector3<f64>> = (0..BLOCKS)
+        .filter_map(|b| solve(&|i| inliers[i] && i >= lag && inliers[i - lag] && i / size != b).map(|r| r.0))
+        .collect();
+    let mut std = analytic;
+    if leave_out.len() >= 3 {
+        let g = leave_out.len() as f64;
+        let mean = leave_out.iter().sum::<Vector3<f64>>() / g;
+        for (p, sd) in std.iter_mut().enumerate() {
+            let jack = ((g - 1.0) / g * leave_out.iter().map(|t| (t[p] - mean[p]).powi(2)).sum::<f64>()).sqrt();
+            *sd = sd.max(jack);
+        }
+    }
+    Some(RowFit {
+        theta: theta.into(),
+        std,
+        std_analytic: analytic,
+        rms: (rss / k.max(1) as f64).sqrt(),
+        rms_lhs,
+        used: k,
+        dropped: rows.len() - lag - k,
+    })
+}
+
+/// Undoes the trapezoid rule's bias on the inertia terms. Within a period the command is held,
+/// so the error of the trapezoid integral of u telescopes over a window to
+/// -(T^2/12) (u'(end) - u'(start)) = (T^2/12) (theta_4/theta_1) Delta u + ..., which adds
+/// theta_4^2 T^2 / (12 theta_1) to the fitted coefficient of Delta u (likewise theta_6 and theta_2):
+/// c = theta + k^2 T^2 / (12 theta), solved for theta.
+fn unbias_inertia(c: f64, k: f64, period: f64) -> f64 {
+    let d = c * c - k * k * period * period / 3.0;
+    if c > 0.0 && d > 0.0 {
+        (c + d.sqrt()) / 2.0
+    } else {
+        c
+    }
+}
+
+/// How far eq. (1), fitted at delay (m + f) periods and driven by the logged commands alone,
+/// strays from the measured velocities (normalised RMS of both rows). Unlike the equation
+/// residual, this output error is not fooled by measurement noise fed back through the closed
+/// loop, so it is what tells the delays apart.
+/// The simulation holds accelerations and velocities within `limits`, as the robot does.
+fn output_error(s: &Signals, fu: &RowFit, fw: &RowFit, m: usize, f: f64, period: f64, limits: &Limits) -> f64 {
+    let [t1, t3, t4] = fu.theta;
+    let [t2, t5, t6] = fw.theta;
+    if t1 <= 0.0 || t2 <= 0.0 {
+        return f64::INFINITY;
+    }
+    const SUB: usize = 10;
+    let h = period / SUB as f64;
+    let (mut u, mut w) = (s.u[m + 1], s.w[m + 1]);
+    let (mut eu, mut ew, mut nu, mut nw) = (0.0, 0.0, 0.0, 0.0);
+    for i in m + 1..s.t.len() - 1 {
+        for k in 0..SUB {
+            // the command on the wheels: the one sent m periods back, or m + 1 in the first f
+            let j = if (k as f64) < f * SUB as f64 { i - m - 1 } else { i - m };
+            let du = ((t3 * w * w - t4 * u + s.u_ref[j]) / t1).clamp(-limits.du_max, limits.du_max);
+            let dw = ((-t5 * u * w - t6 * w + s.w_ref[j]) / t2).clamp(-limits.dw_max, limits.dw_max);
+            u = (u + du * h).clamp(-limits.u_max, limits.u_max);
+            w = (w + dw * h).clamp(-limits.w_max, limits.w_max);
+        }
+        if !(u.is_finite() && w.is_finite()) {
+            return f64::INFINITY;
+        }
+        eu += (u - s.u[i + 1]).powi(2);
+        ew += (w - s.w[i + 1]).powi(2);
+        nu += s.u[i + 1].powi(2);
+        nw += s.w[i + 1].powi(2);
+    }
+    eu / nu.max(1e-12) + ew / nw.max(1e-12)
+}
+
+/// The delay search and fit on `s`, windows holding a period of `bound` left out: the delay (m,
+/// f), the rows' fits, whether the trapezoid correction was skipped (a first estimate was not
+/// physical), the bound periods left out.
+#[allow(clippy::type_complexity)]
+fn fit_all(
+    s: &Signals,
+    n: usize,
+    period: f64,
+    opt: &Options,
+    bound: Option<&[bool]>,
+) -> Option<((usize, f64), RowFit, RowFit, bool, usize)> {
+    let steps = (opt.max_delay_s / period * 10.0).round() as usize;
+    let candidates = match opt.delay_s {
+        Some(d) => {
+            let k = (d / period * 10.0).round() as usize;
+            k..=k
+        }
+        None => 0..=steps,
+    };
+    let mut best: Option<(f64, usize, f64)> = None;
+    for k in candidates {
+        let (m, f) = (k / 10, (k % 10) as f64 / 10.0);
+        let (eu, ew, _) = equations(s, n, m, f, period, None, bound);
+        if eu.len() < 10 {
+            break;
+        }
+        let (Some(fu), Some(fw)) = (fit(&eu), fit(&ew)) else { continue };
+        let cost = output_error(s, &fu, &fw, m, f, period, &opt.limits);
+        if best.as_ref().is_none_or(|b| cost < b.0) {
+            best = Some((cost, m, f));
+        }
+    }
+    // at the chosen delay: a first fit, then the fit on the corrected integrals
+    let (_, m, f) = best?;
+    let (eu, ew, skipped) = equations(s, n, m, f, period, None, bound);
+    let (fu, fw) = (fit(&eu)?, fit(&ew)?);
+    let first = [
+        unbias_inertia(fu.theta[0], fu.theta[2], period),
+        unbias_inertia(fw.theta[0], fw.theta[2], period),
+        fu.theta[1],
+        fu.theta[2],
+        fw.theta[1],
+        fw.theta[2],
+    ];
+    if first[0] <= 0.0 || first[1] <= 0.0 {
+        return Some(((m, f), fu, fw, true, skipped));
+    }
+    let (eu, ew, skipped) = equations(s, n, m, f, period, Some(&first), bound);
+    Some(((m, f), fit(&eu)?, fit(&ew)?, false, skipped))
+}
+
+/// theta_1..6 of the rows' fits.
+fn theta_of(u_row: &RowFit, w_row: &RowFit, uncorrected: bool, period: f64) -> [f64; 6] {
+    let (theta1, theta2) = if uncorrected {
+        (unbias_inertia(u_row.theta[0], u_row.theta[2], period), unbias_inertia(w_row.theta[0], w_row.theta[2], period))
+    } else {
+        (u_row.theta[0], w_row.theta[0])
+    };
+    [theta1, theta2, u_row.theta[1], u_row.theta[2], w_row.theta[1], w_row.theta[2]]
+}
+
+/// Identifies eq. (1) and the delay from `s`.
+pub fn identify(s: &Signals, opt: &Options) -> Result<Identified, IdentifyError> {
+    const MIN_ROWS: usize = 100;
+    if s.t.len() < MIN_ROWS {
+        return Err(IdentifyError::TooShort { rows: s.t.len(), needed: MIN_ROWS });
+    }
+    let regular = grid::regularise(s)?;
+    let (s, period) = (&regular.signals, regular.period);
+    let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt();
+    if rms(&s.w) < 1e-3 || rms(&s.w_ref) < 1e-3 {
+        return Err(IdentifyError::NotExcited {
+            params: "theta_2, theta_5, theta_6".into(),
+            why: "the robot never turns: |w| stays below 1e-3 rad/s".into(),
+        });
+    }
+    if rms(&s.u) < 1e-3 || rms(&s.u_ref) < 1e-3 {
+        return Err(IdentifyError::NotExcited {
+            params: "theta_1, theta_3, theta_4, theta_5".into(),
+            why: "the robot never drives: |u| stays below 1 mm/s".into(),
+        });
+    }
+    let n = ((opt.window_s / period).round() as usize).max(1);
+    let not_solvable = || IdentifyError::NotExcited {
+        params: "theta_1..theta_6".into(),
+        why: format!("no window of {} s gives a solvable system: the log is too short or constant", opt.window_s),
+    };
+    // the stop after the run, if the log ends with one, goes before anything is fitted
+    let stop_rows = screen::stop_tail(s).min(s.t.len().saturating_sub(MIN_ROWS));
+    let trimmed;
+    let s = if stop_rows > 0 {
+        let mut t = s.clone();
+        let keep = s.t.len() - stop_rows;
+        for v in [&mut t.t, &mut t.u, &mut t.w, &mut t.u_ref, &mut t.w_ref] {
+            v.truncate(keep);
+        }
+        trimmed = t;
+        &trimmed
+    } else {
+        s
+    };
+    // a first fit on every window, then again without the windows where a limit bound
+    let ((m, f), u0, w0, unc0, _) = fit_all(s, n, period, opt, None).ok_or_else(not_solvable)?;
+    let first = theta_of(&u0, &w0, unc0, period);
+    let physical = first[0] > 0.0 && first[1] > 0.0;
+    let bound = physical.then(|| screen::bound_periods(s, &opt.limits, &first, m, f));
+    let periods = s.t.len().saturating_sub(m + 1);
+    let screened = bound.as_deref().and_then(|b| fit_all(s, n, period, opt, Some(b)));
+    let servo = servo::fit(s, period, &opt.limits, opt.max_delay_s);
+    let ((m, f), u_row, w_row, uncorrected, skipped) = match screened {
+        Some(r) => r,
+        // no solvable system is left without the bound periods: all of them count
+        None => ((m, f), u0, w0, unc0, bound.as_ref().map_or(0, |b| b.iter().skip(m + 1).filter(|x| **x).count())),
+    };
+    let output_error = output_error(s, &u_row, &w_row, m, f, period, &opt.limits);
+    let mostly_bound = periods > 0 && skipped as f64 > MAX_BOUND_FRACTION * periods as f64;
+    if let Some(sv) = servo {
+        let better = sv.error() < SERVO_RATIO * output_error || (mostly_bound && sv.error() < output_error);
+        let fast = sv.tau_u.max(sv.tau_w) <= SERVO_MAX_TAU_PERIODS * period;
+        if output_error > SERVO_MIN_ERROR && better && fast {
+            let eq1 = if output_error.is_finite() {
+                format!("eq. (1)'s output error is {:.2}%", 100.0 * output_error)
+            } else {
+                "eq. (1) fitted to it diverges".to_string()
+            };
+            let d = sv.delay_s;
+            let remedy = if d >= 0.5 * period {
+                format!(
+                    "use the robust law with delay_s = {d:.2} and predictor = \"servo\", or the kinematic law \
+                     (compensation = \"kinematic-only\"); to simulate it, [plant] model = \"servo\", \
+                     command_delay_s = {d:.2}"
+                )
+            } else {
+                "use the robust law (no delay to compensate), or the kinematic law (compensation = \
+                 \"kinematic-only\"); to simulate it, [plant] model = \"servo\""
+                    .to_string()
+            };
+            return Err(IdentifyError::Servo {
+                delay_s: d,
+                tau_u: sv.tau_u,
+                tau_w: sv.tau_w,
+                eq1,
+                servo: 100.0 * sv.error(),
+                remedy,
+            });
+        }
+    }
+    if mostly_bound {
+        return Err(IdentifyError::Saturated {
+            dropped: skipped,
+            periods,
+            percent: 100.0 * skipped as f64 / periods as f64,
+        });
+    }
+    let delay_s = (m as f64 + f) * period;
+    let theta = theta_of(&u_row, &w_row, uncorrected, period);
+    let std = [u_row.std[0], w_row.std[0], u_row.std[1], u_row.std[2], w_row.std[1], w_row.std[2]];
+    let mut warnings = vec![];
+    let mut not_pinned = vec![];
+    for i in 0..6 {
+        if std[i] > 0.1 * theta[i].abs() {
+            let why = if std[i] * 3.0 > theta[i].abs() { "not distinguishable from zero" } else { "uncertain" };
+            let motion = match i {
+                0 => "changes of speed (u')",
+                1 => "changes of turn rate (w')",
+                2 => "turns at speed (w^2)",
+                3 => "steady driving (u)",
+                4 => "turns at speed (u w)",
+                _ => "steady turning (w)",
+            };
+            warnings.push(format!(
+                "theta_{} is not pinned down by this log: {:.4} +- {:.4} ({why}; more of the motion it multiplies, \
+                 {motion}, pins it down)",
+                i + 1,
+                theta[i],
+                std[i]
+            ));
+            not_pinned.push(i);
+        }
+    }
+    for (p, i) in [(1, 0), (2, 1)] {
+        if theta[i] <= 0.0 {
+            return Err(IdentifyError::NotExcited {
+                params: format!("theta_{p}"),
+                why: format!(
+                    "it comes out {:.4} +- {:.4}, and no robot has theta_{p} <= 0: the log does not pin it down \
+                     (too noisy, or too little of the motion it multiplies); no estimate is written",
+                    theta[i], std[i]
+                ),
+            });
+        }
+    }
+    Ok(Identified {
+        theta,
+        std,
+        delay_s,
+        period_s: period,
+        u_row,
+        w_row,
+        warnings,
+        not_pinned,
+        resampled: regular.resampled.then_some(regular.max_jitter_s),
+        bound_periods: (skipped, periods),
+        output_error,
+        servo,
+        stop_rows,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn held_integral_splits_a_period_between_two_commands() {
+        let c = [1.0, 2.0, 3.0];
+        assert_eq!(held_integral(&c, 2, 0, 0.0, 0.1), Some(0.1 * 3.0));
+        assert!((held_integral(&c, 2, 1, 0.5, 0.1).unwrap() - 0.1 * (0.5 * 1.0 + 0.5 * 2.0)).abs() < 1e-15);
+        assert_eq!(held_integral(&c, 0, 1, 0.0, 0.1), None);
+    }
+
+    #[test]
+    fn short_and_still_logs_are_refused_with_the_parameters_named() {
+        let s = Signals { t: (0..50).map(|k| k as f64 * 0.1).collect(), ..Default::default() };
+        assert!(matches!(identify(&s, &Options::default()), Err(IdentifyError::TooShort { rows: 50, .. })));
+        let n = 500;
+        let s = Signals {
+            t: (0..n).map(|k| k as f64 * 0.1).collect(),
+            u: vec![0.3; n],
+            w: vec![0.0; n],
+            u_ref: vec![0.3; n],
+            w_ref: vec![0.0; n],
+        };
+        let e = identify(&s, &Options::default()).unwrap_err().to_string();
+        assert!(e.contains("theta_2, theta_5, theta_6") && e.contains("never turns"), "{e}");
+    }
+}
