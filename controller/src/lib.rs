@@ -9,6 +9,7 @@
 
 pub mod adaptive;
 pub mod controller;
+pub mod delay;
 pub mod derivative;
 pub mod dynamic;
 pub mod health;

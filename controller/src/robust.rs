@@ -229,8 +229,10 @@ impl RobustLaw {
     /// The update for the motion `v` measured at time `t`, given the steps so far (the current
     /// step already pushed); `rate` turns the normalised gradient R^T v~ into theta^' (eq. 17:
     /// gamma g - sigma theta^).
-    pub fn update(&self, t: f64, v: Vec2, history: &History, rate: impl Fn(&Vec6) -> Vec6) -> Update {
-        let Some(paired) = history.at(t - self.total_delay_s()) else { return Update::Frozen };
+    /// `delay` is the pairing's D [s] (the configured [`RobustLaw::total_delay_s`], or the online
+    /// estimate).
+    pub fn update(&self, t: f64, v: Vec2, history: &History, delay: f64, rate: impl Fn(&Vec6) -> Vec6) -> Update {
+        let Some(paired) = history.at(t - delay) else { return Update::Frozen };
         let v_tilde = paired.v_c - v;
         if v_tilde.norm() < self.cfg.dead_zone {
             return Update::Frozen;
@@ -239,7 +241,7 @@ impl RobustLaw {
         // of this v~'s (the same step's s holds tanh(k v~) and so the same noise: R^T v~ then
         // has a bias of about k var(v) that grows theta^_1 and theta^_2 without bound)
         let regressor = match self.cfg.decorrelate {
-            true => match history.before(t - self.total_delay_s()) {
+            true => match history.before(t - delay) {
                 Some(b) => &b.regressor,
                 None => return Update::Frozen,
             },
@@ -304,13 +306,13 @@ mod tests {
         h.push(record(1.1, false));
         h.push(record(1.2, false));
         // v~ = (1.0, 0) - 0 > 0: the update raises u_ref, already beyond its limit
-        assert_eq!(law.update(1.2, Vec2::zeros(), &h, plain), Update::Frozen, "deeper into saturation");
+        assert_eq!(law.update(1.2, Vec2::zeros(), &h, 0.2, plain), Update::Frozen, "deeper into saturation");
         // v measured faster than v_c: the update lowers u_ref, back toward the limit
-        assert!(matches!(law.update(1.2, Vec2::new(2.0, 0.0), &h, plain), Update::Rate(_)), "back out of it");
+        assert!(matches!(law.update(1.2, Vec2::new(2.0, 0.0), &h, 0.2, plain), Update::Rate(_)), "back out of it");
         h.push(record(1.3, false));
         // paired with 1.1: v_c = (1.1, 0); v = (1.08, 0) lies in the dead zone
-        assert_eq!(law.update(1.3, Vec2::new(1.08, 0.0), &h, plain), Update::Frozen);
-        assert!(matches!(law.update(1.3, Vec2::new(1.0, 0.0), &h, plain), Update::Rate(_)));
+        assert_eq!(law.update(1.3, Vec2::new(1.08, 0.0), &h, 0.2, plain), Update::Frozen);
+        assert!(matches!(law.update(1.3, Vec2::new(1.0, 0.0), &h, 0.2, plain), Update::Rate(_)));
     }
 
     #[test]
@@ -319,10 +321,10 @@ mod tests {
         assert!(law.config().decorrelate, "on by default");
         let mut h = History::default();
         h.push(record(1.0, false));
-        assert_eq!(law.update(1.0, Vec2::zeros(), &h, plain), Update::Frozen, "no step before the first");
+        assert_eq!(law.update(1.0, Vec2::zeros(), &h, 0.0, plain), Update::Frozen, "no step before the first");
         h.push(record(1.1, false));
         // v~ from the step at 1.1 (v_c = (1.1, 0)), the regressor of 1.0 (all ones)
-        let Update::Rate(g) = law.update(1.1, Vec2::zeros(), &h, plain) else { panic!("updates") };
+        let Update::Rate(g) = law.update(1.1, Vec2::zeros(), &h, 0.0, plain) else { panic!("updates") };
         assert!((g - Regressor::repeat(1.0).transpose() * Vec2::new(1.1, 0.0)).norm() < 1e-12, "{g}");
         assert_eq!(h.before(1.1).unwrap().t, 1.0);
         assert!(h.before(1.0).is_none());
@@ -356,8 +358,9 @@ mod tests {
         let mut h = History::default();
         h.push(record(1.0, false));
         let cfg = RobustConfig { decorrelate: false, ..Default::default() };
-        let unnormalised = RobustLaw::new(cfg).update(1.0, Vec2::zeros(), &h, plain);
-        let norm = RobustLaw::new(RobustConfig { normalization: 2.0, ..cfg }).update(1.0, Vec2::zeros(), &h, plain);
+        let unnormalised = RobustLaw::new(cfg).update(1.0, Vec2::zeros(), &h, 0.0, plain);
+        let norm =
+            RobustLaw::new(RobustConfig { normalization: 2.0, ..cfg }).update(1.0, Vec2::zeros(), &h, 0.0, plain);
         let (Update::Rate(a), Update::Rate(b)) = (unnormalised, norm) else { panic!("both update") };
         let factor = 1.0 + 2.0 * 12.0;
         assert!((a / factor - b).norm() < 1e-12);

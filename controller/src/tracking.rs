@@ -12,6 +12,7 @@ use shared_types::config::{ControllerConfig, DerivativeKind, Limits, Predictor, 
 use shared_types::{RobotState, Theta};
 
 use crate::adaptive::Adaptation;
+use crate::delay::DelayEstimator;
 use crate::derivative::Differentiator;
 use crate::dynamic::DynamicCompensation;
 use crate::kinematic::KinematicLaw;
@@ -58,6 +59,8 @@ pub struct TrackingLaw {
     limits: Limits,
     /// The last steps (delay pairing, predictor).
     history: History,
+    /// The online delay estimate (robust law, no delay configured).
+    delay: DelayEstimator,
     saturated_steps: u64,
     /// The velocity measured at the previous step.
     prev_v: Option<Vec2>,
@@ -83,6 +86,7 @@ impl TrackingLaw {
             robust,
             limits: cfg.limits.unwrap_or_default(),
             history: History::default(),
+            delay: DelayEstimator::default(),
             saturated_steps: 0,
             prev_v: None,
             derivative_kind: cfg.derivative.kind,
@@ -104,6 +108,18 @@ impl TrackingLaw {
     /// The limits commands are clamped to.
     pub fn limits(&self) -> &Limits {
         &self.limits
+    }
+
+    /// The delays in force [s]: the command delay the reference is taken ahead by, and the
+    /// command-to-measurement delay D the update pairs over and the predictor spans. Configured
+    /// (`delay_s`, `measurement_delay_s`) or, with neither set and `estimate_delay` on, the
+    /// online estimate (`delay.rs`) for both.
+    pub fn delays(&self) -> (f64, f64) {
+        match self.robust.as_ref().map(|r| (r.config(), r.total_delay_s())) {
+            Some((_, total)) if total > 0.0 => (self.robust.as_ref().map_or(0.0, |r| r.config().delay_s), total),
+            Some((c, _)) if c.estimate_delay => (self.delay.delay_s(), self.delay.delay_s()),
+            _ => (0.0, 0.0),
+        }
     }
 
     /// Steps whose command was clamped, since the start.
@@ -133,10 +149,12 @@ impl TrackingLaw {
         // command arrives
         // (a measurement delay is carried over too, but the reference is taken only the command
         // delay ahead: the predicted pose is the robot's when its command acts)
+        let (lead_delay, total_delay) = self.delays();
         let (lead, p) = match self.robust.as_ref() {
-            Some(r) if r.config().predictor != Predictor::None && r.total_delay_s() > 0.0 => {
-                let (c, d) = (r.config(), r.total_delay_s());
-                (c.delay_s, predict(measured, t, d, &self.history, c.predictor, &self.theta_hat, &self.limits))
+            Some(r) if r.config().predictor != Predictor::None && total_delay > 0.0 => {
+                let c = r.config();
+                let p = predict(measured, t, total_delay, &self.history, c.predictor, &self.theta_hat, &self.limits);
+                (lead_delay, p)
             }
             _ => (0.0, measured),
         };
@@ -173,7 +191,7 @@ impl TrackingLaw {
             let a = (measured.v - pv) / dt.max(1e-9);
             a.x.abs() >= ACCEL_LIMIT_FRACTION * lim.du_max || a.y.abs() >= ACCEL_LIMIT_FRACTION * lim.dw_max
         });
-        self.prev_v = Some(measured.v);
+        let prev_v = self.prev_v.replace(measured.v);
 
         // eq. (13) or (17), or the robust law
         let adapting = self.adaptation.active(t) && dt > 0.0;
@@ -188,13 +206,16 @@ impl TrackingLaw {
                     saturated: clamped,
                     excess: if non_finite { Vec2::zeros() } else { raw - command },
                 });
+                if let (Some(pv), true) = (prev_v, robust.config().estimate_delay) {
+                    self.delay.update(measured.v, pv, dt, &self.history);
+                }
                 if adapting {
                     let (adaptation, theta_hat) = (&self.adaptation, &self.theta_hat);
-                    let update =
-                        match robust.update(t, measured.v, &self.history, |g| adaptation.rate_from(g, theta_hat)) {
-                            _ if accel_exceeded && robust.config().freeze_at_accel_limit => Update::Frozen,
-                            u => u,
-                        };
+                    let rate = |g: &Vec6| adaptation.rate_from(g, theta_hat);
+                    let update = match robust.update(t, measured.v, &self.history, total_delay, rate) {
+                        _ if accel_exceeded && robust.config().freeze_at_accel_limit => Update::Frozen,
+                        u => u,
+                    };
                     match update {
                         Update::Rate(rate) => self.adaptation.integrate(&mut self.theta_hat, &rate, dt),
                         Update::Frozen => frozen = true,

@@ -226,3 +226,64 @@ fn a_second_session_against_the_same_robot_starts_on_its_reference() {
     e.interrupt();
     e.wait_exit(10 * S);
 }
+
+/// Issue 17's servo figure, through the bridge and in real time: the emulator's firmware servo
+/// (`arcos --motion firmware`: the wheels reach the profiled setpoint, eq. (1) does not describe
+/// them), the robust law with its defaults and no delay set, adaptation from 20 s. Over the last
+/// 30 s of 110 s the mean distance error is at most 0.02 m, every estimate stays inside the
+/// projection box and off its edges, and the turn command changes sign less than 0.3 times a
+/// second more often than the reference's own turn rate does.
+#[test]
+fn the_robust_law_with_its_defaults_tracks_a_firmware_servo_through_the_bridge() {
+    let _g = serial();
+    let dir = TempDir::new("robot-system-servo");
+    let tty = dir.path().join("robot-tty").to_str().unwrap().to_string();
+    let mut e =
+        system_tests::Proc::spawn("emulator", &bin("arcos"), &["--motion", "firmware", "--pty", &tty], dir.path());
+    e.wait_for("firmware emulator", 20 * S);
+    let robot = robot_id("robotservo");
+    let out_dir = dir.path().join("out");
+    let out = Command::new(bin("robot-system"))
+        .args(["--robot", &robot, "--pty", &tty, "--duration-s", "110", "--no-record", "--out"])
+        .arg(&out_dir)
+        .args(["--set", "controller.adaptation.law=robust", "--set", "controller.adaptation.start_s=20"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    e.interrupt();
+    e.wait_exit(10 * S);
+    let ctl = Csv::read(&out_dir.join("controller.csv"));
+    let (t, err, w_ref, x_d, y_d) =
+        (ctl.f64s("t"), ctl.f64s("dist_error"), ctl.f64s("w_ref"), ctl.f64s("x_d"), ctl.f64s("y_d"));
+    let end = *t.last().unwrap();
+    let last: Vec<f64> = t.iter().zip(&err).filter(|(t, _)| **t >= end - 30.0).map(|(_, e)| *e).collect();
+    let mean = last.iter().sum::<f64>() / last.len() as f64;
+    eprintln!("mean distance error over the last 30 s: {mean:.4} m");
+    assert!(mean <= 0.02, "mean distance error over the last 30 s: {mean:.4} m");
+    // the projection box (the physical one: the controller's default)
+    let cfg = shared_types::config::ControllerConfig::default();
+    let theta0 = controller::Vec6::from(cfg.initial_estimate.resolve("x").unwrap().0);
+    let (lo, hi) = controller::robust::bounds(&theta0, &cfg.adaptation.robust);
+    for i in 0..6 {
+        let th = ctl.f64s(&format!("theta_hat_{}", i + 1));
+        let (min, max) = th.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(*x), b.max(*x)));
+        let margin = 0.02 * (hi[i] - lo[i]);
+        eprintln!("theta^_{}: [{min:.4}, {max:.4}] in [{:.4}, {:.4}]", i + 1, lo[i], hi[i]);
+        assert!(min > lo[i] + margin && max < hi[i] - margin, "theta^_{} at the box's edge", i + 1);
+    }
+    // sign changes per second over the adapting part: the command's against the reference's
+    let changes = |v: &[f64], t: &[f64]| {
+        let s: Vec<f64> = v.iter().zip(t).filter(|(x, t)| **t >= 20.0 && x.abs() > 1e-3).map(|(x, _)| *x).collect();
+        s.windows(2).filter(|p| p[0] * p[1] < 0.0).count() as f64 / (end - 20.0)
+    };
+    let heading: Vec<f64> = (1..x_d.len()).map(|k| (y_d[k] - y_d[k - 1]).atan2(x_d[k] - x_d[k - 1])).collect();
+    let w_d: Vec<f64> = (1..heading.len())
+        .map(|k| {
+            let d = heading[k] - heading[k - 1];
+            (d + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI
+        })
+        .collect();
+    let (cmd, reference) = (changes(&w_ref, &t), changes(&w_d, &t[2..]));
+    eprintln!("sign changes of w_ref {cmd:.3}/s, of the reference's turn rate {reference:.3}/s");
+    assert!(cmd - reference < 0.3, "the turn command chatters: {cmd:.3}/s against {reference:.3}/s");
+}

@@ -171,3 +171,40 @@ fn plant_sim_refuses_durations_and_timeouts_that_cannot_work() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("controller: error:") && stderr.contains("at least two periods"), "{stderr}");
 }
+
+/// The paper's law on a robot with two periods of command delay winds up (theta^_2 far beyond
+/// any robot's): the controller says so at run time, once, with the cause and the remedy, and
+/// then in its summaries; on the robot eq. (1) describes it says nothing of the kind.
+#[test]
+fn the_controller_warns_when_adaptation_leaves_the_physical_range() {
+    let _g = serial();
+    let run = |robot: &str, sets: &[&str]| {
+        let dir = TempDir::new("sim-system-health");
+        let mut cmd = Command::new(bin("sim-system"));
+        cmd.args(["--robot", robot, "--duration-s", "150", "--time-scale", "10", "--no-record", "--out"])
+            .arg(dir.path())
+            .env("RUST_LOG", "info");
+        for s in sets {
+            cmd.args(["--set", s]);
+        }
+        let out = cmd.output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+        assert!(out.status.success(), "{stderr}");
+        stderr
+    };
+    let delayed = run(
+        &robot_id("simhealth"),
+        &["plant.delay_periods=2", "controller.adaptation.start_s=0", "runtime.summary_every_s=2"],
+    );
+    let starts: Vec<&str> = delayed.lines().filter(|l| l.contains("adaptation: theta^_")).collect();
+    assert_eq!(starts.len(), 1, "the finding is reported once when it starts:\n{delayed}");
+    assert!(
+        starts[0].contains("left the physical range") && starts[0].contains("law = \"robust\""),
+        "cause and remedy named: {}",
+        starts[0]
+    );
+    let summaries = delayed.lines().filter(|l| l.contains("mean distance error") && l.contains("warning")).count();
+    assert!(summaries >= 2, "the summaries carry it while it lasts:\n{delayed}");
+    let plain = run(&robot_id("simhealthok"), &["controller.adaptation.start_s=0"]);
+    assert!(!plain.contains("adaptation:"), "no finding where eq. (1) holds:\n{plain}");
+}

@@ -221,6 +221,9 @@ pub struct RobustConfig {
     /// Command-to-measurement delay the controller assumes [s] (from `identify`, or known). The
     /// update pairs the regressor of the step that produced the measured motion with it.
     pub delay_s: f64,
+    /// Estimate the command-to-motion delay online (`controller::delay`) and use it as
+    /// `delay_s` while neither `delay_s` nor `measurement_delay_s` is set.
+    pub estimate_delay: bool,
     /// Measurement delay the controller assumes [s]: a state arrives this long after the robot
     /// was where it says (odometry over a slow link, a filter's lag). The update pairs over
     /// `delay_s + measurement_delay_s`, and the predictor carries the state over both, while
@@ -253,6 +256,7 @@ impl Default for RobustConfig {
             normalization: 0.0,
             delay_s: 0.0,
             measurement_delay_s: 0.0,
+            estimate_delay: true,
             predictor: Predictor::Model,
             gamma_scale: 3.0,
             sigma_scale: 1.0,
