@@ -174,7 +174,7 @@ fn plant_sim_refuses_durations_and_timeouts_that_cannot_work() {
 
 /// The paper's law on a robot with two periods of command delay winds up (theta^_2 far beyond
 /// any robot's): the controller says so at run time, once, with the cause and the remedy, and
-/// then in its summaries; on the robot eq. (1) describes it says nothing of the kind.
+/// then in its summaries; on the author's example as shipped it says nothing of the kind.
 #[test]
 fn the_controller_warns_when_adaptation_leaves_the_physical_range() {
     let _g = serial();
@@ -205,6 +205,14 @@ fn the_controller_warns_when_adaptation_leaves_the_physical_range() {
     );
     let summaries = delayed.lines().filter(|l| l.contains("mean distance error") && l.contains("warning")).count();
     assert!(summaries >= 2, "the summaries carry it while it lasts:\n{delayed}");
-    let plain = run(&robot_id("simhealthok"), &["controller.adaptation.start_s=0"]);
-    assert!(!plain.contains("adaptation:"), "no finding where eq. (1) holds:\n{plain}");
+    // the author's example as shipped (adaptation from 100 s)
+    let plain = run(&robot_id("simhealthok"), &[]);
+    // (within the run: once the plant brakes at the end of its duration it ignores the commands
+    // while the controller, which does not know the duration, still answers and adapts)
+    let within: Vec<&str> = plain
+        .lines()
+        .filter(|l| l.contains("adaptation:"))
+        .filter(|l| l.rsplit("seq=").next().and_then(|x| x.trim().parse::<u64>().ok()).is_none_or(|seq| seq <= 1500))
+        .collect();
+    assert!(within.is_empty(), "no finding on the author's example:\n{within:?}");
 }
