@@ -59,11 +59,17 @@ fn laws(c: &mut Criterion) {
     let mut robust = base.clone();
     robust.adaptation.law = UpdateLaw::Robust;
     bench_law(c, "step: robust law", robust.clone());
+    // the same without the online delay estimate (on these open-loop states it may pick a lag
+    // and turn the predictor on)
+    let mut fixed = robust.clone();
+    fixed.adaptation.robust.estimate_delay = false;
+    bench_law(c, "step: robust law, delay not estimated", fixed);
     // the robust law as it was before issue 17 (same-step regressor, box around theta^(0),
     // s clipped), for the table
     let mut before = robust.clone();
     let r = &mut before.adaptation.robust;
     (r.decorrelate, r.bounds, r.clip_acceleration) = (false, shared_types::config::BoundsKind::Estimate, true);
+    r.estimate_delay = false;
     bench_law(c, "step: robust law, issue 7's defaults", before);
     robust.adaptation.robust.delay_s = 0.2;
     bench_law(c, "step: robust law, 0.2 s delay with predictor", robust);

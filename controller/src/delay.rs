@@ -89,9 +89,12 @@ impl DelayEstimator {
         if self.seen < WARMUP {
             return;
         }
-        let score = |k: usize| residual(&self.sums[k][0]) + residual(&self.sums[k][1]);
-        let best = (0..LAGS).min_by(|&i, &j| score(i).total_cmp(&score(j))).unwrap_or(0);
-        if best != self.lag && score(best) < SWITCH * score(self.lag) {
+        let mut score = [0.0; LAGS];
+        for (k, sc) in score.iter_mut().enumerate() {
+            *sc = residual(&self.sums[k][0]) + residual(&self.sums[k][1]);
+        }
+        let best = (0..LAGS).fold(0, |b, k| if score[k] < score[b] { k } else { b });
+        if best != self.lag && score[best] < SWITCH * score[self.lag] {
             self.lag = best;
         }
     }
