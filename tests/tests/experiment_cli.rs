@@ -101,10 +101,10 @@ fn the_robustness_benchmark_plots_one_panel_per_robot_and_one_row_per_robot() {
     let st =
         Command::new(bin("experiment")).arg(scenario_path("robustness")).arg("--out").arg(out.path()).output().unwrap();
     assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
-    // five robots: small multiples of three columns by two rows, the laws in each panel
-    assert_eq!(png_size(&out.path().join("distance_error.png")), (3 * 520, 2 * 340 + 50));
+    // eleven robots: small multiples of three columns by four rows, the laws in each panel
+    assert_eq!(png_size(&out.path().join("distance_error.png")), (3 * 520, 4 * 340 + 50));
     // one row per robot, its name at the left
-    assert_eq!(png_size(&out.path().join("laws.png")), (1000, 140 + 55 * 5));
+    assert_eq!(png_size(&out.path().join("laws.png")), (1000, 140 + 55 * 11));
     // a scenario of plain runs keeps one chart
     let out2 = TempDir::new("experiment-plain");
     let st = Command::new(bin("experiment"))
