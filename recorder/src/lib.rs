@@ -12,8 +12,10 @@
 //! - [`reader`]: a recording (one file or a folder of rotated files) back as records.
 //! - [`tap`]: the subscribers to a robot's services, drained as records.
 //! - [`fields`]: every message's fields in one table, for the CSV and MCAP exports.
+//! - [`channels`]: the JSON channels of the MCAP export and the live view, allocation-free.
 //! - [`mcap_export`]: a recording as MCAP with Foxglove's well-known schemas.
 
+pub mod channels;
 pub mod continuity;
 pub mod fields;
 pub mod frame;

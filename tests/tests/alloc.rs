@@ -176,7 +176,7 @@ fn following_a_runtime_mission_allocates_nothing_per_step() {
 /// place and served once a second. Once warm, hours of messages allocate nothing.
 #[test]
 fn the_live_views_messages_allocate_nothing_once_warm() {
-    use recorder::mcap_export::{reference_path, Converter, Messages, PathTrace};
+    use recorder::channels::{reference_path, Converter, Messages, PathTrace};
     use recorder::record::Record;
     use shared_types::{Diagnostics, RobotState, Telemetry, VelocityCommand};
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());

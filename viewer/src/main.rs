@@ -1,6 +1,6 @@
 //! `viewer`: the live view of one robot. It subscribes to the robot's services, as the recorder
 //! does (a subscriber only, outside every control loop), and serves them over the Foxglove
-//! WebSocket protocol with the channels of the MCAP export (`recorder::mcap_export`): the pose
+//! WebSocket protocol with the channels of the MCAP export (`recorder::channels`): the pose
 //! and the reference as `foxglove.PoseInFrame`, the reference path as `foxglove.PosesInFrame`,
 //! and states, commands, telemetry (theta^), diagnostics and latency as JSON.
 //!
@@ -16,7 +16,7 @@ use std::time::Duration;
 
 use clap::Parser;
 use foxglove::{ChannelBuilder, RawChannel, Schema};
-use recorder::mcap_export::{channels, reference_path, Converter, Messages, PathTrace};
+use recorder::channels::{channels, reference_path, Converter, Messages, PathTrace};
 use recorder::record::Record;
 use runtime::clock::monotonic_ns;
 use runtime::monitor::Every;
