@@ -115,11 +115,16 @@ impl TrackingLaw {
     /// (`delay_s`, `measurement_delay_s`) or, with neither set and `estimate_delay` on, the
     /// online estimate (`delay.rs`) for both.
     pub fn delays(&self) -> (f64, f64) {
-        match self.robust.as_ref().map(|r| (r.config(), r.total_delay_s())) {
-            Some((_, total)) if total > 0.0 => (self.robust.as_ref().map_or(0.0, |r| r.config().delay_s), total),
-            Some((c, _)) if c.estimate_delay => (self.delay.delay_s(), self.delay.delay_s()),
+        match self.robust.as_ref() {
+            Some(r) if r.total_delay_s() > 0.0 => (r.config().delay_s, r.total_delay_s()),
+            Some(r) if r.config().estimate_delay => (self.delay.delay_s(), self.delay.delay_s()),
             _ => (0.0, 0.0),
         }
+    }
+
+    /// Whether the online delay estimate is in use (robust law, no delay configured).
+    fn estimating_delay(&self) -> bool {
+        self.robust.as_ref().is_some_and(|r| r.config().estimate_delay && r.total_delay_s() == 0.0)
     }
 
     /// Steps whose command was clamped, since the start.
@@ -196,6 +201,7 @@ impl TrackingLaw {
         // eq. (13) or (17), or the robust law
         let adapting = self.adaptation.active(t) && dt > 0.0;
         let mut frozen = false;
+        let estimating = self.estimating_delay();
         match &self.robust {
             Some(robust) => {
                 self.history.push(StepRecord {
@@ -206,7 +212,7 @@ impl TrackingLaw {
                     saturated: clamped,
                     excess: if non_finite { Vec2::zeros() } else { raw - command },
                 });
-                if let (Some(pv), true) = (prev_v, robust.config().estimate_delay) {
+                if let (Some(pv), true) = (prev_v, estimating) {
                     self.delay.update(measured.v, pv, dt, &self.history);
                 }
                 if adapting {

@@ -121,6 +121,11 @@ fn a_control_step_allocates_nothing() {
         let n = count_steps(&s, DerivativeKind::Backward, 2000);
         assert_eq!(n, 0, "robust law, {predictor:?} predictor: {n} allocations in 2000 steps");
     }
+    // no delay configured: the delay is estimated online (and the predictor follows it)
+    s.controller.adaptation.robust.delay_s = 0.0;
+    s.controller.adaptation.robust.predictor = Predictor::Model;
+    let n = count_steps(&s, DerivativeKind::Backward, 2000);
+    assert_eq!(n, 0, "robust law, delay estimated online: {n} allocations in 2000 steps");
     let _ = std::fs::remove_file(csv);
 }
 
