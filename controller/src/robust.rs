@@ -165,11 +165,6 @@ fn box_around(p: &Vec6, cfg: &RobustConfig) -> Bounds {
     (lo, hi)
 }
 
-/// The box around theta^(0) alone (`bounds = "estimate"`).
-pub fn default_bounds(theta0: &Vec6, cfg: &RobustConfig) -> Bounds {
-    box_around(theta0, cfg)
-}
-
 /// The projection box of `cfg.bounds`. `physical` (the default) is the hull of the boxes
 /// around every preset (controller-reference.md section 2: a Khepera III, the P2 and P3-DX
 /// robots, two wheelchairs) and around theta^(0). With f = 3 it spans theta_1 in
@@ -187,11 +182,6 @@ pub fn bounds(theta0: &Vec6, cfg: &RobustConfig) -> Bounds {
         }
     }
     (lo, hi)
-}
-
-/// Whether `theta` is within `b`.
-pub fn inside(theta: &Vec6, b: &Bounds) -> bool {
-    (0..6).all(|i| theta[i] >= b.0[i] && theta[i] <= b.1[i])
 }
 
 /// The robust law's per-step decision and gradient.
@@ -264,6 +254,15 @@ impl RobustLaw {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn inside(theta: &Vec6, b: &Bounds) -> bool {
+        (0..6).all(|i| theta[i] >= b.0[i] && theta[i] <= b.1[i])
+    }
+
+    /// The box around theta^(0) alone (`bounds = "estimate"`).
+    fn default_bounds(theta0: &Vec6, cfg: &RobustConfig) -> Bounds {
+        bounds(theta0, &RobustConfig { bounds: BoundsKind::Estimate, ..*cfg })
+    }
 
     fn record(t: f64, saturated: bool) -> StepRecord {
         let excess = if saturated { Vec2::new(1.0, 0.0) } else { Vec2::zeros() };

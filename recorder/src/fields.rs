@@ -127,11 +127,6 @@ impl serde::Serialize for Json<'_, '_> {
     }
 }
 
-/// `fields` as a JSON value ([`Json`] where a tree is wanted).
-pub fn json(fields: &[Field<'_>]) -> serde_json::Value {
-    serde_json::to_value(Json(fields)).unwrap_or(serde_json::Value::Null)
-}
-
 /// The JSON Schema of `fields`' object, titled `title`.
 pub fn schema(title: &str, fields: &[Field<'_>]) -> String {
     let props: Vec<String> = fields
@@ -156,15 +151,13 @@ mod tests {
         cells(&f, &mut c);
         assert_eq!(columns(&f).len(), c.len());
         assert_eq!(columns(&f).len(), 21, "4 scalars, 4 pairs, theta_1..6, 3 scalars");
-        let j = json(&f);
-        assert_eq!(j.as_object().unwrap().len(), f.len());
-        assert_eq!(j["theta_hat"][1], 2.0);
-        assert!(j["theta_hat"][5].is_null(), "NaN is null in JSON");
         assert_eq!(c[columns(&f).iter().position(|n| *n == "theta_6").unwrap()], "NaN");
         let mut buf = vec![];
         serde_json::to_writer(&mut buf, &Json(&f)).unwrap();
-        let back: serde_json::Value = serde_json::from_slice(&buf).unwrap();
-        assert_eq!(back, j, "the writer and the tree agree");
+        let j: serde_json::Value = serde_json::from_slice(&buf).unwrap();
+        assert_eq!(j.as_object().unwrap().len(), f.len());
+        assert_eq!(j["theta_hat"][1], 2.0);
+        assert!(j["theta_hat"][5].is_null(), "NaN is null in JSON");
         assert!(buf.starts_with(br#"{"timestamp_ns":0,"state_seq":0"#), "the table's order");
     }
 

@@ -165,7 +165,7 @@ impl Default for Options {
 pub struct RowFit {
     /// Estimates, in the row's parameter order.
     pub theta: [f64; 3],
-    /// Their standard deviations.
+    /// Their standard deviations: the larger of the IV estimator's and the jackknife's.
     pub std: [f64; 3],
     /// RMS residual of the window equations [m/s s or rad/s s].
     pub rms: f64,
@@ -175,9 +175,6 @@ pub struct RowFit {
     pub used: usize,
     /// Windows dropped.
     pub dropped: usize,
-    /// The IV estimator's own standard deviations (`std` is the larger of these and the
-    /// jackknife's).
-    pub std_analytic: [f64; 3],
 }
 
 /// The result of identification.

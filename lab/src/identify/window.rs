@@ -141,7 +141,6 @@ fn fit_lagged(rows: &[Row], lag: usize) -> Option<RowFit> {
     Some(RowFit {
         theta: theta.into(),
         std,
-        std_analytic: analytic,
         rms: (rss / k.max(1) as f64).sqrt(),
         rms_lhs,
         used: k,
