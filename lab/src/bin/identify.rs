@@ -176,9 +176,7 @@ fn recording_signals(path: &Path) -> Result<(Signals, Option<Context>), String> 
 fn cut(s: &mut Signals, until_s: f64) -> usize {
     let keep = s.t.iter().take_while(|t| **t <= until_s + 1e-9).count();
     let cut = s.t.len() - keep;
-    for v in [&mut s.t, &mut s.u, &mut s.w, &mut s.u_ref, &mut s.w_ref] {
-        v.truncate(keep);
-    }
+    s.truncate(keep);
     cut
 }
 

@@ -140,6 +140,15 @@ pub struct Signals {
     pub w_ref: Vec<f64>,
 }
 
+impl Signals {
+    /// Keeps the first `rows` rows.
+    pub fn truncate(&mut self, rows: usize) {
+        for v in [&mut self.t, &mut self.u, &mut self.w, &mut self.u_ref, &mut self.w_ref] {
+            v.truncate(rows);
+        }
+    }
+}
+
 /// Settings of the fit.
 #[derive(Debug, Clone, Copy)]
 pub struct Options {
@@ -240,10 +249,7 @@ pub fn identify(s: &Signals, opt: &Options) -> Result<Identified, IdentifyError>
     let trimmed;
     let s = if stop_rows > 0 {
         let mut t = s.clone();
-        let keep = s.t.len() - stop_rows;
-        for v in [&mut t.t, &mut t.u, &mut t.w, &mut t.u_ref, &mut t.w_ref] {
-            v.truncate(keep);
-        }
+        t.truncate(s.t.len() - stop_rows);
         trimmed = t;
         &trimmed
     } else {
