@@ -141,6 +141,9 @@ impl MissionReference {
             a_max: af * limits.du_max,
             w_max: f * limits.w_max,
             dw_max: af * limits.dw_max,
+            lat_max: cfg.lateral_accel_mps2,
+            tolerance: cfg.path_tolerance_m,
+            turn_in_place_above: cfg.turn_in_place_above_deg.to_radians(),
         };
         // the mission's frame into the controller's
         let transform = match spec.frame {
