@@ -8,7 +8,7 @@
 
 use std::path::Path;
 
-use shared_types::config::{ControllerConfig, TrajectoryConfig};
+use shared_types::config::{ControllerConfig, KinematicGains, TrajectoryConfig};
 use shared_types::messages::{
     TELEMETRY_ADAPTING, TELEMETRY_FRAME_RESET, TELEMETRY_FROZEN, TELEMETRY_IDLE, TELEMETRY_NONFINITE,
     TELEMETRY_SATURATED, TELEMETRY_TELEOP,
@@ -37,7 +37,7 @@ pub enum ControllerError {
 
 /// The layout of [`Controller::snapshot_into`]'s bytes: changed whenever a field of the
 /// controller's state changes, so that a snapshot is never read into another layout.
-pub const SNAPSHOT_FORMAT: u32 = 2;
+pub const SNAPSHOT_FORMAT: u32 = 3;
 
 /// The whole controller: the session, the missions, the tracking law.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
@@ -46,6 +46,10 @@ pub struct Controller {
     tracking: TrackingLaw,
     missions: Missions,
     a: f64,
+    /// Eq. (4)'s gains for the scenario's trajectory (`[controller] kinematic`) ...
+    scenario_gains: KinematicGains,
+    /// ... and for runtime missions (`[controller.mission] kinematic`).
+    mission_gains: KinematicGains,
     seq: u64,
     telemetry: Telemetry,
     session_start_ns: u64,
@@ -72,6 +76,8 @@ impl Controller {
             tracking: TrackingLaw::new(cfg, theta0),
             missions: Missions::new(cfg.mission, limits, cfg.a, trajectory),
             a: cfg.a,
+            scenario_gains: cfg.kinematic,
+            mission_gains: cfg.mission.kinematic,
             seq: 0,
             telemetry: Telemetry::default(),
             session_start_ns: 0,
@@ -170,6 +176,8 @@ impl Controller {
         if self.missions.take_restart() {
             self.tracking.restart();
         }
+        // runtime missions are tracked with the deploy gains, the scenario's trajectory with its own
+        self.tracking.use_gains(if self.missions.runtime() { self.mission_gains } else { self.scenario_gains });
         self.seq += 1;
         if placed.stop {
             self.telemetry.flags = TELEMETRY_FRAME_RESET;
@@ -201,7 +209,15 @@ impl Controller {
             _pad: 0,
             saturated_steps: self.tracking.saturated_steps(),
         };
-        self.missions.observe(placed.t, self.telemetry.dist_error, out.command, Vec2::new(state.u, state.w));
+        let axle = Vec2::new(state.x, state.y);
+        self.missions.observe(
+            placed.t,
+            self.telemetry.dist_error,
+            out.command,
+            Vec2::new(state.u, state.w),
+            axle,
+            state.psi,
+        );
         VelocityCommand {
             timestamp_ns: now_ns,
             seq: self.seq,

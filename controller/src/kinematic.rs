@@ -36,6 +36,11 @@ impl KinematicLaw {
         Self { gains, a }
     }
 
+    /// The gains k_x, k_y, l_x, l_y.
+    pub fn gains(&self) -> KinematicGains {
+        self.gains
+    }
+
     /// The distance a [m].
     pub fn a(&self) -> f64 {
         self.a

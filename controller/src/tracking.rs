@@ -8,7 +8,7 @@
 //! It takes a state already placed in the session (`session.rs`: trajectory time, frame) and a
 //! [`Reference`]; it knows nothing of sessions, epochs or missions. No allocation, no I/O.
 
-use shared_types::config::{ControllerConfig, DerivativeKind, Limits, Predictor, UpdateLaw};
+use shared_types::config::{ControllerConfig, DerivativeKind, KinematicGains, Limits, Predictor, UpdateLaw};
 use shared_types::{RobotState, Theta};
 
 use crate::adaptive::Adaptation;
@@ -140,6 +140,14 @@ impl TrackingLaw {
 
     /// A new mission after none was in force: the derivative of v_c and the measured motion
     /// start over (the estimate theta^ and the step history are kept).
+    /// Tracks with the kinematic gains `g` from the next step on (a runtime mission's, or the
+    /// scenario's again).
+    pub fn use_gains(&mut self, g: KinematicGains) {
+        if self.kinematic.gains() != g {
+            self.kinematic = KinematicLaw::new(g, self.kinematic.a());
+        }
+    }
+
     pub fn restart(&mut self) {
         self.prev_v = None;
         self.differentiator.reset();

@@ -158,6 +158,10 @@ pub struct ScenarioFlags {
     /// JSON-lines logs from every process.
     #[arg(long)]
     pub json: bool,
+    /// Without --config: the built-in deploy profile (scenarios/deploy.toml: idle at start,
+    /// missions tracked to the centimetre) instead of the paper's example.
+    #[arg(long)]
+    pub deploy: bool,
 }
 
 impl ScenarioFlags {
@@ -171,6 +175,9 @@ impl ScenarioFlags {
         }
         if self.json {
             cmd.arg("--json");
+        }
+        if self.deploy {
+            cmd.arg("--deploy");
         }
     }
 }

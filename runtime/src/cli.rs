@@ -12,9 +12,13 @@ pub struct CommonArgs {
     #[arg(long, default_value = "pioneer")]
     pub robot: String,
     /// Scenario file (TOML). Without one: the built-in default, the P3-DX with laser tracking
-    /// the author's eight (scenarios/author-eight.toml).
+    /// the author's eight (scenarios/author-eight.toml), or with --deploy the deploy profile.
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Without --config: the built-in deploy profile (scenarios/deploy.toml: idle at start,
+    /// missions tracked to the centimetre) instead of the paper's example.
+    #[arg(long, conflicts_with = "config")]
+    pub deploy: bool,
     /// Which run of the scenario to use (default: the first).
     #[arg(long)]
     pub run: Option<String>,
@@ -49,6 +53,11 @@ impl CommonArgs {
                 (s, p.parent().unwrap_or(Path::new(".")).to_path_buf())
             }
             Some(p) => (Scenario::load(p)?, p.parent().unwrap_or(Path::new(".")).to_path_buf()),
+            None if self.deploy => {
+                let text = shared_types::config::DEPLOY_TOML;
+                let s = shared_types::config::overrides::scenario_with(Some(text), &self.set, "the deploy profile")?;
+                (s, PathBuf::from("."))
+            }
             None if !self.set.is_empty() => (
                 shared_types::config::overrides::scenario_with(None, &self.set, "the built-in scenario")?,
                 PathBuf::from("."),

@@ -349,3 +349,161 @@ fn a_restarted_controller_takes_the_mission_up_from_the_kept_record() {
     fresh.step(now, &sim.plant.measure(now));
     assert_eq!(MissionState::from_code(fresh.mission_status(now).state), MissionState::Idle);
 }
+
+/// What a robot team gets with nothing set (issue 26): the built-in scenario as it ships (the
+/// paper's gains for its eight, the author's wrong estimate, noise), idle, given missions; the
+/// deploy profile of `[controller.mission]` tracks them.
+
+/// What a robot team gets with nothing set (issue 26): the deploy profile
+/// (`scenarios/deploy.toml`, idle at start) given missions.
+mod deploy_defaults {
+    use super::*;
+    use shared_types::mission::GotoSpec;
+
+    /// The rows of mission `id` while it was in force.
+    fn of(sim: &Sim, id: u64) -> Vec<Row> {
+        sim.rows
+            .iter()
+            .filter(|r| r.status.mission_id == id && r.status.state == MissionState::Active as u32)
+            .copied()
+            .collect()
+    }
+
+    fn errors(rows: &[Row]) -> (f64, f64) {
+        let e: Vec<f64> = rows.iter().map(|x| dist(x.h, x.h_d)).collect();
+        (e.iter().sum::<f64>() / e.len() as f64, e.iter().cloned().fold(0.0, f64::max))
+    }
+
+    fn run(spec: &MissionSpec, limit_s: f64) -> (Sim, MissionStatus, Vec<Row>) {
+        let mut sim = Sim::new(&Scenario::deploy(), true);
+        sim.run(2.0);
+        let r = sim.send(spec);
+        assert_eq!(r.accepted, 1, "{r:?}");
+        let end = sim.until_over(r.mission_id, limit_s);
+        let rows = of(&sim, r.mission_id);
+        (sim, end, rows)
+    }
+
+    /// Between the first motion and the goal the robot never comes to rest; the lowest speed
+    /// of h there, and the mean.
+    fn speeds(rows: &[Row]) -> (f64, f64) {
+        let moving = |r: &Row| r.u.abs() > 0.02;
+        let (a, b) = (rows.iter().position(moving).unwrap(), rows.iter().rposition(moving).unwrap());
+        let v: Vec<f64> = rows[a..=b].iter().map(|r| r.u.hypot(0.2 * r.w)).collect();
+        (v.iter().cloned().fold(f64::INFINITY, f64::min), v.iter().sum::<f64>() / v.len() as f64)
+    }
+
+    #[test]
+    fn the_readme_square_tracks_to_the_centimetre() {
+        let (sim, end, rows) = run(&square(), 120.0);
+        assert_eq!(MissionState::from_code(end.state), MissionState::Succeeded, "{end:?}");
+        let (mean, max) = errors(&rows);
+        eprintln!("square with the deploy defaults: mean {mean:.4} m, max {max:.4} m, goal {:.4} m", end.goal_dist_m);
+        assert!(mean <= 0.010 && max <= 0.030, "mean {mean}, max {max}");
+        within_limits(&sim.rows, &sim.limits);
+    }
+
+    #[test]
+    fn a_goto_ends_on_its_goal_and_heading_and_is_declared_at_once() {
+        let spec = MissionSpec { goto: Some(GotoSpec { x: 1.5, y: 0.8, heading: Some(1.0) }), ..Default::default() };
+        let (sim, end, rows) = run(&spec, 120.0);
+        assert_eq!(MissionState::from_code(end.state), MissionState::Succeeded, "{end:?}");
+        assert!(end.goal_dist_m <= 0.02 && end.goal_heading_rad <= 0.05, "{end:?}");
+        assert_eq!((end.goal_tolerance_m, end.heading_tolerance_rad), (0.02, 0.05));
+        // declared within 2 s of the reference's end
+        // (none of its active rows has the reference over: declared at the step it ended)
+        let over = rows.iter().position(|r| r.status.time_left_s <= 0.0).unwrap_or(rows.len());
+        let declared = (rows.len() - over) as f64 * 0.1;
+        eprintln!(
+            "goto: {:.4} m, {:.4} rad from the goal, declared {declared:.1} s after the reference ended",
+            end.goal_dist_m, end.goal_heading_rad
+        );
+        assert!(declared <= 2.0, "{declared} s");
+        assert!(!end.dist_error_m.is_nan(), "the last distance error is kept after success");
+        within_limits(&sim.rows, &sim.limits);
+    }
+
+    fn check_curve(name: &str, waypoints: Vec<Vec<f64>>, limit_s: f64) {
+        let spec = MissionSpec { name: name.into(), path: Some(PathSpec { waypoints }), ..Default::default() };
+        let (sim, end, rows) = run(&spec, limit_s);
+        assert_eq!(MissionState::from_code(end.state), MissionState::Succeeded, "{name}: {end:?}");
+        let (mean, max) = errors(&rows);
+        let (slowest, mean_speed) = speeds(&rows);
+        // the speed the profile allows: the reference's own mean speed over the same span
+        let moving = |r: &Row| r.u.abs() > 0.02;
+        let (a, b) = (rows.iter().position(moving).unwrap(), rows.iter().rposition(moving).unwrap());
+        let ref_speed: f64 =
+            rows[a..b].windows(2).map(|w| dist(w[1].h_d, w[0].h_d) / 0.1).sum::<f64>() / (b - a) as f64;
+        eprintln!(
+            "{name}: mean error {mean:.4} m (max {max:.4}), slowest {slowest:.3} m/s, mean speed {mean_speed:.3} m/s \
+             against the profile's {ref_speed:.3} m/s, {:.1} s",
+            rows.len() as f64 * 0.1
+        );
+        assert!(slowest > 0.02, "{name}: came to rest on the way ({slowest} m/s)");
+        assert!(mean_speed >= 0.7 * ref_speed, "{name}: {mean_speed} against {ref_speed}");
+        assert!(mean <= 0.02, "{name}: mean error {mean}");
+        within_limits(&sim.rows, &sim.limits);
+    }
+
+    #[test]
+    fn a_quarter_circle_as_sixteen_waypoints_is_driven_without_stopping() {
+        let pts = (1..=16)
+            .map(|k| {
+                let ang = std::f64::consts::FRAC_PI_2 * k as f64 / 16.0;
+                vec![ang.sin(), 1.0 - ang.cos()]
+            })
+            .collect();
+        check_curve("quarter circle", pts, 60.0);
+    }
+
+    #[test]
+    fn a_dense_s_path_is_driven_without_stopping() {
+        // an S of 2 m as a planner sends it: a pose every 5 cm
+        let pts = (1..=40)
+            .map(|k| {
+                let x = 0.05 * k as f64;
+                vec![x, 0.25 * (1.0 - (std::f64::consts::PI * x).cos())]
+            })
+            .collect();
+        check_curve("dense S", pts, 60.0);
+    }
+
+    #[test]
+    fn a_path_sent_three_times_in_quick_succession_is_driven_once() {
+        let mut sim = Sim::new(&Scenario::deploy(), true);
+        sim.run(2.0);
+        let l = MissionSpec {
+            path: Some(PathSpec { waypoints: vec![vec![0.8, 0.0], vec![0.8, 0.6]] }),
+            ..Default::default()
+        };
+        let ids: Vec<u64> = (0..3)
+            .map(|_| {
+                let r = sim.send(&l);
+                sim.run(0.1);
+                r.mission_id
+            })
+            .collect();
+        let end = sim.until_over(ids[2], 60.0);
+        assert_eq!(MissionState::from_code(end.state), MissionState::Succeeded);
+        sim.run(20.0);
+        // the second never ran (the third dropped it); the first was brought to rest at once
+        let active = |id: u64| {
+            sim.rows
+                .iter()
+                .filter(|r| r.status.mission_id == id && r.status.state == MissionState::Active as u32)
+                .count()
+        };
+        assert_eq!(active(ids[1]), 0, "mission {} was dropped, not queued", ids[1]);
+        let why = format!("preempted by mission {}", ids[2]);
+        assert!(
+            sim.rows.iter().any(|r| r.status.mission_id == ids[0] && r.status.reason.as_str() == why),
+            "mission {} says it was {why}",
+            ids[0]
+        );
+        // the L driven once: the axle's path about as long as the L
+        let travelled: f64 = sim.rows.windows(2).map(|w| dist(w[1].h, w[0].h)).sum();
+        assert!(travelled < 1.4 * 1.2, "travelled {travelled} m for an L of 1.4 m");
+        assert_eq!(sim.status().queued, 0);
+        assert_eq!(MissionState::from_code(sim.status().state), MissionState::Succeeded, "nothing ran after it");
+    }
+}

@@ -303,6 +303,15 @@ impl MissionReference {
         self.peak_speed
     }
 
+    /// A path's or goto's goal: where the axle ends and the heading there, and whether the
+    /// heading is part of it (in the controller's frame). None for other missions.
+    pub fn goal(&self) -> Option<(Vec2, f64, bool)> {
+        match &self.main {
+            Main::Path(p) => Some(p.goal()),
+            _ => None,
+        }
+    }
+
     /// Where the reference ends (or holds), in the controller's frame.
     pub fn end(&self) -> Option<Vec2> {
         self.duration().map(|d| self.sample(d).pos)

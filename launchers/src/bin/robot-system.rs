@@ -27,7 +27,7 @@ struct Args {
     /// Robot id (names the iceoryx2 services).
     #[arg(long, default_value = "pioneer")]
     robot: String,
-    /// Scenario file (default: the built-in author-eight scenario).
+    /// Scenario file (default: the built-in deploy profile, scenarios/deploy.toml).
     #[arg(long)]
     config: Option<PathBuf>,
     /// Which run of the scenario (default: the first).
@@ -58,9 +58,14 @@ struct Args {
     /// Do not record the services (by default a recorder writes `<out>/recording`).
     #[arg(long)]
     no_record: bool,
-    /// Start the controller with no mission: the robot holds still until one is sent.
-    #[arg(long)]
+    /// Start the controller with no mission: the robot holds still until one is sent (the
+    /// default; kept for scripts that say so).
+    #[arg(long, conflicts_with = "drive_trajectory")]
     idle: bool,
+    /// Follow the scenario's trajectory from the start (the figure eight of the built-in
+    /// scenarios) instead of holding still until a mission is sent.
+    #[arg(long)]
+    drive_trajectory: bool,
     /// Set a scenario key, as the file would (repeatable; passed to every process).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
@@ -90,9 +95,10 @@ fn main() -> ExitCode {
 
 fn common(cmd: &mut Command, args: &Args, cpu: Option<usize>) {
     cmd.args(["run", "--robot", &args.robot]);
-    if let Some(c) = &args.config {
-        cmd.arg("--config").arg(c);
-    }
+    match &args.config {
+        Some(c) => cmd.arg("--config").arg(c),
+        None => cmd.arg("--deploy"),
+    };
     if let Some(r) = &args.run {
         cmd.args(["--run", r]);
     }
@@ -124,9 +130,8 @@ fn controller(bin: &Path, args: &Args, log: &Path) -> Result<Child, String> {
     let mut cmd = Command::new(bin);
     common(&mut cmd, args, args.controller_cpu);
     cmd.arg("--log").arg(log);
-    if args.idle {
-        cmd.arg("--idle");
-    }
+    // a robot holds still until it is given work, whatever the scenario says, unless asked
+    cmd.arg(if args.drive_trajectory { "--drive-trajectory" } else { "--idle" });
     launch::spawn_bound(cmd)
 }
 
@@ -139,6 +144,7 @@ fn run(args: Args) -> Result<ExitCode, String> {
         run: args.run.clone(),
         json: false,
         set: args.set.clone(),
+        deploy: args.config.is_none(),
     };
     common.load().map_err(|e| e.to_string())?;
     if let Some(dev) = &args.serial {
@@ -170,7 +176,12 @@ fn run(args: Args) -> Result<ExitCode, String> {
             None,
             args.out.join("recording"),
             args.config.as_deref(),
-            &launch::ScenarioFlags { run: args.run.clone(), set: args.set.clone(), json: args.json },
+            &launch::ScenarioFlags {
+                run: args.run.clone(),
+                set: args.set.clone(),
+                json: args.json,
+                deploy: args.config.is_none(),
+            },
             None,
         )?;
         eprintln!("robot-system: recording into {}", r.out.display());

@@ -220,7 +220,7 @@ fn stop_all(members: &mut [Member], rec: Option<launch::Recorder>) {
     }
 }
 
-fn run(args: Args) -> Result<ExitCode, String> {
+fn run(mut args: Args) -> Result<ExitCode, String> {
     // everything that can be checked before a robot moves is checked first
     let ids = runtime::cli::fleet_ids(&args.robot, args.robots)?;
     let common = runtime::cli::CommonArgs {
@@ -229,8 +229,14 @@ fn run(args: Args) -> Result<ExitCode, String> {
         run: args.scenario.run.clone(),
         json: args.scenario.json,
         set: args.scenario.set.clone(),
+        deploy: args.scenario.deploy,
     };
+    if args.scenario.deploy && args.config.is_some() {
+        return Err("--deploy is the built-in deploy profile: give it or --config, not both".into());
+    }
     let loaded = common.load().map_err(|e| e.to_string())?;
+    // a scenario that starts idle (the deploy profile) runs as --idle does
+    args.idle |= loaded.run.controller.start == shared_types::config::StartMode::Idle;
     let scale = time_scale(&args);
     if !(scale.is_finite() && (1.0..=100.0).contains(&scale)) {
         return Err(format!("--time-scale {scale}: must be within [1, 100]"));

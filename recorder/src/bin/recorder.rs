@@ -221,6 +221,7 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
             toml::to_string(&loaded.scenario).map_err(|e| format!("the scenario: {e}"))?
         }
         Some(p) => std::fs::read_to_string(p).map_err(|e| format!("--config {}: {e}", p.display()))?,
+        None if args.common.deploy => shared_types::config::DEPLOY_TOML.to_string(),
         None => String::new(),
     };
     let started = monotonic_ns();

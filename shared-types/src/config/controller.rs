@@ -32,6 +32,20 @@ pub struct ControllerConfig {
     pub on_reset: OnReset,
     /// Missions at runtime.
     pub mission: MissionConfig,
+    /// What the controller process does at start: follow the scenario's trajectory, or hold
+    /// the robot still until it is given a mission.
+    pub start: StartMode,
+}
+
+/// What the controller process does at start (`[controller] start`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StartMode {
+    /// Follow the scenario's `[trajectory]` (the paper's experiments).
+    #[default]
+    Trajectory,
+    /// Hold still until a mission is sent (the deploy profile).
+    Idle,
 }
 
 /// The controller's answer to an odometry reset.
@@ -59,6 +73,7 @@ impl Default for ControllerConfig {
             limits: None,
             on_reset: OnReset::Stop,
             mission: MissionConfig::default(),
+            start: StartMode::Trajectory,
         }
     }
 }

@@ -5,7 +5,7 @@
 //! This is the deploy profile: the scenario's `[controller]` (the paper's example gains
 //! kx = ky = 0.1, a 10 s time constant) keeps tracking the scenario's own trajectory bit for
 //! bit, while every mission given at runtime (the `mission` CLI, the ROS 2 gateway's paths) is
-//! tracked with `kinematic` (kx = ky = 1 /s, lx = ly = 0.3 m/s: `lab/sweeps/mission_gains.py`).
+//! tracked with `kinematic` (kx = ky = 1 /s, lx = ly = 0.3 m/s: `tests/tests/mission_gains_sweep.rs`).
 
 use serde::{Deserialize, Serialize};
 

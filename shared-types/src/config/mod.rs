@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 
 pub use controller::{
     AdaptationConfig, BoundsKind, CompensationForm, ControllerConfig, DerivativeConfig, DerivativeKind, DynamicConfig,
-    KinematicGains, OnReset, Predictor, Projection, RobustConfig, UpdateLaw,
+    KinematicGains, OnReset, Predictor, Projection, RobustConfig, StartMode, UpdateLaw,
 };
 pub use mission::{MissionConfig, OnNewSession};
 pub use plant::{
@@ -236,7 +236,17 @@ pub struct ResolvedRun {
     pub trajectory: TrajectoryConfig,
 }
 
+/// The deploy profile's text (`scenarios/deploy.toml`, compiled in).
+pub const DEPLOY_TOML: &str = include_str!("../../../scenarios/deploy.toml");
+
 impl Scenario {
+    /// The deploy profile (`scenarios/deploy.toml`): idle at start, the P3-DX preset as the
+    /// estimate, the robust law from 0 s, missions tracked with the mission gains.
+    pub fn deploy() -> Self {
+        Self::from_toml_str(DEPLOY_TOML, "the built-in deploy profile (scenarios/deploy.toml)")
+            .expect("the shipped deploy profile is valid (tested)")
+    }
+
     /// Parses and validates TOML text; `origin` names it in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
         let s: Scenario = toml::from_str(text)

@@ -216,6 +216,15 @@ pub struct MissionStatus {
     pub time_left_s: f64,
     /// Mission time elapsed [s] (frozen while paused).
     pub elapsed_s: f64,
+    /// How far the axle is from the goal of a path or goto [m] (other missions: the point of
+    /// interest from the reference's end; NaN before the reference ends) ...
+    pub goal_dist_m: f64,
+    /// ... and the heading from the goal's, when the goal has one [rad] (else 0).
+    pub goal_heading_rad: f64,
+    /// The goal's position tolerance [m] ...
+    pub goal_tolerance_m: f64,
+    /// ... and its heading tolerance [rad] (`[controller.mission]`).
+    pub heading_tolerance_rad: f64,
     /// The mission's name.
     pub name: Text,
     /// Why it ended (failed, cancelled), or empty.

@@ -12,7 +12,7 @@ use controller::Controller;
 use runtime::clock::monotonic_ns;
 use runtime::loop_watch::{Limits, LoopWatch};
 use runtime::monitor::Every;
-use shared_types::config::WaitMode;
+use shared_types::config::{StartMode, WaitMode};
 use tracing::info;
 
 use crate::missions::MissionPorts;
@@ -43,7 +43,8 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     let ctl = Controller::new(&loaded.run.controller, &loaded.run.trajectory, &loaded.base_dir)?;
     let plant = &loaded.run.plant;
     let ctl = ctl.expect_start(plant.initial_h, plant.initial_psi);
-    let ctl = if args.idle { ctl.without_mission() } else { ctl };
+    let idle = args.idle || (loaded.run.controller.start == StartMode::Idle && !args.drive_trajectory);
+    let ctl = if idle { ctl.without_mission() } else { ctl };
     let mut node = ControlNode::new(ctl, (period_s * 1e9) as u64, (timeout_s * 1e9) as u64)
         .with_teleop_timeout((args.teleop_timeout_ms * 1e6) as u64);
 

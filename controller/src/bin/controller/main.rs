@@ -49,8 +49,13 @@ pub struct RunArgs {
     #[arg(long)]
     busy_poll: bool,
     /// Start with no mission: the robot holds still until a mission is sent (`mission send`).
+    /// The scenario's `[controller] start = "idle"` (the deploy profile) does the same.
     #[arg(long)]
     idle: bool,
+    /// Follow the scenario's trajectory at start even where the scenario says
+    /// `start = "idle"`.
+    #[arg(long, conflicts_with = "idle")]
+    drive_trajectory: bool,
     /// Stop after this long from the first state [s] (a final zero command, exit 0).
     #[arg(long, value_parser = runtime::cli::positive_seconds)]
     duration_s: Option<f64>,

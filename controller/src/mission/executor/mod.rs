@@ -33,6 +33,10 @@ use crate::mission::reference::{MissionReference, Start};
 use crate::mission::timing::TimeMap;
 use crate::{RefPoint, Reference, Trajectory, Vec2};
 
+fn wrap(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
+
 /// The scenario's mission's id.
 pub const SCENARIO_ID: u64 = 1;
 
@@ -64,6 +68,8 @@ struct Current {
     high_since: Option<f64>,
     stall_since: Option<f64>,
     end_since: Option<f64>,
+    /// Distance and heading from the goal once the reference has ended (NaN before).
+    goal: (f64, f64),
 }
 
 impl Current {
@@ -98,12 +104,13 @@ impl Current {
             high_since: None,
             stall_since: None,
             end_since: None,
+            goal: (f64::NAN, f64::NAN),
         }
     }
 }
 
 /// How the last mission ended, for the status once none is in force.
-#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 struct Ended {
     id: u64,
     state: u32,
@@ -111,6 +118,10 @@ struct Ended {
     name: Text,
     reason: Text,
     mean: f64,
+    /// The distance error at the end [m].
+    last: f64,
+    /// Distance and heading from the goal at the end.
+    goal: (f64, f64),
 }
 
 /// The reference of the mission in force at the session time the tracking law asks for.
@@ -153,6 +164,21 @@ pub struct Missions {
     anchored: Option<f64>,
     /// Where the scenario starts the robot: h and psi.
     expected_start: Option<(Vec2, f64)>,
+}
+
+impl Default for Ended {
+    fn default() -> Self {
+        Ended {
+            id: 0,
+            state: 0,
+            kind: 0,
+            name: Text::default(),
+            reason: Text::default(),
+            mean: f64::NAN,
+            last: f64::NAN,
+            goal: (f64::NAN, f64::NAN),
+        }
+    }
 }
 
 fn reply(request_id: u64, mission_id: u64, accepted: bool, state: MissionState, reason: &str) -> MissionReply {
@@ -269,7 +295,7 @@ impl Missions {
                 let name = Text::new(&p.spec.name);
                 let reason = Text::new(&format!("cannot start from where the robot is: {why}"));
                 let (kind, state) = (p.spec.kind() as u32, MissionState::Failed as u32);
-                self.ended = Ended { id: p.id, state, kind, name, reason, mean: f64::NAN };
+                self.ended = Ended { id: p.id, state, kind, name, reason, ..Ended::default() };
             }
         }
         self.record_due = true;
@@ -280,14 +306,26 @@ impl Missions {
         self.current.as_ref().map(|c| MissionView { reference: &c.reference, time: c.time })
     }
 
+    /// Whether a runtime mission is in force (not the scenario's trajectory).
+    pub fn runtime(&self) -> bool {
+        self.current.as_ref().is_some_and(|c| !c.scenario)
+    }
+
     /// Whether the command must be zero whatever the law says (no mission, or it failed).
     pub fn idle(&self) -> bool {
         self.current.is_none()
     }
 
-    /// After the step at `t`: the distance error, the command sent and the velocities measured
-    /// decide success, failure and the end of a stop.
-    pub fn observe(&mut self, t: f64, dist_error: f64, command: Vec2, measured: Vec2) {
+    /// After the step at `t`: the distance error, the command sent, the velocities measured
+    /// and the robot's pose (`axle`, `psi`, in the controller's frame) decide success, failure
+    /// and the end of a stop.
+    ///
+    /// The goal is checked as Nav2's goal checkers do, once the reference has ended: a path's
+    /// or goto's axle (base_link) within `goal_tolerance_m` of where the reference leaves it, and
+    /// the heading within `heading_tolerance_rad` when the last waypoint has one; another
+    /// mission's point of interest within `goal_tolerance_m` of the reference's end. Not reached
+    /// within `settle_s`: failed, with what is left.
+    pub fn observe(&mut self, t: f64, dist_error: f64, command: Vec2, measured: Vec2, axle: Vec2, psi: f64) {
         let cfg = self.cfg;
         let Some(c) = &mut self.current else { return };
         c.err_now = dist_error;
@@ -318,18 +356,28 @@ impl Missions {
         let tau = c.time.at(t).tau;
         let over = c.reference.duration().is_some_and(|d| tau >= d);
         let settling = since(&mut c.end_since, over);
+        if over {
+            c.goal = match c.reference.goal() {
+                Some((goal_axle, goal_psi, with_heading)) => {
+                    let dpsi = if with_heading { wrap(psi - goal_psi).abs() } else { 0.0 };
+                    ((axle - goal_axle).norm(), dpsi)
+                }
+                None => (dist_error, 0.0),
+            };
+        }
+        let reached = c.goal.0 <= cfg.goal_tolerance_m && c.goal.1 <= cfg.heading_tolerance_rad;
         if high >= cfg.fail_after_s {
             let why = format!("tracking error {dist_error:.2} m above {} m for {high:.1} s", cfg.fail_error_m);
             self.end(MissionState::Failed, &why);
         } else if stall >= cfg.stall_after_s {
             let why = format!("the robot stalled: commanded {:.2} m/s, not moving for {stall:.1} s", command.x);
             self.end(MissionState::Failed, &why);
-        } else if over && dist_error <= cfg.goal_tolerance_m {
+        } else if over && reached {
             self.end(MissionState::Succeeded, "");
         } else if over && settling >= cfg.settle_s {
             let why = format!(
-                "ended {dist_error:.2} m from the goal after {settling:.1} s (tolerance {} m)",
-                cfg.goal_tolerance_m
+                "ended {:.3} m and {:.3} rad from the goal after {settling:.1} s (tolerances {} m, {} rad)",
+                c.goal.0, c.goal.1, cfg.goal_tolerance_m, cfg.heading_tolerance_rad
             );
             self.end(MissionState::Failed, &why);
         }
@@ -356,7 +404,9 @@ impl Missions {
         if let Some(c) = self.current.take() {
             let mean = c.err_sum / c.err_n.max(1) as f64;
             let (kind, name) = (c.kind as u32, Text::new(&c.spec.name));
-            self.ended = Ended { id: c.id, state: state as u32, kind, name, reason: Text::new(reason), mean };
+            let reason = Text::new(reason);
+            self.ended =
+                Ended { id: c.id, state: state as u32, kind, name, reason, mean, last: c.err_now, goal: c.goal };
         }
         self.record_due = true;
     }

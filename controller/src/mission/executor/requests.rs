@@ -85,14 +85,23 @@ impl Missions {
         if queue {
             self.queue.push_back(pending);
         } else {
+            // a preempting mission replaces the one in force and any earlier preempting one
+            // still waiting for the robot to come to rest: those are dropped, not run later
+            self.queue.retain(|p| p.spec.queue);
             self.queue.push_front(pending);
             let t = self.last_t;
             if let Some(c) = &self.current {
-                if c.stopping.is_none() {
-                    let slope = self.slope(c);
-                    let c = self.current.as_mut().expect("checked");
-                    c.time.ramp_to(t, 0.0, slope);
-                    c.stopping = Some((MissionState::Cancelled, format!("preempted by mission {mid}")));
+                let slope = self.slope(c);
+                let c = self.current.as_mut().expect("checked");
+                match &mut c.stopping {
+                    None => {
+                        c.time.ramp_to(t, 0.0, slope);
+                        c.stopping = Some((MissionState::Cancelled, format!("preempted by mission {mid}")));
+                    }
+                    Some((MissionState::Cancelled, why)) if why.starts_with("preempted by") => {
+                        *why = format!("preempted by mission {mid}");
+                    }
+                    Some(_) => {}
                 }
             }
         }

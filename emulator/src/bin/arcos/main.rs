@@ -143,6 +143,7 @@ fn run(args: ArcosArgs) -> Result<(), Box<dyn std::error::Error>> {
         run: args.run.clone(),
         json: args.json,
         set: args.set.clone(),
+        deploy: false,
     };
     let loaded = common.load()?;
     let run = &loaded.run;
