@@ -1,7 +1,6 @@
 #!/bin/sh
 # Installs the onboard system: the binaries, the systemd units (bridge, controller, recorder,
-# ros2-gateway),
-# the scenario and an environment file per robot.
+# ros2-gateway), the scenario (the deploy profile) and an environment file per robot.
 #
 #   deploy/install.sh [--prefix DIR] [--destdir DIR] [--robot ID] [--no-build] [--from DIR]
 #
@@ -30,7 +29,8 @@ while [ $# -gt 0 ]; do
         --robot) robot=${2:?--robot needs an id}; shift 2 ;;
         --no-build) build=0; shift ;;
         --from) from=${2:?--from needs a directory}; build=0; shift 2 ;;
-        -h|--help) sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+        # the comment block at the top, whole
+        -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;;
         *) echo "install.sh: error: unknown argument \`$1\` (see --help)" >&2; exit 2 ;;
     esac
 done
@@ -47,7 +47,7 @@ if [ "$build" = 1 ]; then
     (cd "$here" && cargo build --release --quiet)
 fi
 from=${from:-$here/target/release}
-bins="bridge-serial controller recorder robot-system mission replay export viewer ros2-gateway plant-sim sim-system arcos experiment"
+bins="bridge-serial controller recorder robot-system mission replay export viewer ros2-gateway plant-sim sim-system arcos experiment identify"
 for b in $bins; do
     if [ ! -x "$from/$b" ]; then
         echo "install.sh: error: $from/$b is missing (build first: cargo build --release)" >&2
@@ -78,7 +78,8 @@ keep() { # keep SRC DEST
         install -m 644 "$1" "$2"
     fi
 }
-keep "$here/scenarios/author-eight.toml" "$etc/scenario.toml"
+# the deploy profile: idle at start, missions tracked to the centimetre
+keep "$here/scenarios/deploy.toml" "$etc/scenario.toml"
 install -m 644 "$here/deploy/pioneer.env.example" "$etc/pioneer.env.example"
 if [ -n "$robot" ]; then
     keep "$here/deploy/pioneer.env.example" "$etc/$robot.env"
