@@ -10,6 +10,14 @@ use lab::experiment::{output, run_scenario};
 use shared_types::config::Scenario;
 use system_tests::{bin, TempDir};
 
+/// The real-time run and the heaviest in-process one take turns, so that the first is not
+/// disturbed on two cores.
+static HEAVY: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn heavy() -> std::sync::MutexGuard<'static, ()> {
+    HEAVY.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// The Pioneer 3-DX without laser (theta_3 and theta_5 well away from zero) driven around the
 /// author's eight, adaptation off, acceleration limits out of reach so that eq. (1) holds.
 const BASE: &str = r#"
@@ -87,6 +95,7 @@ fn identify(log: &Path) -> Run {
 
 #[test]
 fn recovers_theta_within_2_percent_and_the_delay_without_noise() {
+    let _g = heavy();
     let dir = TempDir::new("identify");
     logs(dir.path());
     for (run, delay) in [("clean", 0.0), ("delayed", 0.25)] {
@@ -117,6 +126,7 @@ fn recovers_theta_within_2_percent_and_the_delay_without_noise() {
 
 #[test]
 fn short_still_and_malformed_logs_get_a_clear_error() {
+    let _g = heavy();
     let dir = TempDir::new("identify-bad");
     let run = |name: &str, text: &str| {
         let p = dir.path().join(name);
@@ -140,6 +150,7 @@ fn short_still_and_malformed_logs_get_a_clear_error() {
 
 #[test]
 fn a_recording_identifies_as_its_csv_log_does() {
+    let _g = heavy();
     use recorder::record::{Header, Record, FORMAT_VERSION};
     use shared_types::{RobotState, VelocityCommand};
     let dir = TempDir::new("identify-rec");
@@ -187,6 +198,7 @@ fn a_recording_identifies_as_its_csv_log_does() {
 /// flagged as not pinned down, in which case the TOML says so too.
 #[test]
 fn with_noise_the_truth_lies_within_3_standard_deviations_on_every_seed() {
+    let _g = heavy();
     let dir = TempDir::new("identify-seeds");
     let seeds = [1u64, 2, 3, 4, 5];
     let mut text = BASE[..BASE.find("[[runs]]").unwrap()].to_string();
@@ -226,6 +238,7 @@ fn with_noise_the_truth_lies_within_3_standard_deviations_on_every_seed() {
 /// limits is refused with the share named; a log with real-time jitter in its steps is accepted.
 #[test]
 fn a_servo_is_recognised_a_saturated_log_refused_and_a_jittered_one_accepted() {
+    let _g = heavy();
     let dir = TempDir::new("identify-kinds");
     let text = r#"
 name = "kinds"
@@ -308,6 +321,7 @@ name = "plain"
 /// 10% unless flagged as not pinned down.
 #[test]
 fn the_logs_of_a_real_time_run_are_accepted() {
+    let _g = heavy();
     let dir = TempDir::new("identify-rt");
     let out = dir.path().join("out");
     let robot = system_tests::robot_id("identrt");

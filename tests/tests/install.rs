@@ -53,7 +53,8 @@ fn install_puts_everything_in_place_keeps_configuration_and_follows_the_prefix()
     let scenario = root.join("etc/pioneer/scenario.toml");
     assert_eq!(
         std::fs::read_to_string(&scenario).unwrap(),
-        std::fs::read_to_string(workspace_root().join("scenarios/author-eight.toml")).unwrap()
+        std::fs::read_to_string(workspace_root().join("scenarios/deploy.toml")).unwrap(),
+        "the deploy profile is the installed scenario"
     );
     assert!(root.join("etc/pioneer/pioneer.env.example").is_file());
     // configuration an operator edited is kept; the new version goes beside it
@@ -229,6 +230,11 @@ fn the_installed_units_run_as_a_non_root_user_and_append_to_their_logs() {
     let second = Csv::read(&log);
     assert!(second.rows.len() > first.rows.len() + 10, "appended: {} then {}", first.rows.len(), second.rows.len());
     assert_eq!(&second.rows[..first.rows.len()], &first.rows[..], "the first session's rows are kept");
+    // the installed controller holds still until given work (the deploy profile, --idle): the
+    // first start and the restart with no kept mission send zeros only (issue 26)
+    for (name, v) in [("u_ref", second.f64s("u_ref")), ("w_ref", second.f64s("w_ref"))] {
+        assert!(v.iter().all(|x| *x == 0.0), "{name}: the installed controller moved the robot unasked");
+    }
     let mut rec = rec;
     rec.interrupt();
     assert!(rec.wait_exit(10 * S).is_some_and(|s| s.success()), "recorder:\n{}", rec.stderr());

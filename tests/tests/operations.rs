@@ -76,8 +76,11 @@ fn help_texts_say_the_defaults_the_processes_use() {
         assert!(para.contains(&periods), "{name} {flag} says the default ({periods}periods):\n{para}");
     }
     // the robot id and the scenario every launcher and process falls back to
-    let default = shared_types::config::Scenario::default();
-    for name in ["sim-system", "robot-system", "plant-sim run", "controller run"] {
+    // (robot-system runs the deploy profile; the others the paper's example)
+    let (paper, deploy) = (shared_types::config::Scenario::default(), shared_types::config::Scenario::deploy());
+    for (name, default) in
+        [("sim-system", &paper), ("robot-system", &deploy), ("plant-sim run", &paper), ("controller run", &paper)]
+    {
         let mut words = name.split(' ');
         let b = words.next().unwrap();
         let args: Vec<&str> = words.chain(["--help"]).collect();

@@ -38,7 +38,7 @@ fn robot_system_drives_the_robot_over_its_serial_link_and_stops_cleanly() {
     let robot = robot_id("robotsys");
     let out_dir = dir.path().join("out");
     let out = Command::new(bin("robot-system"))
-        .args(["--robot", &robot, "--pty", &tty, "--duration-s", "6", "--out"])
+        .args(["--robot", &robot, "--pty", &tty, "--duration-s", "6", "--drive-trajectory", "--out"])
         .arg(&out_dir)
         .env("RUST_LOG", "info")
         .output()
@@ -69,7 +69,7 @@ fn killing_robot_system_stops_the_robot_through_its_children() {
     let (mut e, tty, log) = emulator(&dir);
     let robot = robot_id("robotsyskill");
     let mut launcher = Command::new(bin("robot-system"))
-        .args(["--robot", &robot, "--pty", &tty, "--out"])
+        .args(["--robot", &robot, "--pty", &tty, "--drive-trajectory", "--out"])
         .arg(dir.path().join("out"))
         .stdout(Stdio::null())
         .stderr(Stdio::null())
@@ -184,7 +184,9 @@ fn the_systemd_units_verify_and_bind_the_controller_to_the_bridge() {
             let in_ctl = ch.contains(flag);
             match var {
                 "PIONEER_LINK" | "PIONEER_BRIDGE_RT" => assert!(in_bridge, "{var}: bridge-serial has no {flag}"),
-                "PIONEER_CONTROLLER_RT" => assert!(in_ctl, "{var}: controller has no {flag}"),
+                "PIONEER_CONTROLLER_RT" | "PIONEER_CONTROLLER_START" => {
+                    assert!(in_ctl, "{var}: controller has no {flag}")
+                }
                 _ => assert!(in_bridge && in_ctl, "{var}: {flag} missing in one binary"),
             }
         }
@@ -201,7 +203,7 @@ fn a_second_session_against_the_same_robot_starts_on_its_reference() {
     for session in 0..2 {
         let out_dir = dir.path().join(format!("out-{session}"));
         let out = Command::new(bin("robot-system"))
-            .args(["--robot", &robot, "--pty", &tty, "--duration-s", "8", "--no-record", "--out"])
+            .args(["--robot", &robot, "--pty", &tty, "--duration-s", "8", "--drive-trajectory", "--no-record", "--out"])
             .arg(&out_dir)
             .env("RUST_LOG", "info")
             .output()
@@ -227,14 +229,16 @@ fn a_second_session_against_the_same_robot_starts_on_its_reference() {
     e.wait_exit(10 * S);
 }
 
-/// Issue 17's servo figure, through the bridge and in real time: the emulator's firmware servo
-/// (`arcos --motion firmware`: the wheels reach the profiled setpoint, eq. (1) does not describe
-/// them), the robust law with its defaults and no delay set, adaptation from 20 s. Over the last
-/// 30 s of 110 s the mean distance error is at most 0.02 m, every estimate stays inside the
-/// projection box and off its edges, and the turn command changes sign less than 0.3 times a
-/// second more often than the reference's own turn rate does.
+/// Issue 17's servo figure, through the bridge and in real time, with the deploy profile
+/// (issue 26): the emulator's firmware servo (`arcos --motion firmware`: the wheels reach the
+/// profiled setpoint, eq. (1) does not describe them), `robot-system` with its defaults (the
+/// deploy profile: the robust law from 0 s, the P3-DX preset, kx = ky = 1, no delay set)
+/// asked to drive the author's eight for 420 s. Every 40 s window after 150 s has a mean
+/// distance error of at most 0.02 m, every estimate stays inside the projection box and off
+/// its edges, and the turn command changes sign less than 0.3 times a second more often than
+/// the reference's own turn rate does.
 #[test]
-fn the_robust_law_with_its_defaults_tracks_a_firmware_servo_through_the_bridge() {
+fn the_deploy_profile_tracks_a_firmware_servo_through_the_bridge_for_420_s() {
     let _g = serial();
     let dir = TempDir::new("robot-system-servo");
     let tty = dir.path().join("robot-tty").to_str().unwrap().to_string();
@@ -244,9 +248,8 @@ fn the_robust_law_with_its_defaults_tracks_a_firmware_servo_through_the_bridge()
     let robot = robot_id("robotservo");
     let out_dir = dir.path().join("out");
     let out = Command::new(bin("robot-system"))
-        .args(["--robot", &robot, "--pty", &tty, "--duration-s", "110", "--no-record", "--out"])
+        .args(["--robot", &robot, "--pty", &tty, "--duration-s", "420", "--drive-trajectory", "--no-record", "--out"])
         .arg(&out_dir)
-        .args(["--set", "controller.adaptation.law=robust", "--set", "controller.adaptation.start_s=20"])
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
@@ -256,12 +259,17 @@ fn the_robust_law_with_its_defaults_tracks_a_firmware_servo_through_the_bridge()
     let (t, err, w_ref, x_d, y_d) =
         (ctl.f64s("t"), ctl.f64s("dist_error"), ctl.f64s("w_ref"), ctl.f64s("x_d"), ctl.f64s("y_d"));
     let end = *t.last().unwrap();
-    let last: Vec<f64> = t.iter().zip(&err).filter(|(t, _)| **t >= end - 30.0).map(|(_, e)| *e).collect();
-    let mean = last.iter().sum::<f64>() / last.len() as f64;
-    eprintln!("mean distance error over the last 30 s: {mean:.4} m");
-    assert!(mean <= 0.02, "mean distance error over the last 30 s: {mean:.4} m");
-    // the projection box (the physical one: the controller's default)
-    let cfg = shared_types::config::ControllerConfig::default();
+    let mut from = 150.0;
+    while from + 40.0 <= end + 1e-9 {
+        let w: Vec<f64> =
+            t.iter().zip(&err).filter(|(t, _)| (from..from + 40.0).contains(*t)).map(|(_, e)| *e).collect();
+        let mean = w.iter().sum::<f64>() / w.len() as f64;
+        eprintln!("mean distance error over {from:.0}-{:.0} s: {mean:.4} m", from + 40.0);
+        assert!(mean <= 0.02, "mean distance error over {from:.0}-{:.0} s: {mean:.4} m", from + 40.0);
+        from += 40.0;
+    }
+    // the projection box (the physical one, around the deploy profile's estimate)
+    let cfg = shared_types::config::Scenario::deploy().controller;
     let theta0 = controller::Vec6::from(cfg.initial_estimate.resolve("x").unwrap().0);
     let (lo, hi) = controller::robust::bounds(&theta0, &cfg.adaptation.robust);
     for i in 0..6 {
@@ -286,4 +294,51 @@ fn the_robust_law_with_its_defaults_tracks_a_firmware_servo_through_the_bridge()
     let (cmd, reference) = (changes(&w_ref, &t), changes(&w_d, &t[2..]));
     eprintln!("sign changes of w_ref {cmd:.3}/s, of the reference's turn rate {reference:.3}/s");
     assert!(cmd - reference < 0.3, "the turn command chatters: {cmd:.3}/s against {reference:.3}/s");
+}
+
+/// `robot-system` as a robot team starts it (issue 26): the deploy profile, still until given
+/// work, then the README's square tracked to the centimetre through the bridge, on the
+/// emulator's paper motion (eq. 1 behind the firmware) and its firmware servo.
+#[test]
+fn robot_system_starts_still_and_tracks_the_readme_square_on_the_emulator() {
+    let _g = serial();
+    for motion in ["paper", "firmware"] {
+        let dir = TempDir::new(&format!("robot-system-square-{motion}"));
+        let tty = dir.path().join("robot-tty").to_str().unwrap().to_string();
+        let mut e = Proc::spawn("emulator", &bin("arcos"), &["--motion", motion, "--pty", &tty], dir.path());
+        e.wait_for("firmware emulator", 20 * S);
+        let robot = robot_id(&format!("rsq{motion}"));
+        let out_dir = dir.path().join("out");
+        let mut rs = Command::new(bin("robot-system"))
+            .args(["--robot", &robot, "--pty", &tty, "--duration-s", "60", "--no-record", "--out"])
+            .arg(&out_dir)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let csv = out_dir.join("controller.csv");
+        let t0 = Instant::now();
+        while !csv.exists() || Csv::read(&csv).rows.len() < 20 {
+            assert!(t0.elapsed() < 30 * S, "the controller answers the SIPs");
+            std::thread::sleep(S / 5);
+        }
+        let still = Csv::read(&csv).f64s("u_ref");
+        assert!(still.iter().all(|u| *u == 0.0), "{motion}: zeros only until given work");
+        let o = Command::new(bin("mission"))
+            .args(["--robot", &robot, "send", "--path", "1,0 1,1 0,1 0,0", "--wait"])
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(0), "{motion}: {}", String::from_utf8_lossy(&o.stdout));
+        let _ = rs.wait();
+        e.interrupt();
+        e.wait_exit(10 * S);
+        let log = Csv::read(&csv);
+        let (err, u) = (log.f64s("dist_error"), log.f64s("u_ref"));
+        let (a, b) = (u.iter().position(|v| *v != 0.0).unwrap(), u.iter().rposition(|v| *v != 0.0).unwrap());
+        let on = &err[a..=b];
+        let mean = on.iter().sum::<f64>() / on.len() as f64;
+        let max = on.iter().cloned().fold(0.0, f64::max);
+        eprintln!("the README square through robot-system, --motion {motion}: mean {mean:.4} m, max {max:.4} m");
+        assert!(mean <= 0.010 && max <= 0.030, "{motion}: mean {mean}, max {max}");
+    }
 }

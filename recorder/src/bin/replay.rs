@@ -116,7 +116,18 @@ fn run(args: Args) -> Result<ExitCode, String> {
     };
     let run_name = args.run.clone().or_else(|| (!what_if).then(|| header.run.clone()));
     let run = scenario.run_named(run_name.as_deref()).map_err(|e| e.to_string())?;
-    let fresh = || Controller::new(&run.controller, &run.trajectory, &base_dir).map_err(|e| e.to_string());
+    // a controller that started idle (the scenario says so, or `--idle`: its first telemetry is
+    // an idle step) is replayed idle
+    let first_idle = rec.records.iter().find_map(|r| match r {
+        Record::Telemetry { msg, .. } => Some(msg.flags & shared_types::messages::TELEMETRY_IDLE != 0),
+        _ => None,
+    });
+    let idle = run.controller.start == shared_types::config::StartMode::Idle || first_idle == Some(true);
+    let fresh = || {
+        Controller::new(&run.controller, &run.trajectory, &base_dir)
+            .map(|c| if idle { c.without_mission() } else { c })
+            .map_err(|e| e.to_string())
+    };
     let mut ctl = fresh()?;
     // the controller's sessions (a restart starts its commands' sequence over), and whether
     // the recording began after the first of them

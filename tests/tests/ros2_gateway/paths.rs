@@ -92,15 +92,13 @@ fn follow_a_path_from_the_peer(label: &str, domain: &str, robot_ns: Option<&str>
         Proc::spawn(name, &prog, &refs, dir.path())
     };
     let plant_log = dir.path().join("plant.csv");
-    let mut p = spawn("plant", "plant-sim", &["run", "--robot", &robot, "--log", s(&plant_log), "--time-scale", "3"]);
+    let pargs = ["run", "--robot", &robot, "--deploy", "--log", s(&plant_log), "--time-scale", "3"];
+    let mut p = spawn("plant", "plant-sim", &pargs);
     p.wait_for("plant-sim running", Duration::from_secs(30));
     let clog = dir.path().join("controller.csv");
-    // gains that track a rest-to-rest path tightly (the author's, kx = lx = 0.1, lag it by
-    // seconds): this test is about where the path goes, not about the law
-    let tight = ["--set", "controller.kinematic.kx=1.0", "--set", "controller.kinematic.ky=1.0"];
-    let tight2 = ["--set", "controller.kinematic.lx=0.3", "--set", "controller.kinematic.ly=0.3"];
-    let mut cargs = vec!["run", "--robot", &robot, "--log", s(&clog), "--idle"];
-    cargs.extend(tight.iter().chain(&tight2));
+    // the shipped defaults a robot team runs: the deploy profile (idle at start, missions
+    // tracked with the mission gains)
+    let cargs = ["run", "--robot", &robot, "--log", s(&clog), "--deploy"];
     let mut c = spawn("controller", "controller", &cargs);
     c.wait_for("first state", Duration::from_secs(30));
 
@@ -174,7 +172,8 @@ fn follow_a_path_from_the_peer(label: &str, domain: &str, robot_ns: Option<&str>
     let miss = (axle[0] - end[0]).hypot(axle[1] - end[1]);
     let turn = unwrap_angle(psi[k] - goal_yaw);
     eprintln!("{label}: the axle ends {miss:.4} m from the goal, {turn:.4} rad off its heading");
-    assert!(miss < 0.03, "the axle ends at {axle:?}, the goal is {end:?} ({miss:.3} m)");
+    // succeeded is reported only within the goal's tolerances (0.02 m, 0.05 rad)
+    assert!(miss <= 0.02, "the axle ends at {axle:?}, the goal is {end:?} ({miss:.3} m)");
     assert!(turn.abs() < 0.05, "heading {} vs the goal's {goal_yaw}", psi[k]);
 }
 

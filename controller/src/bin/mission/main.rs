@@ -6,8 +6,13 @@
 //! mission send --goto 2,1,1.57 --absolute   # a pose in the odometry frame
 //! mission send --csv path.csv         # a timed trajectory (t,x,y rows)
 //! mission send --eight 1,0.25 --wait  # the author's eight here, and wait for the outcome
-//! mission pause | resume | cancel [--all] | status [--watch] [--json]
+//! mission pause | resume | cancel [--all] | status [--watch [--until-done]] [--json]
 //! ```
+//!
+//! `send --wait` follows the mission to its end: on a terminal as one progress bar, otherwise
+//! one line per change of state. `status --watch` follows whatever is in force, mission after
+//! mission, one line per change, until Ctrl-C; with `--until-done` until the mission in force
+//! (on an idle robot: the next one) ends.
 //!
 //! Exit codes: 0 accepted (with `--wait`: succeeded), 2 bad input, 3 no controller answers for
 //! the robot, 4 refused (the reason is printed), 5 the mission failed or was cancelled
@@ -65,9 +70,12 @@ enum Command {
     },
     /// The mission in force and its progress.
     Status {
-        /// Follow it until it ends (one line per change).
+        /// Follow the missions, one line per change of state, until Ctrl-C.
         #[arg(long)]
         watch: bool,
+        /// With --watch: until the mission in force (on an idle robot, the next) ends.
+        #[arg(long, requires = "watch")]
+        until_done: bool,
     },
 }
 
@@ -218,35 +226,67 @@ impl Session {
         self.status.latest().ok().and_then(|(s, _)| s)
     }
 
-    /// Follows the status until mission `id` (0: whichever is in force) ends.
-    fn watch(&self, id: u64, once: bool) -> u8 {
-        let mut last: Option<(u64, u32, i64)> = None;
+    /// Follows the status: once, for ever, or until a mission ends (its id; 0: the one in
+    /// force, or on an idle robot the next). One line per change of state; with a mission to
+    /// wait for on a terminal, one progress bar instead.
+    fn watch(&self, until: Until) -> u8 {
+        let mut target = match until {
+            Until::Ends(id) if id != 0 => Some(id),
+            _ => None,
+        };
+        let bar =
+            (matches!(until, Until::Ends(_)) && !self.json && std::io::IsTerminal::is_terminal(&std::io::stdout()))
+                .then(|| {
+                    let bar = indicatif::ProgressBar::new(100);
+                    let style = indicatif::ProgressStyle::with_template("{bar:40} {pos:>3}% {msg}")
+                        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar());
+                    bar.set_style(style);
+                    bar
+                });
+        let mut last: Option<(u64, u32)> = None;
         let mut seen = Instant::now();
         let started = Instant::now();
         loop {
             if let Some(st) = self.newest() {
                 seen = Instant::now();
-                let key = (st.mission_id, st.state, (st.fraction * 100.0).round() as i64);
-                let ours = id == 0 || st.mission_id == id;
-                if last != Some(key) && (ours || once) {
-                    last = Some(key);
-                    print_status(&st, self.json);
-                }
                 let state = MissionState::from_code(st.state);
-                if once {
+                if until == Until::Once {
+                    println!("{}", status_line(&st, self.json));
                     return 0;
                 }
-                if ours && state.is_terminal() {
+                if target.is_none() && until == Until::Ends(0) && st.mission_id != 0 && !state.is_terminal() {
+                    target = Some(st.mission_id);
+                }
+                let ours = target.is_none_or(|t| st.mission_id == t);
+                if ours {
+                    if let Some(b) = &bar {
+                        if st.fraction.is_finite() {
+                            b.set_position((st.fraction * 100.0).round() as u64);
+                        }
+                        b.set_message(progress_message(&st));
+                    }
+                    if last != Some((st.mission_id, st.state)) {
+                        last = Some((st.mission_id, st.state));
+                        match &bar {
+                            Some(b) => b.println(status_line(&st, false)),
+                            None => println!("{}", status_line(&st, self.json)),
+                        }
+                    }
+                }
+                if target == Some(st.mission_id) && state.is_terminal() {
+                    if let Some(b) = &bar {
+                        b.finish_and_clear();
+                    }
                     return if state == MissionState::Succeeded { 0 } else { EXIT_NOT_DONE };
                 }
-                if ours && id == 0 && state == MissionState::Idle {
-                    return 0;
-                }
-            } else if once && started.elapsed() > self.timeout {
+            } else if until == Until::Once && started.elapsed() > self.timeout {
                 eprintln!("mission: error: no mission status from the controller within {:?}", self.timeout);
                 return EXIT_UNREACHABLE;
             }
             if seen.elapsed() > Duration::from_secs(5) && !self.client.served() {
+                if let Some(b) = &bar {
+                    b.abandon();
+                }
                 eprintln!("mission: error: the controller is gone");
                 return EXIT_UNREACHABLE;
             }
@@ -255,39 +295,71 @@ impl Session {
     }
 }
 
-fn print_status(st: &MissionStatus, json: bool) {
+/// How far `watch` follows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Until {
+    /// The status now, once.
+    Once,
+    /// Until Ctrl-C.
+    Forever,
+    /// Until this mission ends (0: the one in force, or the next).
+    Ends(u64),
+}
+
+fn num(v: f64) -> serde_json::Value {
+    if v.is_finite() {
+        serde_json::json!(v)
+    } else {
+        serde_json::Value::Null
+    }
+}
+
+/// The progress bar's message: the state, the error and the time left.
+fn progress_message(st: &MissionStatus) -> String {
+    let state = MissionState::from_code(st.state).name();
+    let err = if st.dist_error_m.is_finite() { format!(" | error {:.3} m", st.dist_error_m) } else { String::new() };
+    let left = if st.time_left_s.is_finite() { format!(" | {:.1} s left", st.time_left_s) } else { String::new() };
+    format!("mission {} {state}{err}{left}", st.mission_id)
+}
+
+fn status_line(st: &MissionStatus, json: bool) -> String {
     let state = MissionState::from_code(st.state).name();
     let kind = MissionKind::name(st.kind);
     if json {
-        let num = |v: f64| if v.is_finite() { serde_json::json!(v) } else { serde_json::Value::Null };
         let v = serde_json::json!({
             "mission": st.mission_id, "state": state, "kind": kind, "name": st.name.as_str(),
             "fraction": num(st.fraction), "dist_error_m": num(st.dist_error_m),
             "mean_dist_error_m": num(st.mean_dist_error_m), "time_left_s": num(st.time_left_s),
             "elapsed_s": num(st.elapsed_s), "queued": st.queued, "reason": st.reason.as_str(),
+            "goal_dist_m": num(st.goal_dist_m), "goal_heading_rad": num(st.goal_heading_rad),
+            "goal_tolerance_m": num(st.goal_tolerance_m), "heading_tolerance_rad": num(st.heading_tolerance_rad),
         });
-        println!("{v}");
-        return;
+        return v.to_string();
     }
     if st.mission_id == 0 {
-        println!(
-            "mission: none (idle){}",
-            if st.queued > 0 { format!(", {} queued", st.queued) } else { String::new() }
-        );
-        return;
+        let queued = if st.queued > 0 { format!(", {} queued", st.queued) } else { String::new() };
+        return format!("mission: none (idle){queued}");
     }
     let done = if st.fraction.is_finite() { format!(" {:.0}%", 100.0 * st.fraction) } else { String::new() };
     let left = if st.time_left_s.is_finite() { format!(" | {:.1} s left", st.time_left_s) } else { String::new() };
     let err = if st.dist_error_m.is_finite() { format!(" | error {:.3} m", st.dist_error_m) } else { String::new() };
     let mean =
         if st.mean_dist_error_m.is_finite() { format!(" (mean {:.3} m)", st.mean_dist_error_m) } else { String::new() };
+    let goal = if st.goal_dist_m.is_finite() {
+        format!(
+            " | goal {:.3} m, {:.3} rad (tolerances {} m, {} rad)",
+            st.goal_dist_m, st.goal_heading_rad, st.goal_tolerance_m, st.heading_tolerance_rad
+        )
+    } else {
+        String::new()
+    };
     let why = if st.reason.as_str().is_empty() { String::new() } else { format!(" | {}", st.reason.as_str()) };
-    println!(
-        "mission {} `{}` ({kind}) {state}{done}{err}{mean}{left} | {} queued{why}",
+    format!(
+        "mission {} `{}` ({kind}) {state}{done}{err}{mean}{left}{goal} | {} queued{why}",
         st.mission_id,
         st.name.as_str(),
         st.queued
-    );
+    )
 }
 
 fn run(cli: Cli) -> Result<u8, (u8, String)> {
@@ -315,9 +387,14 @@ fn run(cli: Cli) -> Result<u8, (u8, String)> {
             }
             ("cancel".into(), r, false)
         }
-        Command::Status { watch } => {
+        Command::Status { watch, until_done } => {
             // the status topic has history 1: the newest is there at once
-            return Ok(s.watch(0, !watch));
+            let until = match (watch, until_done) {
+                (false, _) => Until::Once,
+                (true, false) => Until::Forever,
+                (true, true) => Until::Ends(0),
+            };
+            return Ok(s.watch(until));
         }
     };
     let reply = s.ask(&req)?;
@@ -325,7 +402,7 @@ fn run(cli: Cli) -> Result<u8, (u8, String)> {
     if reply.accepted != 1 {
         return Ok(EXIT_REFUSED);
     }
-    Ok(if wait { s.watch(reply.mission_id, false) } else { 0 })
+    Ok(if wait { s.watch(Until::Ends(reply.mission_id)) } else { 0 })
 }
 
 fn main() -> ExitCode {
