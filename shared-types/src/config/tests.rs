@@ -123,3 +123,27 @@ fn missing_file_names_the_path() {
     let e = Scenario::load(Path::new("/nonexistent/scenario.toml")).unwrap_err().to_string();
     assert!(e.contains("/nonexistent/scenario.toml"), "{e}");
 }
+
+#[test]
+fn the_mission_tolerances_and_gains_are_checked_with_their_key() {
+    for (key, value) in [
+        ("goal_tolerance_m", "nan"),
+        ("heading_tolerance_rad", "inf"),
+        ("path_tolerance_m", "-0.01"),
+        ("turn_in_place_above_deg", "170.0"),
+        ("lateral_accel_mps2", "0.0"),
+    ] {
+        let e = err(&format!("{MINIMAL}[controller.mission]\n{key} = {value}\n"));
+        assert!(e.contains(&format!("controller.mission.{key}")), "{key}: {e}");
+    }
+    let e = err(&format!("{MINIMAL}[controller.mission]\nkinematic = {{ kx = 0.0 }}\n"));
+    assert!(e.contains("controller.mission.kinematic.kx"), "{e}");
+}
+
+#[test]
+fn the_shipped_deploy_profile_is_valid_and_starts_idle() {
+    let d = Scenario::deploy();
+    assert_eq!(d.controller.start, crate::config::StartMode::Idle);
+    assert_eq!(d.controller.adaptation.law, crate::config::UpdateLaw::Robust);
+    assert_eq!(d.controller.mission.kinematic, crate::config::MissionConfig::default().kinematic);
+}
