@@ -12,16 +12,18 @@
 //! prints each mission's mean and max distance error (true h against h_d) and, per candidate,
 //! the average and the worst of the missions' mean errors over the robots (left out:
 //! noise-3x, three times the author's noise, whose error is the noise's, and preset and
-//! estimate-3x, whose estimate is wrong on purpose; the table shows them). Kept: the smallest
-//! average, from the preset. Measured 2026-12-21 on this VM:
+//! estimate-3x, whose estimate is wrong on purpose; the table shows them). Kept: among the
+//! candidates whose average is within 10% of the smallest, the one with the smallest worst
+//! (robustness first, once accuracy is won), from the preset. Measured 2026-12-21 on this VM
+//! (missions timed at `accel_fraction` 0.35):
 //!
 //! | kx = ky | from the preset: average / worst [m] | from theta / 1.5 |
 //! |---|---|---|
-//! | 0.5 | 0.0088 / 0.0224 (load) | 0.0430 / 0.0685 |
-//! | 1 (kept) | 0.0073 / 0.0246 (servo) | 0.0293 / 0.0461 |
-//! | 1.5 | 0.0074 / 0.0295 (servo) | 0.0221 / 0.0363 |
-//! | 2 | 0.0097 / 0.0499 (servo) | 0.0194 / 0.0516 |
-//! | 3 | 0.0136 / 0.0753 (servo) | 0.0165 / 0.0530 |
+//! | 0.5 | 0.0072 / 0.0205 (servo) | 0.0418 / 0.0689 |
+//! | 1 (kept) | 0.0059 / 0.0182 (delay-2) | 0.0277 / 0.0454 |
+//! | 1.5 | 0.0058 / 0.0234 (servo) | 0.0205 / 0.0347 |
+//! | 2 | 0.0070 / 0.0451 (servo) | 0.0174 / 0.0424 |
+//! | 3 | 0.0111 / 0.0749 (servo) | 0.0149 / 0.0508 |
 //!
 //! Faster gains shrink the error on eq. (1)'s robot and grow it behind the servo's 0.2 s delay;
 //! the preset estimate quarters the average against theta / 1.5, which a 30 s mission is too

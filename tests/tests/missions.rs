@@ -175,7 +175,8 @@ fn pause_holds_the_robot_and_resume_continues_exactly_where_it_left_off() {
     assert_eq!((r.accepted, MissionState::from_code(r.state)), (1, MissionState::Paused), "{r:?}");
     let from = paused.rows.len();
     paused.run(10.0);
-    let hold = &paused.rows[from + 40..];
+    // at rest within 4.3 s (0.45 m/s at accel_fraction 0.35 of du_max), then held
+    let hold = &paused.rows[from + 50..];
     let frozen = hold[0].h_d;
     for x in hold {
         assert_eq!(x.h_d, frozen, "the reference is frozen while paused");
@@ -500,9 +501,10 @@ mod deploy_defaults {
             "mission {} says it was {why}",
             ids[0]
         );
-        // the L driven once: the axle's path about as long as the L
+        // the L driven once: h's path as long as the L (1.4 m) and its corner turned in place
+        // (a quarter of a circle of radius a, 0.31 m), not twice that
         let travelled: f64 = sim.rows.windows(2).map(|w| dist(w[1].h, w[0].h)).sum();
-        assert!(travelled < 1.4 * 1.2, "travelled {travelled} m for an L of 1.4 m");
+        assert!(travelled < 2.0, "travelled {travelled} m for an L of 1.4 m and its corner");
         assert_eq!(sim.status().queued, 0);
         assert_eq!(MissionState::from_code(sim.status().state), MissionState::Succeeded, "nothing ran after it");
     }

@@ -77,7 +77,9 @@ impl Default for MissionConfig {
         Self {
             kinematic: KinematicGains { kx: 1.0, ky: 1.0, lx: 0.3, ly: 0.3 },
             speed_fraction: 0.6,
-            accel_fraction: 0.5,
+            // behind a firmware's acceleration profile, decelerating at half of du_max left
+            // the robot 3.5 cm behind at every stop (the README's square on the emulator)
+            accel_fraction: 0.35,
             lateral_accel_mps2: 0.25,
             path_tolerance_m: 0.03,
             turn_in_place_above_deg: 80.0,
