@@ -144,6 +144,15 @@ fn a_root_directory_this_user_cannot_write_is_named_with_the_fix() {
         assert!(err.starts_with(&format!("{name}: error: the iceoryx2 root directory {root}")), "{name}: {err}");
         assert!(err.contains("not writable by uid 65534") && err.contains("PIONEER_IOX2_ROOT"), "{name}: {err}");
     }
+    // a root whose parent is missing (a /run/pioneer that systemd did not make): the parent is
+    // named, and no stale directory is to be removed
+    let missing = dir.path().join("no-such-run/iceoryx2");
+    let o = as_nobody("mission", &["--robot", &robot, "status"], &[("PIONEER_IOX2_ROOT", missing.to_str().unwrap())]);
+    let err = text(&o.stderr);
+    assert_ne!(o.status.code(), Some(0), "{err}");
+    let parent = dir.path().join("no-such-run");
+    assert!(err.contains(&format!("its parent {} is missing", parent.display())), "{err}");
+    assert!(!err.contains("rm -r"), "nothing to remove: {err}");
     // a directory the user owns: made with its permissions, and the processes run there
     let own = dir.path().join("own");
     std::fs::create_dir(&own).unwrap();

@@ -120,9 +120,29 @@ fn env_file(path: &Path) -> HashMap<String, String> {
         .filter(|l| !l.trim_start().starts_with('#') && l.contains('='))
         .map(|l| {
             let (k, v) = l.split_once('=').unwrap();
-            (k.trim().to_string(), v.trim().to_string())
+            // systemd removes the double quotes around a value
+            let v = v.trim();
+            let v = v.strip_prefix('"').and_then(|v| v.strip_suffix('"')).unwrap_or(v);
+            (k.trim().to_string(), v.to_string())
         })
         .collect()
+}
+
+/// A shell that sources the environment file sees what systemd passes (issue 28: a unit's
+/// command can be run by hand).
+#[test]
+fn a_shell_sources_the_environment_file_as_systemd_reads_it() {
+    let example = workspace_root().join("deploy/pioneer.env.example");
+    let by_systemd = env_file(&example);
+    assert!(by_systemd.len() >= 7, "{by_systemd:?}");
+    let script = format!("set -a; . '{}'; set +a; env", example.display());
+    let o = Command::new("sh").args(["-c", &script]).env_clear().output().unwrap();
+    assert!(o.status.success(), "sh cannot source it: {}", text(&o.stderr));
+    let out = text(&o.stdout);
+    for (k, v) in &by_systemd {
+        let line = format!("{k}={v}");
+        assert!(out.lines().any(|l| l == line), "the shell sees {k} otherwise than systemd ({line}):\n{out}");
+    }
 }
 
 /// An ExecStart line as systemd would run it for instance `id`: `%i`, `${STATE_DIRECTORY}` and

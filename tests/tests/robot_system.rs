@@ -180,7 +180,9 @@ fn the_systemd_units_verify_and_bind_the_controller_to_the_bridge() {
     let (bh, ch) = (help("bridge-serial"), help("controller"));
     for line in env.lines().filter(|l| l.starts_with("PIONEER_")) {
         let (var, value) = line.split_once('=').unwrap();
-        for flag in value.split_whitespace().filter(|w| w.starts_with("--")) {
+        // double-quoted, as systemd and a shell both read it
+        assert!(value.starts_with('"') && value.ends_with('"'), "{var}: quoted: {value}");
+        for flag in value.trim_matches('"').split_whitespace().filter(|w| w.starts_with("--")) {
             let in_bridge = bh.contains(flag);
             let in_ctl = ch.contains(flag);
             match var {

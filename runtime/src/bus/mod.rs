@@ -87,7 +87,7 @@ pub enum BusError {
         pid: Option<i32>,
     },
     /// The iceoryx2 root directory cannot be used by this user.
-    #[error("the iceoryx2 root directory {dir}: {why}; set {ROOT_ENV} to a directory this user may write (the units use /run/pioneer/iceoryx2), or remove the stale one (`sudo rm -r {dir}`) so that it is made again with this user's permissions")]
+    #[error("the iceoryx2 root directory {dir}: {why}")]
     Root {
         /// The directory.
         dir: String,

@@ -29,7 +29,7 @@ pub(super) fn config_for(robot: &str) -> Result<Config, BusError> {
     let dir = root.display().to_string().trim_end_matches('/').to_string();
     let root_err = |why: String| BusError::Root { dir: dir.clone(), why };
     if !root.is_absolute() {
-        return Err(root_err("not an absolute path".into()));
+        return Err(root_err(format!("not an absolute path; set {ROOT_ENV} to an absolute path")));
     }
     // each level: used if this user may write it, made (with this user's permissions) if missing
     for d in [root.clone(), root.join("nodes"), root.join("nodes").join(robot)] {
@@ -45,13 +45,22 @@ pub(super) fn config_for(robot: &str) -> Result<Config, BusError> {
                     let (owner, mode) = (m.uid(), m.mode() & 0o7777);
                     let what = d.display();
                     return Err(root_err(format!(
-                        "{what} is not writable by uid {me} (owner uid {owner}, mode {mode:o})"
+                        "{what} is not writable by uid {me} (owner uid {owner}, mode {mode:o}); set {ROOT_ENV} to a \
+                         directory this user may write (the units use /run/pioneer/iceoryx2), or remove the stale \
+                         one (`sudo rm -r {what}`) so that it is made again with this user's permissions"
                     )));
                 }
             }
-            Err(_) => std::fs::create_dir(&d)
-                .or_else(|e| if d.is_dir() { Ok(()) } else { Err(e) })
-                .map_err(|e| root_err(format!("cannot create {}: {e}", d.display())))?,
+            Err(_) => std::fs::create_dir(&d).or_else(|e| if d.is_dir() { Ok(()) } else { Err(e) }).map_err(|e| {
+                // the remedy is the parent's: nothing stale to remove
+                let parent = d.parent().map_or(String::from("/"), |p| p.display().to_string());
+                let why = if std::path::Path::new(&parent).is_dir() { "is not writable by this user" } else { "is missing" };
+                root_err(format!(
+                    "cannot create {}: {e}: its parent {parent} {why}; make {parent} for this user (the units' \
+                     RuntimeDirectory=pioneer makes /run/pioneer) or set {ROOT_ENV} to a directory this user may write",
+                    d.display()
+                ))
+            })?,
         }
     }
     let mut config = Config::default();
