@@ -54,7 +54,8 @@ pub(super) fn config_for(robot: &str) -> Result<Config, BusError> {
             Err(_) => std::fs::create_dir(&d).or_else(|e| if d.is_dir() { Ok(()) } else { Err(e) }).map_err(|e| {
                 // the remedy is the parent's: nothing stale to remove
                 let parent = d.parent().map_or(String::from("/"), |p| p.display().to_string());
-                let why = if std::path::Path::new(&parent).is_dir() { "is not writable by this user" } else { "is missing" };
+                let why =
+                    if std::path::Path::new(&parent).is_dir() { "is not writable by this user" } else { "is missing" };
                 root_err(format!(
                     "cannot create {}: {e}: its parent {parent} {why}; make {parent} for this user (the units' \
                      RuntimeDirectory=pioneer makes /run/pioneer) or set {ROOT_ENV} to a directory this user may write",
