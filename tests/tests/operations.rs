@@ -406,3 +406,30 @@ fn a_long_run_on_a_terminal_shows_a_progress_bar_with_the_logs_above_it_whole() 
     assert!(!text(&o.stderr).contains("s simulated"), "{}", text(&o.stderr));
     assert!(text(&o.stderr).contains("controller ready"), "the children's logs as before");
 }
+
+/// With `--json`, a live summary's figures are a JSON object of numbers, not a string holding
+/// one (issue 28): what a log shipper or `jq .stats.mean_dist_error_m` reads.
+#[test]
+fn json_logs_carry_the_summaries_figures_as_numbers() {
+    let _g = serial();
+    let dir = TempDir::new("json-stats");
+    let robot = robot_id("jsonstats");
+    let o = output(
+        "sim-system",
+        &["--robot", &robot, "--json", "--duration-s", "60", "--no-record", "--out", dir.path().to_str().unwrap()],
+    );
+    let err = text(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let stats: Vec<serde_json::Value> = err
+        .lines()
+        .filter(|l| l.starts_with('{'))
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter_map(|v| v.get("stats").cloned())
+        .collect();
+    assert!(!stats.is_empty(), "no summary in the JSON logs:\n{err}");
+    for s in &stats {
+        assert!(s.is_object(), "stats as an object: {s}");
+    }
+    let with_error = stats.iter().find(|s| s.get("mean_dist_error_m").is_some()).unwrap_or_else(|| panic!("{stats:?}"));
+    assert!(with_error["mean_dist_error_m"].is_f64(), "a number: {with_error}");
+}

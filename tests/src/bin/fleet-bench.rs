@@ -127,7 +127,7 @@ fn run_totals(stderr: &str) -> Vec<serde_json::Value> {
         .lines()
         .filter(|l| l.starts_with('{'))
         .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
-        .filter_map(|v| v.get("stats").and_then(|s| s.as_str()).and_then(|s| serde_json::from_str(s).ok()))
+        .filter_map(|v| v.get("stats").filter(|s| s.is_object()).cloned())
         .filter(|s: &serde_json::Value| s["scope"] == "run")
         .collect()
 }
