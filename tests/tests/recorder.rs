@@ -279,11 +279,25 @@ fn the_live_view_serves_decodable_messages_to_foxglove_websocket_clients_of_both
         eprint!("{stdout}");
     }
     drop(stalled);
+    // a client the server refuses (a plain HTTP request, no WebSocket upgrade): counted as
+    // refused, not among the clients served (issue 28)
+    {
+        use std::io::{Read, Write};
+        let mut c = std::net::TcpStream::connect(format!("127.0.0.1:{port}")).unwrap();
+        let head = "GET / HTTP/1.1\r\nHost: x\r\n\r\n";
+        c.write_all(head.as_bytes()).unwrap();
+        c.set_read_timeout(Some(5 * S)).unwrap();
+        let mut resp = [0u8; 64];
+        let n = c.read(&mut resp).unwrap_or(0);
+        let line = String::from_utf8_lossy(&resp[..n]).to_string();
+        assert!(!line.starts_with("HTTP/1.1 101"), "refused: {line}");
+    }
     stop(&mut ctl);
     stop(&mut plant);
     stop(&mut v);
     let err = v.stderr();
     assert!(err.contains("sdk_clients=1") && err.contains("websocket_v1_clients=2"), "{err}");
+    assert!(err.contains("refused_clients=1"), "{err}");
 }
 
 #[test]

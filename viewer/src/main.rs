@@ -123,6 +123,7 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         messages = sent,
         sdk_clients = relayed.sdk.load(Relaxed),
         websocket_v1_clients = relayed.websocket_v1.load(Relaxed),
+        refused_clients = relayed.refused.load(Relaxed),
         dropped_connections = relayed.dropped.load(Relaxed),
         "viewer stopped"
     );

@@ -31,10 +31,13 @@ const NEW: &str = "foxglove.sdk.v1";
 /// What the relay counted.
 #[derive(Debug, Default)]
 pub struct RelayCounts {
-    /// Connections that spoke the current name.
+    /// Connections served under the current name.
     pub sdk: AtomicU64,
-    /// Connections that asked for `foxglove.websocket.v1`.
+    /// Connections served under `foxglove.websocket.v1`.
     pub websocket_v1: AtomicU64,
+    /// Connections the server refused (no WebSocket upgrade, no subprotocol it speaks): counted
+    /// apart, not among the clients served.
+    pub refused: AtomicU64,
     /// Connections dropped: no request head in time, too long, or refused (too many).
     pub dropped: AtomicU64,
     open: AtomicUsize,
@@ -127,18 +130,22 @@ fn serve(mut client: TcpStream, upstream: SocketAddr, counts: &RelayCounts) -> i
     client.set_read_timeout(None)?;
     let rewritten = rewrite_request(&head);
     let old = rewritten.is_some();
-    let counter = if old { &counts.websocket_v1 } else { &counts.sdk };
-    counter.fetch_add(1, Ordering::Relaxed);
     let mut server = TcpStream::connect(upstream)?;
     server.set_nodelay(true)?;
     client.set_nodelay(true)?;
     server.write_all(rewritten.as_deref().unwrap_or(&head).as_bytes())?;
     server.write_all(&rest)?;
-    if old {
-        let (resp, rest) = read_head(&mut server)?;
-        client.write_all(rewrite_response(&resp).as_bytes())?;
-        client.write_all(&rest)?;
-    }
+    // the server's answer says whether the client is served (101 Switching Protocols)
+    let (resp, rest) = read_head(&mut server)?;
+    let served = resp.split(' ').nth(1) == Some("101");
+    let counter = match (served, old) {
+        (false, _) => &counts.refused,
+        (true, true) => &counts.websocket_v1,
+        (true, false) => &counts.sdk,
+    };
+    counter.fetch_add(1, Ordering::Relaxed);
+    client.write_all(if old { rewrite_response(&resp) } else { resp }.as_bytes())?;
+    client.write_all(&rest)?;
     let (c2, s2) = (client.try_clone()?, server.try_clone()?);
     let up = std::thread::Builder::new().name("relay-up".into()).spawn(move || pipe(c2, s2))?;
     pipe(server, client);
