@@ -36,8 +36,17 @@ fn install_puts_everything_in_place_keeps_configuration_and_follows_the_prefix()
     let root = dir.path().join("root");
     let o = install(&["--destdir", root.to_str().unwrap(), "--robot", "r1"]);
     assert!(o.status.success(), "{}{}", text(&o.stdout), text(&o.stderr));
-    for b in ["bridge-serial", "controller", "recorder", "robot-system", "mission", "replay", "viewer", "ros2-gateway"]
-    {
+    for b in [
+        "bridge-serial",
+        "controller",
+        "recorder",
+        "robot-system",
+        "mission",
+        "replay",
+        "viewer",
+        "ros2-gateway",
+        "identify",
+    ] {
         let p = root.join("usr/local/bin").join(b);
         assert!(p.is_file(), "{} installed", p.display());
         let v = Command::new(&p).arg("--version").output().unwrap();
@@ -126,6 +135,19 @@ fn env_file(path: &Path) -> HashMap<String, String> {
             (k.trim().to_string(), v.to_string())
         })
         .collect()
+}
+
+/// `install.sh --help` prints its whole comment block: every line of it, none broken.
+#[test]
+fn install_help_prints_its_whole_usage() {
+    let o = install(&["--help"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let help = text(&o.stdout);
+    let script = std::fs::read_to_string(workspace_root().join("deploy/install.sh")).unwrap();
+    let block: Vec<&str> = script.lines().skip(1).take_while(|l| l.starts_with('#')).collect();
+    assert_eq!(help.lines().count(), block.len(), "{help}");
+    assert!(help.trim_end().ends_with("(and pioneer-ros2-gateway@ID to see the robot from ROS 2)"), "{help}");
+    assert!(help.lines().next().unwrap().ends_with("recorder,") && !help.contains("\nros2-gateway),\n"), "{help}");
 }
 
 /// A shell that sources the environment file sees what systemd passes (issue 28: a unit's

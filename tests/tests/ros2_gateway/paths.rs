@@ -156,6 +156,9 @@ fn follow_a_path_from_the_peer(label: &str, domain: &str, robot_ns: Option<&str>
     assert_eq!(last["values"]["kind"].as_str(), Some("path"), "{last}");
     eprintln!("{label}: succeeded: {last}");
     let mean: f64 = last["values"]["mean_dist_error_m"].as_str().unwrap().parse().unwrap();
+    // the last distance error is kept after success, not NaN (issue 28)
+    let now: f64 = last["values"]["dist_error_m"].as_str().unwrap().parse().unwrap();
+    assert!(now.is_finite(), "{last}");
     assert!(mean < 0.05, "mean distance error {mean} m over the path");
     std::thread::sleep(Duration::from_secs(1));
     stop(&mut g);
