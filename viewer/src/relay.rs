@@ -135,8 +135,12 @@ fn serve(mut client: TcpStream, upstream: SocketAddr, counts: &RelayCounts) -> i
     client.set_nodelay(true)?;
     server.write_all(rewritten.as_deref().unwrap_or(&head).as_bytes())?;
     server.write_all(&rest)?;
-    // the server's answer says whether the client is served (101 Switching Protocols)
-    let (resp, rest) = read_head(&mut server)?;
+    // the server's answer says whether the client is served (101 Switching Protocols); one
+    // that closes without a whole answer refused it too
+    let Ok((resp, rest)) = read_head(&mut server) else {
+        counts.refused.fetch_add(1, Ordering::Relaxed);
+        return Ok(());
+    };
     let served = resp.split(' ').nth(1) == Some("101");
     let counter = match (served, old) {
         (false, _) => &counts.refused,
