@@ -351,10 +351,6 @@ fn a_restarted_controller_takes_the_mission_up_from_the_kept_record() {
     assert_eq!(MissionState::from_code(fresh.mission_status(now).state), MissionState::Idle);
 }
 
-/// What a robot team gets with nothing set (issue 26): the built-in scenario as it ships (the
-/// paper's gains for its eight, the author's wrong estimate, noise), idle, given missions; the
-/// deploy profile of `[controller.mission]` tracks them.
-
 /// What a robot team gets with nothing set (issue 26): the deploy profile
 /// (`scenarios/deploy.toml`, idle at start) given missions.
 mod deploy_defaults {
