@@ -433,3 +433,44 @@ fn json_logs_carry_the_summaries_figures_as_numbers() {
     let with_error = stats.iter().find(|s| s.get("mean_dist_error_m").is_some()).unwrap_or_else(|| panic!("{stats:?}"));
     assert!(with_error["mean_dist_error_m"].is_f64(), "a number: {with_error}");
 }
+
+/// `mission send --wait` on a terminal draws one progress bar (issue 26): the state lines are
+/// printed once each above it, never one per percent, and the bar reaches the mission's end.
+#[test]
+fn mission_send_wait_on_a_terminal_shows_one_progress_bar() {
+    let _g = serial();
+    if Command::new("script").arg("--version").output().is_err() {
+        eprintln!("skipped: no `script` (util-linux) for a pseudo-terminal");
+        return;
+    }
+    let dir = TempDir::new("mission-bar");
+    let robot = robot_id("missionbar");
+    let plant_log = dir.path().join("plant.csv");
+    let p = Proc::spawn(
+        "plant",
+        &bin("plant-sim"),
+        &["run", "--robot", &robot, "--time-scale", "5", "--log", plant_log.to_str().unwrap()],
+        dir.path(),
+    );
+    p.wait_for("plant-sim running", Duration::from_secs(30));
+    let c = Proc::spawn("controller", &bin("controller"), &["run", "--robot", &robot, "--deploy"], dir.path());
+    c.wait_for("first state", Duration::from_secs(30));
+    let line = format!("{} --robot {robot} send --path 1.5,0 --name bar --wait", bin("mission").display());
+    let typescript = dir.path().join("typescript");
+    let st = Command::new("script")
+        .args(["-qec", &line])
+        .arg(&typescript)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    let screen = on_screen(&std::fs::read(&typescript).unwrap());
+    let all = screen.join("\n");
+    assert_eq!(st.code(), Some(0), "{all}");
+    // the bar: its message names the mission and the time left; it was redrawn as it moved
+    let bars = screen.iter().filter(|l| l.contains("% mission ") && l.contains("s left")).count();
+    assert!(bars >= 2, "a bar on the terminal:\n{all}");
+    // the state lines once each: active and succeeded (not one line per percent)
+    let lines = |state: &str| screen.iter().filter(|l| l.starts_with("mission ") && l.contains(state)).count();
+    assert_eq!((lines(") active "), lines(") succeeded ")), (1, 1), "{all}");
+}
