@@ -365,6 +365,21 @@ fn on_screen(bytes: &[u8]) -> Vec<String> {
     out.lines().map(str::to_string).filter(|l| !l.trim().is_empty()).collect()
 }
 
+/// Runs the shell command `line` on a pseudo-terminal (`script`): its exit status and the
+/// screen's lines.
+fn on_a_terminal(line: &str, dir: &std::path::Path) -> (std::process::ExitStatus, Vec<String>) {
+    let typescript = dir.join("typescript");
+    let st = Command::new("script")
+        .args(["-qec", line])
+        .arg(&typescript)
+        .env_remove("CARGO")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    (st, on_screen(&std::fs::read(&typescript).unwrap()))
+}
+
 #[test]
 fn a_long_run_on_a_terminal_shows_a_progress_bar_with_the_logs_above_it_whole() {
     let _g = serial();
@@ -377,16 +392,7 @@ fn a_long_run_on_a_terminal_shows_a_progress_bar_with_the_logs_above_it_whole() 
     let out = dir.path().join("out");
     let line =
         format!("{} --robot {robot} --duration-s 40 --no-record --out {}", bin("sim-system").display(), out.display());
-    let typescript = dir.path().join("typescript");
-    let st = Command::new("script")
-        .args(["-qec", &line])
-        .arg(&typescript)
-        .env_remove("CARGO")
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .status()
-        .unwrap();
-    let screen = on_screen(&std::fs::read(&typescript).unwrap());
+    let (st, screen) = on_a_terminal(&line, dir.path());
     let all = screen.join("\n");
     assert_eq!(st.code(), Some(0), "{all}");
     assert!(screen.iter().any(|l| l.contains("/40 s simulated")), "a bar on the terminal:\n{all}");
@@ -456,15 +462,7 @@ fn mission_send_wait_on_a_terminal_shows_one_progress_bar() {
     let c = Proc::spawn("controller", &bin("controller"), &["run", "--robot", &robot, "--deploy"], dir.path());
     c.wait_for("first state", Duration::from_secs(30));
     let line = format!("{} --robot {robot} send --path 1.5,0 --name bar --wait", bin("mission").display());
-    let typescript = dir.path().join("typescript");
-    let st = Command::new("script")
-        .args(["-qec", &line])
-        .arg(&typescript)
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .status()
-        .unwrap();
-    let screen = on_screen(&std::fs::read(&typescript).unwrap());
+    let (st, screen) = on_a_terminal(&line, dir.path());
     let all = screen.join("\n");
     assert_eq!(st.code(), Some(0), "{all}");
     // the bar: its message names the mission and the time left; it was redrawn as it moved
