@@ -265,7 +265,7 @@ impl BridgeNode {
                         u,
                         w,
                         epoch: self.epoch,
-                        _pad: 0,
+                        guard: 0,
                         session_start_ns: self.session_start,
                     })
                 }

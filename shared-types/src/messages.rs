@@ -37,11 +37,137 @@ pub struct RobotState {
     /// Odometry epoch: changes whenever the state source restarts or reconnects to a robot whose
     /// odometry was reset, so that the pose jumps to another frame.
     pub epoch: u32,
-    /// Explicit padding.
-    pub _pad: u32,
+    /// The collision guard's verdict on the command that acted over the period this state
+    /// ends (`GUARD_*` flags in bits 0-7, the clearance ahead in mm in bits 8-31; 0: no
+    /// guard). Read it with [`RobotState::guard`].
+    pub guard: u32,
     /// Monotonic time at which the robot side's session (the mission) began [ns]: the origin of
     /// trajectory time, so a restarted controller continues the reference where the mission is.
     pub session_start_ns: u64,
+}
+
+/// Guard flag: the collision guard is on for this robot.
+pub const GUARD_ON: u32 = 1;
+/// Guard flag: the command was slowed (the braking distance, the slow zone or an unknown sector).
+pub const GUARD_LIMITING: u32 = 1 << 1;
+/// Guard flag: the robot is held stopped: an obstacle within the standoff along its motion.
+pub const GUARD_STOPPED: u32 = 1 << 2;
+/// Guard flag: a bumper is pressed: only motion away from it is allowed.
+pub const GUARD_BUMPER: u32 = 1 << 3;
+/// Guard flag: a sector the robot moves into is unknown (stale, silent or switched-off sonar):
+/// its speed is capped.
+pub const GUARD_UNKNOWN: u32 = 1 << 4;
+
+/// The guard's word of a [`RobotState`], decoded.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GuardStatus {
+    /// `GUARD_*` flags.
+    pub flags: u32,
+    /// Free distance [m] along the motion the command asked for before the footprint comes
+    /// within the standoff (capped at 16 km; the sonar's maximum when nothing is seen).
+    pub clearance_m: f64,
+}
+
+impl GuardStatus {
+    /// The word: flags in bits 0-7, the clearance in mm in bits 8-31.
+    pub fn encode(&self) -> u32 {
+        let mm = (self.clearance_m.max(0.0) * 1000.0).round().min(0xFF_FFFF as f64) as u32;
+        (self.flags & 0xFF) | (mm << 8)
+    }
+
+    /// Whether the guard changed the command (so the wheels did not do what the controller
+    /// asked): limited, stopped or bumped.
+    pub fn intervened(&self) -> bool {
+        self.flags & (GUARD_LIMITING | GUARD_STOPPED | GUARD_BUMPER) != 0
+    }
+}
+
+impl RobotState {
+    /// The collision guard's verdict on the period this state ends.
+    pub fn guard(&self) -> GuardStatus {
+        GuardStatus { flags: self.guard & 0xFF, clearance_m: (self.guard >> 8) as f64 / 1000.0 }
+    }
+}
+
+/// A range reading as the robot sensed it.
+pub const RANGE_ECHO: u32 = 0;
+/// No echo within the maximum range (the range reads as the maximum).
+pub const RANGE_NO_ECHO: u32 = 1;
+/// Not a reading: a range of 0, above the maximum, or a disc the ring does not have (counted;
+/// the guard treats the disc's sector as unknown).
+pub const RANGE_INVALID: u32 = 2;
+
+/// One disc's reading, in `base_link`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("pioneer::RangeReading"))]
+pub struct RangeReading {
+    /// Monotonic time it was read [ns] (the robot side's clock, as the state's stamp).
+    pub read_ns: u64,
+    /// The disc's position [m] and facing [rad] in `base_link`.
+    pub x_m: f64,
+    /// Left [m].
+    pub y_m: f64,
+    /// Facing [rad].
+    pub th_rad: f64,
+    /// The range [m] from the disc along its facing.
+    pub range_m: f64,
+    /// The disc's index in the ring.
+    pub disc: u32,
+    /// `RANGE_*`.
+    pub status: u32,
+}
+
+/// What the robot sensed over one period (`<robot>/ranges`): the sonar readings taken since the
+/// last state, and the bumpers. Published with each state, by plant-sim (from its world) and
+/// by the bridge (from the SIP).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("pioneer::Ranges"))]
+pub struct Ranges {
+    /// Monotonic time of the state they go with [ns].
+    pub timestamp_ns: u64,
+    /// That state's sequence number.
+    pub state_seq: u64,
+    /// The ring's maximum range [m] (a reading at it is no echo).
+    pub max_range_m: f64,
+    /// Readings used in `readings`.
+    pub count: u32,
+    /// The STALL AND BUMPERS bits (aria-protocol.md 2.6; bumpers in 1-7 rear and 9-15 front).
+    pub stall_bumpers: u32,
+    /// The readings, oldest first.
+    pub readings: [RangeReading; crate::sonar::MAX_DISCS],
+}
+
+impl Default for Ranges {
+    fn default() -> Self {
+        Ranges {
+            timestamp_ns: 0,
+            state_seq: 0,
+            max_range_m: 0.0,
+            count: 0,
+            stall_bumpers: 0,
+            readings: [RangeReading::default(); crate::sonar::MAX_DISCS],
+        }
+    }
+}
+
+impl Ranges {
+    /// The readings used.
+    pub fn used(&self) -> &[RangeReading] {
+        &self.readings[..(self.count as usize).min(crate::sonar::MAX_DISCS)]
+    }
+
+    /// Adds a reading; false (and nothing added) when full.
+    pub fn push(&mut self, r: RangeReading) -> bool {
+        let n = self.count as usize;
+        if n >= crate::sonar::MAX_DISCS {
+            return false;
+        }
+        self.readings[n] = r;
+        self.count += 1;
+        true
+    }
 }
 
 /// A velocity command for the robot's own velocity loops: the paper's v_ref = [u_ref, w_ref].

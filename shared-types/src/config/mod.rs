@@ -7,6 +7,7 @@
 
 mod check;
 mod controller;
+mod guard;
 mod mission;
 pub mod overrides;
 mod plant;
@@ -21,6 +22,7 @@ pub use controller::{
     AdaptationConfig, BoundsKind, CompensationForm, ControllerConfig, DerivativeConfig, DerivativeKind, DynamicConfig,
     KinematicGains, OnReset, Predictor, Projection, RobustConfig, StartMode, UpdateLaw,
 };
+pub use guard::{AppearingWall, GuardConfig, SensorsConfig, SonarKind, WorldConfig};
 pub use mission::{MissionConfig, OnNewSession};
 pub use plant::{
     DeadZoneConfig, DisturbanceConfig, Limits, LoadConfig, NoiseConfig, PlantConfig, PlantModel, Quantization,
@@ -202,6 +204,15 @@ pub struct Scenario {
     /// Settings of the processes (ignored by the in-process runner).
     #[serde(default)]
     pub runtime: RuntimeConfig,
+    /// The collision guard at the wheels (plant-sim, the bridge).
+    #[serde(default)]
+    pub guard: GuardConfig,
+    /// The robot's range sensors (the sonar ring).
+    #[serde(default)]
+    pub sensors: SensorsConfig,
+    /// The simulated robot's world (plant-sim, the emulator): walls, obstacles that appear.
+    #[serde(default)]
+    pub world: WorldConfig,
 }
 
 impl Default for Scenario {
@@ -219,6 +230,9 @@ impl Default for Scenario {
             windows: vec![Window { from_s: 60.0, to_s: 100.0 }, Window { from_s: 170.0, to_s: 200.0 }],
             runs: vec![RunConfig { name: "adaptive".into(), ..Default::default() }],
             runtime: RuntimeConfig::default(),
+            guard: GuardConfig::default(),
+            sensors: SensorsConfig::default(),
+            world: WorldConfig::default(),
         }
     }
 }
@@ -281,6 +295,9 @@ impl Scenario {
         }
         self.trajectory.validate("trajectory")?;
         self.runtime.validate("runtime")?;
+        self.guard.validate("guard", self.plant.limits.du_max)?;
+        self.sensors.validate("sensors")?;
+        self.world.validate("world")?;
         for (i, w) in self.windows.iter().enumerate() {
             check::within(&format!("windows[{i}].from_s"), w.from_s, 0.0, check::range::TIME_S)?;
             check::within(&format!("windows[{i}].to_s"), w.to_s, 0.0, check::range::TIME_S)?;

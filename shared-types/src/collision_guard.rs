@@ -1,0 +1,443 @@
+//! The collision guard (DESIGN.md safety layer 0): the one rule plant-sim and the bridge apply
+//! to every command before it reaches the wheels, whatever sent it (the controller,
+//! teleoperation, a stray publisher). Like [`crate::command_check`], it is sans-IO: readings,
+//! odometry and time are arguments, nothing allocates.
+//!
+//! - **What it knows.** Each disc's last reading, placed in the odometry frame with the pose
+//!   odometry had when it was read (interpolated in a short pose history), and brought into the
+//!   robot's frame with the pose now. An echo is an obstacle point on the disc's axis (as ARIA's
+//!   range devices place it); no echo (the maximum) is free space; the bumpers from the STALL
+//!   AND BUMPERS bits.
+//! - **Free distance.** Along the arc the command asks for (u, w: a circle of radius u / w about
+//!   (0, u / w) in `base_link`, a line when w = 0), the arc length the footprint (a circle of
+//!   `radius_m` about the axle centre) inflated by the standoff can travel before it touches an
+//!   obstacle point; in closed form per point.
+//! - **Speed allowed.** The robot must still stop before the standoff at `decel_mps2`, counting
+//!   the link's latency and one period (T): v T + v^2 / (2 decel) <= free. Within the slow zone
+//!   the speed is capped at `slow_speed_mps`; moving into a sector whose discs are unknown (no
+//!   reading for `max_age_s`, a disc that never answered, an invalid reading, sonar off), at
+//!   `unknown_speed_mps`. A slowed command keeps its arc (u and w scaled together); a stopped one
+//!   keeps only its turn in place (w), which sweeps nothing new with a circular footprint.
+//! - **Away is free.** Points behind the motion never limit it: backing away from a wall, or
+//!   driving away from what is behind, is not limited.
+//! - **Bumpers.** A pressed front bumper stops the robot at once and allows only backing (u < 0);
+//!   a pressed rear one only u > 0; both, nothing. Turning in place is refused while pressed.
+//!
+//! Known limits (documented in the README): a disc that is dead but reads the maximum looks like
+//! free space; its neighbours' beams overlap its own, so a wall dead ahead is still seen. An
+//! obstacle between two beams, below or above the ring is not seen at all.
+
+use crate::config::GuardConfig;
+use crate::messages::{
+    GuardStatus, Ranges, GUARD_BUMPER, GUARD_LIMITING, GUARD_ON, GUARD_STOPPED, GUARD_UNKNOWN, RANGE_ECHO,
+    RANGE_NO_ECHO,
+};
+use crate::sonar::{bumpers, SonarLayout, MAX_DISCS};
+
+/// The guard's settings, resolved.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GuardRules {
+    /// Whether it acts at all.
+    pub on: bool,
+    /// Footprint radius [m].
+    pub radius_m: f64,
+    /// Stop zone [m].
+    pub standoff_m: f64,
+    /// Slow zone [m] (> standoff).
+    pub slow_zone_m: f64,
+    /// Speed cap in the slow zone [m/s].
+    pub slow_speed_mps: f64,
+    /// Deceleration counted on [m/s^2].
+    pub decel_mps2: f64,
+    /// Reaction time before braking: latency plus one period [s].
+    pub react_s: f64,
+    /// Readings older than this are unknown [ns].
+    pub max_age_ns: u64,
+    /// Speed cap towards unknown sectors [m/s].
+    pub unknown_speed_mps: f64,
+    /// Half-width of the sector a disc counts for [rad].
+    pub sector_rad: f64,
+    /// The ring.
+    pub layout: SonarLayout,
+}
+
+impl GuardRules {
+    /// From the scenario's `[guard]`, the ring, and the period [s].
+    pub fn new(cfg: &GuardConfig, layout: SonarLayout, period_s: f64) -> Self {
+        Self {
+            on: cfg.on(&layout),
+            radius_m: cfg.radius_m,
+            standoff_m: cfg.standoff_m,
+            slow_zone_m: cfg.slow_zone_m,
+            slow_speed_mps: cfg.slow_speed_mps,
+            decel_mps2: cfg.decel_mps2,
+            react_s: cfg.latency_s + period_s,
+            max_age_ns: (cfg.max_age_s * 1e9) as u64,
+            unknown_speed_mps: cfg.unknown_speed_mps,
+            sector_rad: cfg.sector_deg.to_radians(),
+            layout,
+        }
+    }
+
+    /// The highest speed [m/s] from which the robot stops within `free` [m] (less a centimetre:
+    /// a robot creeping up on the standoff comes to rest before it, not a hair inside).
+    pub fn speed_for(&self, free: f64) -> f64 {
+        let free = free - STOP_MARGIN_M;
+        if free <= 0.0 {
+            return 0.0;
+        }
+        let (a, t) = (self.decel_mps2, self.react_s);
+        a * (-t + (t * t + 2.0 * free / a).sqrt())
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Kind {
+    Never,
+    Echo,
+    NoEcho,
+    Invalid,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Seen {
+    at_ns: u64,
+    /// The obstacle point in the odometry frame (an echo).
+    p: (f64, f64),
+    kind: Kind,
+}
+
+/// Counts of the guard's interventions and of the readings it could not use.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct GuardCounts {
+    /// Commands guarded.
+    pub commands: u64,
+    /// Commands slowed (braking distance, slow zone, unknown sector).
+    pub limited: u64,
+    /// Commands stopped (within the standoff).
+    pub stopped: u64,
+    /// Commands refused or stopped by a pressed bumper.
+    pub bumper: u64,
+    /// Commands capped because a sector they move into is unknown.
+    pub unknown: u64,
+    /// Readings that were not readings (range 0, above the maximum, unknown disc, overflow).
+    pub invalid_readings: u64,
+}
+
+/// Something to say once (the shell logs it, rate-limited).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GuardNews {
+    /// These discs (a bit per disc) became unknown: stale, silent or invalid.
+    Unknown(u32),
+    /// Every disc reads again.
+    AllKnown,
+    /// A bumper was pressed (front, rear).
+    Bumped(bool, bool),
+    /// The bumpers were released.
+    Released,
+}
+
+const POSES: usize = 16;
+
+/// The braking curve ends this short of the standoff [m].
+const STOP_MARGIN_M: f64 = 0.01;
+
+/// The guard's state.
+#[derive(Debug, Clone)]
+pub struct CollisionGuard {
+    rules: GuardRules,
+    seen: [Seen; MAX_DISCS],
+    /// Odometry history: (time, x, y, psi), a ring.
+    poses: [(u64, f64, f64, f64); POSES],
+    n_poses: usize,
+    head: usize,
+    epoch: Option<u32>,
+    bumped: (bool, bool),
+    unknown_mask: u32,
+    news: Option<GuardNews>,
+    last: GuardStatus,
+    counts: GuardCounts,
+}
+
+/// The footprint's free arc length along (u, w) among `points` (robot frame), inflated radius
+/// `r`; `horizon` when nothing is in the way. Points behind the motion do not count.
+pub fn free_along(u: f64, w: f64, r: f64, points: impl Iterator<Item = (f64, f64)>, horizon: f64) -> f64 {
+    let mut free = horizon;
+    if u == 0.0 {
+        return free; // turning in place: a circle about its centre sweeps nothing new
+    }
+    let s = u.signum();
+    let k = w / u;
+    for (px, py) in points {
+        let d2 = px * px + py * py;
+        if d2 < r * r {
+            // inside the inflated footprint: only motion towards it is refused
+            if s * px > 0.0 {
+                return 0.0;
+            }
+            continue;
+        }
+        let d = if k.abs() < 1e-6 {
+            let ahead = s * px;
+            if ahead <= 0.0 || py.abs() >= r {
+                continue;
+            }
+            ahead - (r * r - py * py).sqrt()
+        } else {
+            // the axle turns about c = (0, 1/k) at the robot's rate w
+            let cy = 1.0 / k;
+            let rho = cy.abs();
+            let (dx, dy) = (px, py - cy);
+            let dd = dx.hypot(dy);
+            let cos_gap = (rho * rho + dd * dd - r * r) / (2.0 * rho * dd);
+            if cos_gap >= 1.0 {
+                continue; // the circle of travel passes farther than r from the point
+            }
+            let gap = cos_gap.max(-1.0).acos();
+            // the angle the axle's radius vector a0 = (0, -cy) turns, in w's sense, onto dp
+            let a0 = (-cy).atan2(0.0);
+            let sigma = w.signum();
+            let beta = (sigma * (dy.atan2(dx) - a0)).rem_euclid(std::f64::consts::TAU);
+            let phi = beta - gap;
+            if phi < 0.0 {
+                // numerically at the contact circle already: treat as touching if ahead
+                if s * px > 0.0 {
+                    return 0.0;
+                }
+                continue;
+            }
+            phi * rho
+        };
+        free = free.min(d.max(0.0));
+    }
+    free
+}
+
+fn wrap(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
+
+impl CollisionGuard {
+    /// A guard with `rules`, knowing nothing yet (every sector unknown).
+    pub fn new(rules: GuardRules) -> Self {
+        Self {
+            rules,
+            seen: [Seen { at_ns: 0, p: (0.0, 0.0), kind: Kind::Never }; MAX_DISCS],
+            poses: [(0, 0.0, 0.0, 0.0); POSES],
+            n_poses: 0,
+            head: 0,
+            epoch: None,
+            bumped: (false, false),
+            unknown_mask: 0,
+            news: None,
+            last: GuardStatus { flags: if rules.on { GUARD_ON } else { 0 }, clearance_m: rules.layout.max_range_m },
+            counts: GuardCounts::default(),
+        }
+    }
+
+    /// The rules.
+    pub fn rules(&self) -> &GuardRules {
+        &self.rules
+    }
+
+    /// Whether it acts.
+    pub fn on(&self) -> bool {
+        self.rules.on
+    }
+
+    /// The verdict on the last command guarded.
+    pub fn status(&self) -> GuardStatus {
+        self.last
+    }
+
+    /// The counts so far.
+    pub fn counts(&self) -> GuardCounts {
+        self.counts
+    }
+
+    /// Something to say, once.
+    pub fn take_news(&mut self) -> Option<GuardNews> {
+        self.news.take()
+    }
+
+    /// Discs (a bit each) whose sector is unknown at the last command.
+    pub fn unknown_discs(&self) -> u32 {
+        self.unknown_mask
+    }
+
+    /// Odometry at `at_ns`: the pose (axle centre, heading) in frame `epoch`. A new epoch is a
+    /// new frame: what was seen in the old one is forgotten.
+    pub fn observe_odometry(&mut self, at_ns: u64, epoch: u32, x: f64, y: f64, psi: f64) {
+        if self.epoch != Some(epoch) {
+            self.epoch = Some(epoch);
+            self.n_poses = 0;
+            for s in &mut self.seen {
+                s.kind = Kind::Never;
+            }
+        }
+        if !(x.is_finite() && y.is_finite() && psi.is_finite()) {
+            return;
+        }
+        self.poses[self.head] = (at_ns, x, y, psi);
+        self.head = (self.head + 1) % POSES;
+        self.n_poses = (self.n_poses + 1).min(POSES);
+    }
+
+    fn latest_pose(&self) -> Option<(u64, f64, f64, f64)> {
+        (self.n_poses > 0).then(|| self.poses[(self.head + POSES - 1) % POSES])
+    }
+
+    /// The pose odometry had at `t` (linear between the two poses about it; the nearest outside).
+    fn pose_at(&self, t: u64) -> Option<(f64, f64, f64)> {
+        let mut before: Option<(u64, f64, f64, f64)> = None;
+        let mut after: Option<(u64, f64, f64, f64)> = None;
+        for i in 0..self.n_poses {
+            let p = self.poses[(self.head + POSES - 1 - i) % POSES];
+            if p.0 <= t {
+                before = Some(p);
+                break;
+            }
+            after = Some(p);
+        }
+        match (before, after) {
+            (Some(b), Some(a)) if a.0 > b.0 => {
+                let f = (t - b.0) as f64 / (a.0 - b.0) as f64;
+                Some((b.1 + f * (a.1 - b.1), b.2 + f * (a.2 - b.2), b.3 + f * (a.3 - b.3)))
+            }
+            (Some(p), _) | (None, Some(p)) => Some((p.1, p.2, p.3)),
+            (None, None) => None,
+        }
+    }
+
+    /// What the robot sensed (after the odometry of the same period): each reading placed in the
+    /// odometry frame, the bumpers.
+    pub fn observe_ranges(&mut self, r: &Ranges) {
+        let (front, rear) = bumpers((r.stall_bumpers & 0xFFFF) as u16);
+        if (front, rear) != self.bumped {
+            self.news = Some(if front || rear { GuardNews::Bumped(front, rear) } else { GuardNews::Released });
+            self.bumped = (front, rear);
+        }
+        for reading in r.used() {
+            let i = reading.disc as usize;
+            let Some(disc) = self.rules.layout.discs().get(i).copied() else {
+                self.counts.invalid_readings += 1;
+                continue;
+            };
+            let pose = self.pose_at(reading.read_ns);
+            let seen = &mut self.seen[i];
+            seen.at_ns = reading.read_ns;
+            match reading.status {
+                RANGE_NO_ECHO => seen.kind = Kind::NoEcho,
+                RANGE_ECHO if reading.range_m.is_finite() && reading.range_m > 0.0 => {
+                    let Some((x, y, psi)) = pose else {
+                        seen.kind = Kind::Never;
+                        continue;
+                    };
+                    let (bx, by) =
+                        (disc.x_m + reading.range_m * disc.th_rad.cos(), disc.y_m + reading.range_m * disc.th_rad.sin());
+                    let (s, c) = psi.sin_cos();
+                    seen.p = (x + c * bx - s * by, y + s * bx + c * by);
+                    seen.kind = Kind::Echo;
+                }
+                _ => {
+                    seen.kind = Kind::Invalid;
+                    self.counts.invalid_readings += 1;
+                }
+            }
+        }
+    }
+
+    /// The command (u, w) to send at `now_ns` in place of (u_ref, w_ref). Non-finite input is
+    /// the caller's (the command check makes it a stop first).
+    pub fn limit(&mut self, now_ns: u64, u_ref: f64, w_ref: f64) -> (f64, f64) {
+        let rules = self.rules;
+        if !rules.on {
+            self.last = GuardStatus { flags: 0, clearance_m: rules.layout.max_range_m };
+            return (u_ref, w_ref);
+        }
+        self.counts.commands += 1;
+        let mut flags = GUARD_ON;
+        let (front, rear) = self.bumped;
+        if front || rear {
+            flags |= GUARD_BUMPER;
+            let away = (front && !rear && u_ref < 0.0) || (rear && !front && u_ref > 0.0);
+            if !away {
+                let moving = u_ref != 0.0 || w_ref != 0.0;
+                if moving {
+                    self.counts.bumper += 1;
+                    flags |= GUARD_STOPPED;
+                }
+                self.last = GuardStatus { flags, clearance_m: 0.0 };
+                return (0.0, 0.0);
+            }
+        }
+        // where everything seen is now, in the robot's frame
+        let pose = self.latest_pose();
+        let (u_travel, w_travel) = if u_ref == 0.0 { (0.0, w_ref) } else { (u_ref, w_ref) };
+        let max_age = rules.max_age_ns;
+        let mut unknown = 0u32;
+        let travel = if u_travel >= 0.0 { 0.0 } else { std::f64::consts::PI };
+        for (i, d) in rules.layout.discs().iter().enumerate() {
+            let s = &self.seen[i];
+            let stale = s.kind == Kind::Never || s.kind == Kind::Invalid || now_ns.saturating_sub(s.at_ns) > max_age;
+            if stale && wrap(d.th_rad - travel).abs() <= rules.sector_rad {
+                unknown |= 1 << i;
+            }
+        }
+        let inflated = rules.radius_m + rules.standoff_m;
+        let horizon = rules.layout.max_range_m;
+        let free = match pose {
+            None => 0.0,
+            Some((_, x, y, psi)) => {
+                let (s, c) = psi.sin_cos();
+                let points = self.seen.iter().take(rules.layout.len()).filter(|p| {
+                    p.kind == Kind::Echo && now_ns.saturating_sub(p.at_ns) <= max_age
+                });
+                let points = points.map(|p| {
+                    let (dx, dy) = (p.p.0 - x, p.p.1 - y);
+                    (c * dx + s * dy, -s * dx + c * dy)
+                });
+                free_along(u_travel, w_travel, inflated, points, horizon)
+            }
+        };
+        let mut allowed = rules.speed_for(free);
+        if free < rules.slow_zone_m - rules.standoff_m {
+            allowed = allowed.min(rules.slow_speed_mps);
+        }
+        if unknown != 0 || pose.is_none() {
+            allowed = allowed.min(rules.unknown_speed_mps);
+        }
+        if unknown != self.unknown_mask {
+            let newly = unknown & !self.unknown_mask;
+            if newly != 0 {
+                self.news = Some(GuardNews::Unknown(unknown));
+            } else if unknown == 0 {
+                self.news = Some(GuardNews::AllKnown);
+            }
+            self.unknown_mask = unknown;
+        }
+        let speed = u_ref.abs();
+        let clearance = free + rules.standoff_m;
+        let out = if speed <= allowed {
+            (u_ref, w_ref)
+        } else if allowed <= 0.0 || free <= 0.0 {
+            flags |= GUARD_STOPPED;
+            self.counts.stopped += 1;
+            (0.0, w_ref)
+        } else {
+            flags |= GUARD_LIMITING;
+            self.counts.limited += 1;
+            let f = allowed / speed;
+            (u_ref * f, w_ref * f)
+        };
+        if unknown != 0 && speed > rules.unknown_speed_mps {
+            flags |= GUARD_UNKNOWN;
+            self.counts.unknown += 1;
+        }
+        self.last = GuardStatus { flags, clearance_m: clearance };
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests;
