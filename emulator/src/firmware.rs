@@ -14,7 +14,6 @@ use plant_sim::node::LogRow;
 use shared_types::VelocityCommand;
 
 use crate::body::Body;
-use crate::sonar::SonarRing;
 
 /// The firmware's servo cycle [ns].
 pub const SERVO_NS: u64 = 5_000_000;
@@ -23,7 +22,6 @@ pub const SERVO_NS: u64 = 5_000_000;
 pub struct Firmware {
     server: Server,
     body: Body,
-    sonar: SonarRing,
     start_ns: u64,
     next_servo: u64,
     sip_seq: u64,
@@ -32,9 +30,9 @@ pub struct Firmware {
 }
 
 impl Firmware {
-    /// `server` driving `body` with `sonar`, from `start_ns`.
-    pub fn new(server: Server, body: Body, sonar: SonarRing, start_ns: u64) -> Self {
-        Self { server, body, sonar, start_ns, next_servo: start_ns, sip_seq: 0, logged: (f64::NAN, f64::NAN) }
+    /// `server` driving `body` (its world's sonar), from `start_ns`.
+    pub fn new(server: Server, body: Body, start_ns: u64) -> Self {
+        Self { server, body, start_ns, next_servo: start_ns, sip_seq: 0, logged: (f64::NAN, f64::NAN) }
     }
 
     /// The firmware side.
@@ -74,7 +72,7 @@ impl Firmware {
         let (u, w) = self.server.servo(at, pose, (s[3], s[4]));
         self.body.drive(u, w);
         let server = &self.server;
-        self.sonar.fire_due(at, self.body.map(), pose, |d| server.sonar_enabled(d));
+        self.body.world_mut().fire_due(at, pose, |d| server.sonar_enabled(d));
     }
 
     /// The SIP cycle at `at`: the servo, then the SIP (while open) with the sensors. The row
@@ -85,8 +83,12 @@ impl Firmware {
         if self.server.is_open() {
             self.sip_seq += 1;
         }
-        let (readings, n) = self.sonar.take();
-        let sensors = Sensors { sonars: &readings[..n], stall_bumpers: self.body.take_stall_bumpers() };
+        let (fired, n) = self.body.world_mut().take_readings();
+        let mut readings = [(0u8, 0u16); shared_types::sonar::MAX_DISCS];
+        for (r, f) in readings.iter_mut().zip(&fired[..n]) {
+            *r = (f.0, f.1);
+        }
+        let sensors = Sensors { sonars: &readings[..n], stall_bumpers: self.body.world_mut().take_stall_bumpers() };
         self.server.sip_with((s[0], s[1], s[2]), (s[3], s[4]), &sensors);
         self.row(at, self.server.commanded())
     }

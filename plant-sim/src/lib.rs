@@ -17,6 +17,7 @@ pub mod plant;
 pub mod quantize;
 pub mod servo;
 pub mod state_log;
+pub mod world;
 
 pub use model::{Model, ModelState};
 pub use plant::Plant;

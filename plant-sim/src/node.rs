@@ -13,10 +13,16 @@
 //! [`RealTimePlant::handle_command`] and [`RealTimePlant::handle_timeout`] with the time.
 //! Nothing here allocates or does I/O; the log rows come back as values.
 
+use shared_types::collision_guard::CollisionGuard;
 use shared_types::command_check::{CommandRules, Judgement};
-use shared_types::{RobotState, VelocityCommand};
+use shared_types::{Ranges, RobotState, VelocityCommand};
 
+use crate::world::World;
 use crate::{ModelState, Plant};
+
+/// With walls about, the period is integrated in steps of at most this [s], each checked for
+/// contact and each firing the sonar when due.
+const WORLD_STEP_S: f64 = 0.005;
 
 /// How the core runs.
 #[derive(Debug, Clone, Copy)]
@@ -161,11 +167,16 @@ pub struct RealTimePlant {
     totals: Counts,
     /// The last command taken was implausible: held stopped until a plausible one comes.
     fault: bool,
+    /// The robot's world (walls, sonar, bumpers) and the collision guard on its ranges.
+    world: World,
+    guard: CollisionGuard,
+    /// What the robot sensed over the period that ended, for the bus.
+    ranges: Ranges,
 }
 
 impl RealTimePlant {
-    /// The core around `plant`.
-    pub fn new(plant: Plant, timing: Timing) -> Self {
+    /// The core around `plant`, in `world`, with every command through `guard`.
+    pub fn new(plant: Plant, timing: Timing, world: World, guard: CollisionGuard) -> Self {
         Self {
             plant,
             timing,
@@ -183,7 +194,70 @@ impl RealTimePlant {
             counts: Counts::default(),
             totals: Counts::default(),
             fault: false,
+            world,
+            guard,
+            ranges: Ranges::default(),
         }
+    }
+
+    /// The collision guard (its status and counts).
+    pub fn guard(&self) -> &CollisionGuard {
+        &self.guard
+    }
+
+    /// The collision guard, to take its news.
+    pub fn guard_mut(&mut self) -> &mut CollisionGuard {
+        &mut self.guard
+    }
+
+    /// The world.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// What the robot sensed over the period the last published state ends.
+    pub fn ranges(&self) -> &Ranges {
+        &self.ranges
+    }
+
+    /// Steps the plant `dt` [s] under `cmd` in the world: with walls, in short steps each
+    /// checked for contact, the sonar firing when due from the true pose; in open space in one
+    /// step (as without a world: the same numbers), the sonar's firings of the period after it.
+    fn advance(&mut self, dt: f64, cmd: &VelocityCommand) {
+        self.plant.command(cmd);
+        if self.world.map().lines.is_empty() && !self.world.walls_to_come() {
+            self.plant.integrate(dt);
+            let s = *self.plant.true_state();
+            self.world.fire_until(self.simulated_ns(), (s[0], s[1], s[2]));
+            return;
+        }
+        let mut left = dt;
+        while left > 1e-12 {
+            let h = left.min(WORLD_STEP_S);
+            let before = *self.plant.true_state();
+            self.plant.integrate(h);
+            left -= h;
+            let now = self.simulated_ns();
+            self.world.appear_due(now);
+            self.world.after_step(&mut self.plant, &before);
+            let s = *self.plant.true_state();
+            self.world.fire_until(now, (s[0], s[1], s[2]));
+        }
+    }
+
+    /// The clock states are stamped with [ns]: wall time in real time, simulated when scaled.
+    fn stamp_clock(&self, now: u64) -> u64 {
+        if self.scaled() {
+            self.simulated_ns()
+        } else {
+            now
+        }
+    }
+
+    /// The guard's verdict on `cmd` at `now`: what the wheels get.
+    fn guarded(&mut self, now: u64, cmd: VelocityCommand) -> VelocityCommand {
+        let (u, w) = self.guard.limit(self.stamp_clock(now), cmd.u_ref, cmd.w_ref);
+        VelocityCommand { u_ref: u, w_ref: w, ..cmd }
     }
 
     /// The plant.
@@ -271,6 +345,8 @@ impl RealTimePlant {
             Some(a) if !self.stopping() && (self.fresh || self.stale_at.is_some()) => a.cmd,
             _ => zero,
         };
+        // safety layer 0: what the ranges allow, whatever was sent
+        let acting = self.guarded(now, acting);
         let latency_ns = self.answer_latency_ns;
         let row = |t, state, command, mono_ns, latency_ns| {
             Some(LogRow { t, seq: p.seq, state, command, mono_ns, latency_ns })
@@ -279,15 +355,15 @@ impl RealTimePlant {
             Some(at) if acting != zero => {
                 let head = (at.saturating_sub(p.at_ns) as f64 * 1e-9 * self.timing.time_scale).clamp(0.0, total);
                 let first = row(p.t, p.true_state, acting, p.at_ns, latency_ns);
-                self.plant.step(head, &acting);
+                self.advance(head, &acting);
                 let second = row(p.t + head, *self.plant.true_state(), zero, at, None);
                 if total > head {
-                    self.plant.step(total - head, &zero);
+                    self.advance(total - head, &zero);
                 }
                 [first, second]
             }
             _ => {
-                self.plant.step(total, &acting);
+                self.advance(total, &acting);
                 [row(p.t, p.true_state, acting, p.at_ns, latency_ns), None]
             }
         }
@@ -300,6 +376,13 @@ impl RealTimePlant {
         let mut state = self.plant.measure(stamp);
         state.session_start_ns = start;
         state.epoch = self.epoch;
+        // what the robot sensed since the last state, on the states' clock
+        let sim_now = self.simulated_ns();
+        self.ranges =
+            self.world.take_ranges(stamp, state.seq, |fired| stamp.saturating_sub(sim_now.saturating_sub(fired)));
+        self.guard.observe_odometry(stamp, state.epoch, state.x, state.y, state.psi, state.u);
+        self.guard.observe_ranges(&self.ranges);
+        state.guard = self.guard.status().encode();
         self.counts.states += 1;
         self.answered = false;
         self.answer_latency_ns = None;
@@ -406,7 +489,9 @@ impl RealTimePlant {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use shared_types::collision_guard::GuardRules;
     use shared_types::config::{Limits, PlantConfig};
+    use shared_types::sonar::SonarLayout;
 
     const MS: u64 = 1_000_000;
 
@@ -416,7 +501,15 @@ mod tests {
         RealTimePlant::new(
             plant,
             Timing { period_s: 0.1, time_scale: 1.0, command_timeout_ns: 250 * MS, start_ns: 0, rules },
+            World::open(),
+            unguarded(),
         )
+    }
+
+    /// The guard switched off: these tests are about the command stream.
+    pub(super) fn unguarded() -> CollisionGuard {
+        let cfg = shared_types::config::GuardConfig { enabled: Some(false), ..Default::default() };
+        CollisionGuard::new(GuardRules::new(&cfg, SonarLayout::p3dx(), 0.1))
     }
 
     fn cmd(state_seq: u64, u: f64) -> VelocityCommand {
@@ -534,7 +627,7 @@ mod fault_tests {
         let plant = Plant::new(&PlantConfig::default(), 0.15).unwrap();
         let rules = CommandRules::new(&Limits::default(), 2.0, 100 * MS);
         let timing = Timing { period_s: 0.1, time_scale: 1.0, command_timeout_ns: 250 * MS, start_ns: 0, rules };
-        let mut c = RealTimePlant::new(plant, timing);
+        let mut c = RealTimePlant::new(plant, timing, World::open(), super::tests::unguarded());
         let mut t = 0;
         let drive = |c: &mut RealTimePlant, u: f64, t: &mut u64| {
             *t += 100 * MS;
@@ -569,7 +662,7 @@ mod fault_tests {
         let plant = Plant::new(&PlantConfig::default(), 0.15).unwrap();
         let rules = CommandRules::new(&Limits::default(), 2.0, 100 * MS);
         let timing = Timing { period_s: 0.1, time_scale: 1.0, command_timeout_ns: 250 * MS, start_ns: 0, rules };
-        let mut c = RealTimePlant::new(plant, timing);
+        let mut c = RealTimePlant::new(plant, timing, World::open(), super::tests::unguarded());
         c.handle_tick(1000 * MS, 0);
         let s = c.publish(1000 * MS);
         let cmd =
@@ -580,5 +673,66 @@ mod fault_tests {
         assert!(matches!(c.handle_command(1001 * MS, cmd(1001 * MS)).0, Received::Answered { .. }));
         let n = c.take_counts();
         assert_eq!((n.misstamped, n.answered), (4, 1));
+    }
+}
+
+#[cfg(test)]
+mod world_tests {
+    use super::*;
+    use crate::world::{Map, SonarConfig, SonarRing};
+    use shared_types::collision_guard::GuardRules;
+    use shared_types::config::{GuardConfig, Limits, PlantConfig, Scenario};
+    use shared_types::sonar::SonarLayout;
+
+    const MS: u64 = 1_000_000;
+
+    /// The deploy profile's plant in a world with a wall across x = `wall`, the guard on.
+    fn core(wall: f64) -> RealTimePlant {
+        let sc = Scenario::deploy();
+        let plant = Plant::new(&sc.plant, 0.15).unwrap();
+        let rules = CommandRules::new(&Limits::default(), 2.0, 100 * MS);
+        let map = Map::parse(&format!("LINES\n{0} -3000 {0} 3000\n", wall * 1000.0)).unwrap();
+        let world = World::new(map, 0.25, SonarRing::new(SonarConfig::default()), vec![]);
+        let guard = CollisionGuard::new(GuardRules::new(&GuardConfig::default(), SonarLayout::p3dx(), 0.1));
+        let timing = Timing { period_s: 0.1, time_scale: 1.0, command_timeout_ns: 250 * MS, start_ns: 0, rules };
+        RealTimePlant::new(plant, timing, world, guard)
+    }
+
+    /// Drives `c` with `u` answering every state for `s` seconds; the true axle x at the end.
+    fn drive(c: &mut RealTimePlant, u: f64, s: f64, trace: bool) -> f64 {
+        let mut t = 0;
+        for _ in 0..(s * 10.0) as u64 {
+            t += 100 * MS;
+            c.handle_tick(t, 0);
+            let st = c.publish(t);
+            c.handle_command(
+                t + MS,
+                VelocityCommand { timestamp_ns: t + MS, seq: st.seq, state_seq: st.seq, u_ref: u, w_ref: 0.0 },
+            );
+            if trace {
+                let g = st.guard();
+                println!(
+                    "{:.1} x {:.3} u {:.3} flags {:#x} clearance {:.3}",
+                    t as f64 * 1e-9,
+                    c.plant().true_state()[0],
+                    st.u,
+                    g.flags,
+                    g.clearance_m
+                );
+            }
+        }
+        c.plant().true_state()[0]
+    }
+
+    #[test]
+    fn driven_at_a_wall_at_any_speed_the_robot_rests_outside_the_standoff() {
+        let _ = PlantConfig::default();
+        for u in [0.3, 0.45, 0.75] {
+            let mut c = core(4.5);
+            let x = drive(&mut c, u, 40.0, false);
+            let gap = 4.5 - x - 0.25;
+            assert!(gap >= 0.1 && gap < 0.3, "at {u} m/s it rests {gap:.3} m from the wall");
+            assert!(c.at_rest());
+        }
     }
 }

@@ -204,12 +204,24 @@ impl Plant {
 
     /// Advances `dt` seconds with `cmd` held (after the configured delays).
     pub fn step(&mut self, dt: f64, cmd: &VelocityCommand) {
+        self.command(cmd);
+        self.integrate(dt);
+    }
+
+    /// `cmd` is the period's command: it enters the delays (one period of `delay_periods` per
+    /// call) and acts from now, or when its delay is over.
+    pub fn command(&mut self, cmd: &VelocityCommand) {
         let delayed = self.delay.push(self.clamp_command(cmd));
         if self.command_delay_s > 0.0 {
             self.in_flight.push_back((self.t + self.command_delay_s, delayed));
         } else {
             self.acting = delayed;
         }
+    }
+
+    /// Advances `dt` seconds under the commands given so far (a period cut into pieces: call
+    /// [`Self::command`] once, then this for each piece).
+    pub fn integrate(&mut self, dt: f64) {
         let n = ((dt / self.substep) - 1e-9).ceil().max(1.0) as u32;
         let h = dt / n as f64;
         for _ in 0..n {

@@ -18,6 +18,7 @@
 pub mod bus;
 pub mod cli;
 pub mod clock;
+pub mod guard_log;
 pub mod logging;
 pub mod loop_watch;
 pub mod monitor;

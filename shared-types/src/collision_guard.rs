@@ -13,7 +13,10 @@
 //!   `radius_m` about the axle centre) inflated by the standoff can travel before it touches an
 //!   obstacle point; in closed form per point.
 //! - **Speed allowed.** The robot must still stop before the standoff at `decel_mps2`, counting
-//!   the link's latency and one period (T): v T + v^2 / (2 decel) <= free. Within the slow zone
+//!   the link's latency, one period and the robot's velocity response time (T):
+//!   the robot goes on at its measured speed for T, then brakes from the command:
+//!   u <= sqrt(2 decel (free - |u_measured| T)). The braking distance from the measured speed
+//!   is v T + v^2 / (2 decel). Within the slow zone
 //!   the speed is capped at `slow_speed_mps`; moving into a sector whose discs are unknown (no
 //!   reading for `max_age_s`, a disc that never answered, an invalid reading, sonar off), at
 //!   `unknown_speed_mps`. A slowed command keeps its arc (u and w scaled together); a stopped one
@@ -49,7 +52,7 @@ pub struct GuardRules {
     pub slow_speed_mps: f64,
     /// Deceleration counted on [m/s^2].
     pub decel_mps2: f64,
-    /// Reaction time before braking: latency plus one period [s].
+    /// Reaction time before braking: latency, one period and the velocity response [s].
     pub react_s: f64,
     /// Readings older than this are unknown [ns].
     pub max_age_ns: u64,
@@ -71,7 +74,7 @@ impl GuardRules {
             slow_zone_m: cfg.slow_zone_m,
             slow_speed_mps: cfg.slow_speed_mps,
             decel_mps2: cfg.decel_mps2,
-            react_s: cfg.latency_s + period_s,
+            react_s: cfg.latency_s + period_s + cfg.response_s,
             max_age_ns: (cfg.max_age_s * 1e9) as u64,
             unknown_speed_mps: cfg.unknown_speed_mps,
             sector_rad: cfg.sector_deg.to_radians(),
@@ -79,15 +82,22 @@ impl GuardRules {
         }
     }
 
-    /// The highest speed [m/s] from which the robot stops within `free` [m] (less a centimetre:
-    /// a robot creeping up on the standoff comes to rest before it, not a hair inside).
-    pub fn speed_for(&self, free: f64) -> f64 {
-        let free = free - STOP_MARGIN_M;
-        if free <= 0.0 {
+    /// The highest speed [m/s] to command with `free` [m] ahead while the robot moves at
+    /// `v_now`: it goes on at `v_now` for the reaction time T (the wheels lag the command), then
+    /// brakes from the command at `decel`, and stops 5 cm short of the standoff:
+    /// sqrt(2 decel (free - |v_now| T - 0.05)).
+    pub fn speed_allowed(&self, free: f64, v_now: f64) -> f64 {
+        let room = free - v_now.abs() * self.react_s - STOP_MARGIN_M;
+        if room <= 0.0 {
             return 0.0;
         }
-        let (a, t) = (self.decel_mps2, self.react_s);
-        a * (-t + (t * t + 2.0 * free / a).sqrt())
+        (2.0 * self.decel_mps2 * room).sqrt()
+    }
+
+    /// The distance [m] a robot at speed `v` needs to stop: v T + v^2 / (2 decel), and 5 cm.
+    pub fn stopping_distance(&self, v: f64) -> f64 {
+        let v = v.abs();
+        v * self.react_s + v * v / (2.0 * self.decel_mps2) + STOP_MARGIN_M
     }
 }
 
@@ -140,7 +150,14 @@ pub enum GuardNews {
 const POSES: usize = 16;
 
 /// The braking curve ends this short of the standoff [m].
-const STOP_MARGIN_M: f64 = 0.01;
+const STOP_MARGIN_M: f64 = 0.05;
+
+/// Below this the braking curve's speed is a stop [m/s]: no creeping up on the standoff.
+const MIN_SPEED_MPS: f64 = 0.04;
+
+/// A robot the guard stopped moves towards the obstacle again only when this much more room
+/// [m] has opened before it (hysteresis: the sonar's noise does not inch it forward).
+const RESUME_ROOM_M: f64 = 0.05;
 
 /// The guard's state.
 #[derive(Debug, Clone)]
@@ -149,6 +166,8 @@ pub struct CollisionGuard {
     seen: [Seen; MAX_DISCS],
     /// Odometry history: (time, x, y, psi), a ring.
     poses: [(u64, f64, f64, f64); POSES],
+    /// The measured linear velocity at the latest pose [m/s].
+    u_measured: f64,
     n_poses: usize,
     head: usize,
     epoch: Option<u32>,
@@ -224,6 +243,7 @@ impl CollisionGuard {
             rules,
             seen: [Seen { at_ns: 0, p: (0.0, 0.0), kind: Kind::Never }; MAX_DISCS],
             poses: [(0, 0.0, 0.0, 0.0); POSES],
+            u_measured: 0.0,
             n_poses: 0,
             head: 0,
             epoch: None,
@@ -265,9 +285,10 @@ impl CollisionGuard {
         self.unknown_mask
     }
 
-    /// Odometry at `at_ns`: the pose (axle centre, heading) in frame `epoch`. A new epoch is a
-    /// new frame: what was seen in the old one is forgotten.
-    pub fn observe_odometry(&mut self, at_ns: u64, epoch: u32, x: f64, y: f64, psi: f64) {
+    /// Odometry at `at_ns`: the pose (axle centre, heading) in frame `epoch` and the measured
+    /// linear velocity `u`. A new epoch is a new frame: what was seen in the old one is forgotten.
+    pub fn observe_odometry(&mut self, at_ns: u64, epoch: u32, x: f64, y: f64, psi: f64, u: f64) {
+        self.u_measured = if u.is_finite() { u } else { 0.0 };
         if self.epoch != Some(epoch) {
             self.epoch = Some(epoch);
             self.n_poses = 0;
@@ -333,8 +354,10 @@ impl CollisionGuard {
                         seen.kind = Kind::Never;
                         continue;
                     };
-                    let (bx, by) =
-                        (disc.x_m + reading.range_m * disc.th_rad.cos(), disc.y_m + reading.range_m * disc.th_rad.sin());
+                    let (bx, by) = (
+                        disc.x_m + reading.range_m * disc.th_rad.cos(),
+                        disc.y_m + reading.range_m * disc.th_rad.sin(),
+                    );
                     let (s, c) = psi.sin_cos();
                     seen.p = (x + c * bx - s * by, y + s * bx + c * by);
                     seen.kind = Kind::Echo;
@@ -390,9 +413,11 @@ impl CollisionGuard {
             None => 0.0,
             Some((_, x, y, psi)) => {
                 let (s, c) = psi.sin_cos();
-                let points = self.seen.iter().take(rules.layout.len()).filter(|p| {
-                    p.kind == Kind::Echo && now_ns.saturating_sub(p.at_ns) <= max_age
-                });
+                let points = self
+                    .seen
+                    .iter()
+                    .take(rules.layout.len())
+                    .filter(|p| p.kind == Kind::Echo && now_ns.saturating_sub(p.at_ns) <= max_age);
                 let points = points.map(|p| {
                     let (dx, dy) = (p.p.0 - x, p.p.1 - y);
                     (c * dx + s * dy, -s * dx + c * dy)
@@ -400,7 +425,14 @@ impl CollisionGuard {
                 free_along(u_travel, w_travel, inflated, points, horizon)
             }
         };
-        let mut allowed = rules.speed_for(free);
+        // the reaction is travelled at the speed the robot has (moving the other way: none)
+        let v_now = if self.u_measured * u_travel > 0.0 { self.u_measured } else { 0.0 };
+        let mut allowed = rules.speed_allowed(free, v_now);
+        let held = self.last.flags & GUARD_STOPPED != 0;
+        let resume = (2.0 * rules.decel_mps2 * RESUME_ROOM_M).sqrt();
+        if allowed < MIN_SPEED_MPS || (held && allowed < resume) {
+            allowed = 0.0;
+        }
         if free < rules.slow_zone_m - rules.standoff_m {
             allowed = allowed.min(rules.slow_speed_mps);
         }

@@ -14,5 +14,8 @@ pub mod params;
 pub mod sonar;
 
 pub use error::{ConfigError, Shown};
-pub use messages::{ControllerSnapshot, Diagnostics, GuardStatus, Ranges, RangeReading, RobotState, Telemetry, TeleopCommand, VelocityCommand};
+pub use messages::{
+    ControllerSnapshot, Diagnostics, GuardStatus, RangeReading, Ranges, RobotState, Telemetry, TeleopCommand,
+    VelocityCommand,
+};
 pub use params::{Preset, Theta};

@@ -121,7 +121,9 @@ mod tests {
         assert_eq!(r.len(), 16);
         for i in 0..8 {
             let (a, b) = (r.discs()[i], r.discs()[7 - i]);
-            assert!((a.x_m - b.x_m).abs() < 1e-12 && (a.y_m + b.y_m).abs() < 1e-12 && (a.th_rad + b.th_rad).abs() < 1e-12);
+            assert!(
+                (a.x_m - b.x_m).abs() < 1e-12 && (a.y_m + b.y_m).abs() < 1e-12 && (a.th_rad + b.th_rad).abs() < 1e-12
+            );
         }
         assert!((r.discs()[3].x_m - 0.166).abs() < 1e-12 && (r.discs()[3].th_rad - 10f64.to_radians()).abs() < 1e-12);
         assert_eq!(bumpers(1 << 11), (true, false));

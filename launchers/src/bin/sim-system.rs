@@ -64,6 +64,10 @@ struct Args {
     /// controller, logs in `<out>/<robot>-<i>`, one recorder for all.
     #[arg(long, value_name = "N")]
     robots: Option<u32>,
+    /// The simulated robot's world: an ARIA map (walls for its sonar and bumpers; the
+    /// collision guard stops it short of them), as `plant-sim run --map`.
+    #[arg(long)]
+    map: Option<PathBuf>,
     #[command(flatten)]
     scenario: launch::ScenarioFlags,
 }
@@ -97,6 +101,9 @@ fn spawn(
     }
     if bin.file_name().is_some_and(|n| n == "plant-sim") {
         cmd.args(["--time-scale", &time_scale(args).to_string()]);
+        if let Some(m) = &args.map {
+            cmd.arg("--map").arg(m);
+        }
     } else if args.idle {
         cmd.arg("--idle");
     }

@@ -30,7 +30,7 @@ use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
-use shared_types::{ControllerSnapshot, Diagnostics, RobotState, Telemetry, TeleopCommand, VelocityCommand};
+use shared_types::{ControllerSnapshot, Diagnostics, Ranges, RobotState, Telemetry, TeleopCommand, VelocityCommand};
 
 #[macro_use]
 mod ports;
@@ -57,6 +57,9 @@ type Svc = ipc::Service;
 /// (2048 periods: the whole 200 s of the built-in scenario). Each publisher's shared memory
 /// holds that many samples per subscriber it may have.
 pub const TAP_BUFFER: usize = 2048;
+
+/// Periods of ranges a subscriber may keep unread (a sample is 1.6 kB: 12.8 s at 10 Hz).
+pub const RANGES_BUFFER: usize = 128;
 
 /// Why a bus operation failed.
 #[derive(Debug, thiserror::Error)]
@@ -123,6 +126,8 @@ pub struct ServiceNames {
     pub telemetry: String,
     /// Robot-link diagnostics (bridge -> tools).
     pub diagnostics: String,
+    /// What the robot sensed: sonar ranges and bumpers (plant-sim or bridge -> tools).
+    pub ranges: String,
 }
 
 impl ServiceNames {
@@ -141,6 +146,7 @@ impl ServiceNames {
             command_ready: format!("{robot}/cmd/ready"),
             telemetry: format!("{robot}/telemetry"),
             diagnostics: format!("{robot}/diagnostics"),
+            ranges: format!("{robot}/ranges"),
         })
     }
 }
@@ -340,6 +346,23 @@ impl Bus {
                 .buffer_size(buffer.clamp(1, TAP_BUFFER))
                 .create()
                 .map_err(iox("create telemetry subscriber"))?,
+        ))
+    }
+
+    /// The ranges publisher (the simulator or the bridge), one per robot.
+    pub fn ranges_publisher(&self) -> Result<RangesPublisher, BusError> {
+        let f = self.pubsub::<Ranges>(&self.names.ranges, 1, RANGES_BUFFER)?;
+        Ok(RangesPublisher(self.publisher(&f, "ranges", "simulator or bridge")?))
+    }
+
+    /// A ranges subscriber keeping up to `buffer` unread periods (at most [`RANGES_BUFFER`]).
+    pub fn ranges_subscriber(&self, buffer: usize) -> Result<RangesSubscriber, BusError> {
+        let f = self.pubsub::<Ranges>(&self.names.ranges, 1, RANGES_BUFFER)?;
+        Ok(RangesSubscriber(
+            f.subscriber_builder()
+                .buffer_size(buffer.clamp(1, RANGES_BUFFER))
+                .create()
+                .map_err(iox("create ranges subscriber"))?,
         ))
     }
 

@@ -7,7 +7,7 @@ use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
-use shared_types::{ControllerSnapshot, Diagnostics, RobotState, Telemetry, TeleopCommand, VelocityCommand};
+use shared_types::{ControllerSnapshot, Diagnostics, Ranges, RobotState, Telemetry, TeleopCommand, VelocityCommand};
 
 use super::{iox, BusError, Svc};
 
@@ -71,6 +71,8 @@ publisher_port!(SnapshotPublisher, ControllerSnapshot, "Publishes controller sna
 subscriber_port!(SnapshotSubscriber, ControllerSnapshot, "Receives controller snapshots.");
 publisher_port!(TeleopPublisher, TeleopCommand, "Publishes an operator's velocities (the ROS 2 gateway).");
 subscriber_port!(TeleopSubscriber, TeleopCommand, "Receives an operator's velocities (the controller).");
+publisher_port!(RangesPublisher, Ranges, "Publishes what the robot sensed (sonar ranges, bumpers).");
+subscriber_port!(RangesSubscriber, Ranges, "Receives what the robot sensed.");
 
 /// Wakes the peers waiting on an event.
 pub struct Wakeup(pub(super) Notifier<Svc>);

@@ -17,22 +17,14 @@ fn ring_on_wall(pose: (f64, f64, f64), wall: f64, t: u64) -> Ranges {
         let dir = pose.2 + d.th_rad;
         let range = if dir.cos() > 1e-9 { (wall - ox) / dir.cos() } else { f64::INFINITY };
         let (range_m, status) = if range > 0.0 && range < 5.0 { (range, RANGE_ECHO) } else { (5.0, RANGE_NO_ECHO) };
-        r.push(RangeReading {
-            read_ns: t,
-            x_m: d.x_m,
-            y_m: d.y_m,
-            th_rad: d.th_rad,
-            range_m,
-            disc: i as u32,
-            status,
-        });
+        r.push(RangeReading { read_ns: t, x_m: d.x_m, y_m: d.y_m, th_rad: d.th_rad, range_m, disc: i as u32, status });
     }
     r
 }
 
 fn guard_at(pose: (f64, f64, f64), wall: f64, t: u64) -> CollisionGuard {
     let mut g = CollisionGuard::new(rules());
-    g.observe_odometry(t, 1, pose.0, pose.1, pose.2);
+    g.observe_odometry(t, 1, pose.0, pose.1, pose.2, 0.0);
     g.observe_ranges(&ring_on_wall(pose, wall, t));
     g
 }
@@ -86,7 +78,7 @@ fn a_wall_ahead_slows_then_stops_the_robot_and_backing_away_or_turning_is_free()
     // measured to those points (0.92 m), a little more than straight ahead (0.85 m)
     let free = g.status().clearance_m - 0.1;
     assert!(free > 0.85 && free < 0.95, "free {free}");
-    assert!((u - g.rules().speed_for(free)).abs() < 1e-12 && u < 0.75, "u {u}");
+    assert!((u - g.rules().speed_allowed(free, 0.0)).abs() < 1e-12 && u < 0.75, "u {u}");
     assert_eq!(w, 0.0);
     assert_ne!(g.status().flags & GUARD_LIMITING, 0);
     // 0.3 m from the wall: inside the standoff + reaction: stopped
@@ -104,7 +96,7 @@ fn a_wall_alongside_at_half_a_metre_limits_nothing() {
     let t = 1000 * MS;
     // the wall along y = 0.5: read with the ring turned by 90 degrees, as if the wall were ahead
     let mut g = CollisionGuard::new(rules());
-    g.observe_odometry(t, 1, 0.0, 0.0, 0.0);
+    g.observe_odometry(t, 1, 0.0, 0.0, 0.0, 0.0);
     let mut r = ring_on_wall((0.0, 0.0, -std::f64::consts::FRAC_PI_2), 0.5, t);
     for x in r.readings.iter_mut() {
         // the same ranges, but the discs are where they are on the robot facing +x
@@ -121,29 +113,31 @@ fn a_wall_alongside_at_half_a_metre_limits_nothing() {
 
 #[test]
 fn a_robot_braking_under_the_guard_rests_outside_the_standoff_from_any_speed() {
-    // a point-mass robot at 10 Hz: the command acts after the reaction time, the wheels ramp at
-    // du_max = 0.3 (the guard counts on 0.25)
+    // a robot at 10 Hz: the command acts after 50 ms, its setpoint ramps at du_max = 0.3 (the
+    // guard counts on 0.25), and its speed follows the setpoint with a first-order lag of 0.26 s
+    // (paper eq. (1), the P3-DX's theta_1 / theta_4)
     for v0 in [0.2, 0.3, 0.45, 0.6, 0.75] {
         let mut g = CollisionGuard::new(rules());
         let wall = 4.0;
-        let (mut x, mut v, mut before) = (0.0f64, v0, v0);
+        let (mut x, mut v, mut before, mut setpoint) = (0.0f64, v0, v0, v0);
         let mut t = 0;
-        for _ in 0..400 {
-            g.observe_odometry(t, 1, x, 0.0, 0.0);
+        for _ in 0..800 {
+            g.observe_odometry(t, 1, x, 0.0, 0.0, v);
             g.observe_ranges(&ring_on_wall((x, 0.0, 0.0), wall, t));
             let (u, _) = g.limit(t, v0, 0.0);
             // latency: 50 ms more of the command before, then the ramp towards u
             let dt = 0.01;
             for k in 0..10 {
                 let target = if k < 5 { before } else { u };
-                v += (target - v).clamp(-0.3 * dt, 0.3 * dt);
+                setpoint += (target - setpoint).clamp(-0.3 * dt, 0.3 * dt);
+                v += (setpoint - v) * dt / 0.26;
                 x += v * dt;
             }
             before = u;
             t += 100 * MS;
         }
         let gap = wall - x - 0.25;
-        assert!(v.abs() < 1e-9, "from {v0} m/s it comes to rest: v {v}");
+        assert!(v.abs() < 1e-6, "from {v0} m/s it comes to rest: v {v}");
         assert!(gap >= 0.1 - 1e-6, "from {v0} m/s it rests {gap:.3} m from the wall (standoff 0.1)");
         assert!(gap < 0.25, "and not far short of it: {gap:.3} m");
     }
@@ -176,7 +170,7 @@ fn a_pressed_bumper_stops_at_once_and_allows_only_motion_away() {
 fn silent_stale_or_invalid_discs_make_their_sector_unknown_and_cap_the_speed() {
     let t = 1000 * MS;
     let mut g = CollisionGuard::new(rules());
-    g.observe_odometry(t, 1, 0.0, 0.0, 0.0);
+    g.observe_odometry(t, 1, 0.0, 0.0, 0.0, 0.0);
     let cap = g.rules().unknown_speed_mps;
     assert_eq!(g.limit(t, 0.5, 0.0).0, cap, "nothing read yet: every sector unknown");
     assert_ne!(g.status().flags & GUARD_UNKNOWN, 0);
@@ -207,7 +201,7 @@ fn switched_off_it_passes_everything_and_a_new_frame_forgets_what_was_seen() {
     let t = 1000 * MS;
     let mut g = guard_at((1.65, 0.0, 0.0), 2.0, t);
     assert_eq!(g.limit(t, 0.3, 0.0).0, 0.0);
-    g.observe_odometry(t, 2, 0.0, 0.0, 0.0);
+    g.observe_odometry(t, 2, 0.0, 0.0, 0.0, 0.0);
     assert_eq!(g.limit(t, 0.3, 0.0).0, g.rules().unknown_speed_mps, "epoch 2: nothing known");
 }
 
@@ -219,7 +213,7 @@ fn readings_are_placed_with_the_odometry_they_were_read_at() {
     let clearance = |poses: &[(u64, f64)]| {
         let mut g = CollisionGuard::new(rules());
         for &(t, x) in poses {
-            g.observe_odometry(t, 1, x, 0.0, 0.0);
+            g.observe_odometry(t, 1, x, 0.0, 0.0, 0.0);
         }
         let mut r = ring_on_wall((0.0, 0.0, 0.0), 1.5, t0);
         for x in r.readings.iter_mut() {

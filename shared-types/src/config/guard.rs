@@ -29,6 +29,9 @@ pub struct GuardConfig {
     pub decel_mps2: f64,
     /// The link's latency [s], counted with one period before the braking starts.
     pub latency_s: f64,
+    /// The robot's velocity response time [s]: the lag of its speed loop behind the command
+    /// (theta_1 / theta_4 = 0.26 s for the identified P3-DX of paper eq. (1)), counted too.
+    pub response_s: f64,
     /// A reading older than this no longer counts: its sector is unknown [s].
     pub max_age_s: f64,
     /// The speed cap towards an unknown sector [m/s].
@@ -47,6 +50,7 @@ impl Default for GuardConfig {
             slow_speed_mps: 0.20,
             decel_mps2: 0.25,
             latency_s: 0.05,
+            response_s: 0.35,
             max_age_s: 1.0,
             unknown_speed_mps: 0.15,
             sector_deg: 55.0,
@@ -89,6 +93,7 @@ impl GuardConfig {
             ));
         }
         check::within(&k("latency_s"), self.latency_s, 0.0, 5.0)?;
+        check::within(&k("response_s"), self.response_s, 0.0, 5.0)?;
         check::within(&k("max_age_s"), self.max_age_s, 0.01, 60.0)?;
         check::within(&k("unknown_speed_mps"), self.unknown_speed_mps, 0.0, check::range::VEL)?;
         check::within(&k("sector_deg"), self.sector_deg, 0.0, 180.0)?;
@@ -152,13 +157,11 @@ impl SensorsConfig {
         check::within(&format!("{key}.max_range_m"), self.max_range_m, 0.05, 100.0)?;
         check::within(&format!("{key}.beam_deg"), self.beam_deg, 0.1, 180.0)?;
         match self.sonar {
-            SonarKind::Custom if self.discs.is_empty() || self.discs.len() > MAX_DISCS => {
-                Err(ConfigError::invalid(
-                    format!("{key}.discs"),
-                    format!("{} discs", self.discs.len()),
-                    format!("sonar = \"custom\" needs 1 to {MAX_DISCS} discs [x_mm, y_mm, th_deg]"),
-                ))
-            }
+            SonarKind::Custom if self.discs.is_empty() || self.discs.len() > MAX_DISCS => Err(ConfigError::invalid(
+                format!("{key}.discs"),
+                format!("{} discs", self.discs.len()),
+                format!("sonar = \"custom\" needs 1 to {MAX_DISCS} discs [x_mm, y_mm, th_deg]"),
+            )),
             SonarKind::Custom => {
                 for (i, d) in self.discs.iter().enumerate() {
                     check::within(&format!("{key}.discs[{i}][0]"), d[0], -10_000.0, 10_000.0)?;

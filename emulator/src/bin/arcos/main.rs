@@ -32,9 +32,8 @@ use aria_protocol::server::{Server, ServerConfig};
 use clap::Parser;
 use emulator::body::Body;
 use emulator::firmware::Firmware;
-use emulator::sonar::{SonarConfig, SonarRing};
-use emulator::world::Map;
 use plant_sim::state_log::StateLog;
+use plant_sim::world::World;
 use plant_sim::Plant;
 use port::Port;
 use pty::Pty;
@@ -83,15 +82,16 @@ pub struct ArcosArgs {
     #[arg(long, value_enum, default_value_t = Motion::Firmware)]
     motion: Motion,
     /// World for the sonar and the bumpers: an ARIA map's LINES section (x1 y1 x2 y2 in mm,
-    /// the scenario's frame). Without it the world is empty: every sonar reads its maximum.
+    /// the scenario's frame); default: the scenario's `[world] map`, else an empty world where
+    /// every sonar reads its maximum. The scenario's `[world] appear` walls appear on time.
     #[arg(long)]
     map: Option<PathBuf>,
-    /// Sonar range noise, standard deviation [mm].
-    #[arg(long, default_value_t = 10.0, value_parser = non_negative)]
-    sonar_noise_mm: f64,
-    /// Sonar maximum range [mm]; no echo reads as this.
-    #[arg(long, default_value_t = 5000.0, value_parser = sonar_range)]
-    sonar_max_mm: f64,
+    /// Sonar range noise, standard deviation [mm] (default: `[world] sonar_noise_mm`, 10).
+    #[arg(long, value_parser = non_negative)]
+    sonar_noise_mm: Option<f64>,
+    /// Sonar maximum range [mm]; no echo reads as this (default: `[sensors] max_range_m`).
+    #[arg(long, value_parser = sonar_range)]
+    sonar_max_mm: Option<f64>,
     /// Record the true state and the firmware's commanded velocity every SIP cycle and at
     /// every change into this CSV.
     #[arg(long)]
@@ -153,10 +153,6 @@ fn run(args: ArcosArgs) -> Result<(), Box<dyn std::error::Error>> {
         Motion::Firmware => PlantModel::Servo,
         Motion::Paper => PlantModel::Paper,
     };
-    let map = match &args.map {
-        Some(p) => Map::load(p)?,
-        None => Map::default(),
-    };
     let subclass: &'static str = match args.subclass.as_str() {
         "p3dx-sh" => "p3dx-sh",
         "p3dx" => "p3dx",
@@ -170,12 +166,16 @@ fn run(args: ArcosArgs) -> Result<(), Box<dyn std::error::Error>> {
         cfg.config.autobaud = 2;
     }
     let cycle_s = cfg.config.sip_cycle_ms as f64 / 1000.0;
-    let sonar = SonarRing::new(SonarConfig {
-        cycle_ms: cfg.config.sonar_cycle as f64,
-        max_range_mm: args.sonar_max_mm,
-        noise_mm: args.sonar_noise_mm,
-        ..Default::default()
-    });
+    let scenario = &loaded.scenario;
+    let mut world_cfg = scenario.world.clone();
+    world_cfg.sonar_noise_mm = args.sonar_noise_mm.or(world_cfg.sonar_noise_mm);
+    let mut sensors = scenario.sensors.clone();
+    sensors.max_range_m = args.sonar_max_mm.map_or(sensors.max_range_m, |mm| mm / 1000.0);
+    let start = monotonic_ns();
+    let sonar_cycle = cfg.config.sonar_cycle as f64;
+    let world =
+        World::from_config(&world_cfg, &sensors, scenario.guard.radius_m, args.map.as_deref(), sonar_cycle, start)?;
+    let walls = world.map().lines.len();
     let watchdog_ms = cfg.config.watchdog_ms;
     let server = Server::new(cfg);
     let stop = runtime::shutdown::Stop::on_signals()?;
@@ -183,20 +183,19 @@ fn run(args: ArcosArgs) -> Result<(), Box<dyn std::error::Error>> {
         (Some(path), _) => {
             let p = Pty::open(path)
                 .map_err(|e| format!("--pty {}: cannot create the pseudo-terminal link: {e}", path.display()))?;
-            info!(path = %path.display(), device = %p.slave_name, subclass, motion = ?args.motion, walls = map.lines.len(), "firmware emulator on a pseudo-terminal");
+            info!(path = %path.display(), device = %p.slave_name, subclass, motion = ?args.motion, walls, "firmware emulator on a pseudo-terminal");
             Port::Pty(p)
         }
         (_, Some(addr)) => {
             let l = TcpListener::bind(addr).map_err(|e| format!("--tcp {addr}: cannot listen: {e}"))?;
             l.set_nonblocking(true)?;
-            info!(%addr, subclass, motion = ?args.motion, walls = map.lines.len(), "firmware emulator listening on TCP");
+            info!(%addr, subclass, motion = ?args.motion, walls, "firmware emulator listening on TCP");
             Port::Tcp { listener: l, client: None }
         }
         _ => unreachable!("clap requires --pty or --tcp"),
     };
     let log = args.log.as_deref().map(|p| StateLog::create(p, run.controller.a)).transpose()?;
-    let start = monotonic_ns();
-    let body = Body::new(Plant::new(&plant_cfg, run.controller.a)?, map, start);
-    let firmware = Firmware::new(server, body, sonar, start);
+    let body = Body::new(Plant::new(&plant_cfg, run.controller.a)?, world, start);
+    let firmware = Firmware::new(server, body, start);
     emulator_loop::run(firmware, port, log, (cycle_s * 1e9) as u64, watchdog_ms, &stop)
 }

@@ -70,6 +70,11 @@ pub struct RunArgs {
     /// all wake at once. Default: wherever the start falls.
     #[arg(long, value_parser = non_negative_ms)]
     phase_ms: Option<f64>,
+    /// The robot's world: an ARIA map (its LINES section, x1 y1 x2 y2 in mm, the scenario's
+    /// frame) whose walls the sonar sees and the body stops at, bumpers pressed; overrides
+    /// `[world] map`. Default: open space (every sonar reads its maximum).
+    #[arg(long)]
+    map: Option<PathBuf>,
 }
 
 fn non_negative_ms(s: &str) -> Result<f64, String> {
@@ -99,6 +104,8 @@ pub struct Settings {
     pub time_scale: f64,
     /// Where in the wall period the ticks fall [s] (None: at the start).
     pub phase_s: Option<f64>,
+    /// `--map`.
+    pub map: Option<PathBuf>,
 }
 
 /// What both loops start from: the plant, its ports on the bus, and the optional log.
@@ -159,6 +166,9 @@ fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     if let Some(p) = args.phase_ms.filter(|&p| p >= wall_period_s) {
         return Err(format!("--phase-ms {}: must be under the period ({} ms)", p * 1e3, wall_period_s * 1e3).into());
     }
+    if args.lockstep && (args.map.is_some() || loaded.scenario.world.map.is_some()) {
+        return Err("--map / [world] map is for real time: lock-step reproduces the in-process runner, in open space and without the collision guard".into());
+    }
     if args.lockstep && args.time_scale != 1.0 {
         return Err("--time-scale is for real time; --lockstep already runs as fast as it can".into());
     }
@@ -176,6 +186,7 @@ fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
         summary_every_s: rt.summary_every_s,
         time_scale: args.time_scale,
         phase_s: args.phase_ms,
+        map: args.map.clone(),
         period_s,
         loaded,
     };

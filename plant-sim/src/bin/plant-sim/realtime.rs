@@ -7,10 +7,13 @@
 use std::time::Duration;
 
 use plant_sim::node::{RealTimePlant, Timing};
+use plant_sim::world::World;
 use runtime::clock::{monotonic_ns, Ticker};
+use runtime::guard_log::GuardLog;
 use runtime::loop_watch::{Limits, LoopWatch};
 use runtime::monitor::Every;
 use runtime::Bus;
+use shared_types::collision_guard::{CollisionGuard, GuardRules};
 use shared_types::command_check::CommandRules;
 use shared_types::config::WaitMode;
 use shared_types::messages::{DIAG_COMMAND_FAULT, DIAG_MOTORS_ENABLED};
@@ -23,7 +26,7 @@ use crate::{Parts, Settings};
 runtime::loop_stages! {
     WAIT_TICK = "wait for the tick",
     APPLY = "apply the period",
-    PUBLISH = "publish the state",
+    PUBLISH = "publish the state and the ranges",
     NOTIFY = "notify the state",
     CONNECT = "update the state's connections",
     WAIT_COMMAND = "wait for the command",
@@ -64,7 +67,10 @@ pub fn run(
         start_ns: start,
         rules: CommandRules::new(&s.loaded.run.plant.limits, s.loaded.scenario.runtime.command_bound_factor, period_ns),
     };
-    let mut core = RealTimePlant::new(plant, timing);
+    let (world, guard) = world_and_guard(s, start)?;
+    let ranges_pub = bus.ranges_publisher()?;
+    let mut core = RealTimePlant::new(plant, timing, world, guard);
+    let mut guard_log = GuardLog::start(core.guard(), "plant-sim", s.summary_every_s, start);
     let end = s.duration_s.map(|d| start + (d * 1e9) as u64);
     let mut ticker = if scaled { Ticker::new(start, period_ns).elastic() } else { Ticker::new(start, period_ns) };
     let timeout_ms = runtime::cli::ms(s.command_timeout_s);
@@ -105,6 +111,7 @@ pub fn run(
         let wait_past_tick = scaled && last_arrival.is_some_and(|a| waiting_since < a + 2 * wait_budget_ns);
         watch.enter(PUBLISH);
         state_pub.send(state)?;
+        ranges_pub.send(*core.ranges())?;
         watch.enter(NOTIFY);
         state_ready.notify()?;
 
@@ -144,6 +151,7 @@ pub fn run(
 
         watch.enter(REPORT);
         keeper.pump()?;
+        guard_log.period(monotonic_ns(), core.guard_mut());
         if flush.due(monotonic_ns()) {
             log.as_mut().map(|l| l.flush()).transpose()?;
         }
@@ -165,9 +173,10 @@ pub fn run(
 
     watch.enter(CLOSE);
     report.run_totals(core.totals());
+    guard_log.totals(core.guard());
     log.map(|l| l.close()).transpose()?;
     // the ports and the janitor go while the watch still looks
-    drop((state_pub, state_ready, cmd_sub, cmd_ready, keeper, diag_pub, janitor));
+    drop((state_pub, ranges_pub, state_ready, cmd_sub, cmd_ready, keeper, diag_pub, janitor));
     drop(watch);
     let st = core.plant().true_state();
     if core.at_rest() {
@@ -176,4 +185,15 @@ pub fn run(
         warn!(u = st[3], w = st[4], "plant-sim stopped after 5 s of braking; the robot is still moving");
     }
     Ok(())
+}
+
+/// The scenario's world (`--map` over `[world] map`) and the collision guard on its sonar ring.
+fn world_and_guard(s: &Settings, start: u64) -> Result<(World, CollisionGuard), String> {
+    let sc = &s.loaded.scenario;
+    let world = World::from_config(&sc.world, &sc.sensors, sc.guard.radius_m, s.map.as_deref(), 40.0, start)?;
+    let walls = world.map().lines.len();
+    if walls > 0 {
+        info!(walls, "plant-sim: the robot's world has {walls} walls");
+    }
+    Ok((world, CollisionGuard::new(GuardRules::new(&sc.guard, sc.sensors.layout(), s.period_s))))
 }
