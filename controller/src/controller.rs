@@ -10,8 +10,8 @@ use std::path::Path;
 
 use shared_types::config::{ControllerConfig, KinematicGains, TrajectoryConfig};
 use shared_types::messages::{
-    TELEMETRY_ADAPTING, TELEMETRY_FRAME_RESET, TELEMETRY_FROZEN, TELEMETRY_IDLE, TELEMETRY_NONFINITE,
-    TELEMETRY_SATURATED, TELEMETRY_TELEOP,
+    TELEMETRY_ADAPTING, TELEMETRY_FRAME_RESET, TELEMETRY_FROZEN, TELEMETRY_GUARDED, TELEMETRY_IDLE,
+    TELEMETRY_NONFINITE, TELEMETRY_SATURATED, TELEMETRY_TELEOP,
 };
 use shared_types::{ConfigError, RobotState, Telemetry, Theta, VelocityCommand};
 
@@ -37,7 +37,7 @@ pub enum ControllerError {
 
 /// The layout of [`Controller::snapshot_into`]'s bytes: changed whenever a field of the
 /// controller's state changes, so that a snapshot is never read into another layout.
-pub const SNAPSHOT_FORMAT: u32 = 3;
+pub const SNAPSHOT_FORMAT: u32 = 4;
 
 /// The whole controller: the session, the missions, the tracking law.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
@@ -205,7 +205,8 @@ impl Controller {
                 | flag(out.clamped, TELEMETRY_SATURATED)
                 | flag(out.frozen, TELEMETRY_FROZEN)
                 | flag(out.non_finite, TELEMETRY_NONFINITE)
-                | flag(placed.reset, TELEMETRY_FRAME_RESET),
+                | flag(placed.reset, TELEMETRY_FRAME_RESET)
+                | flag(out.held, TELEMETRY_GUARDED),
             _pad: 0,
             saturated_steps: self.tracking.saturated_steps(),
         };
@@ -218,6 +219,7 @@ impl Controller {
             axle,
             state.psi,
         );
+        self.missions.guarded(placed.t, state.guard());
         VelocityCommand {
             timestamp_ns: now_ns,
             seq: self.seq,

@@ -37,6 +37,8 @@ pub struct Tracked {
     pub adapting: bool,
     /// The robust law's anti-windup held the update back this step.
     pub frozen: bool,
+    /// The adaptation was held: the collision guard changed the command that acted.
+    pub held: bool,
     /// The kinematic law's v_c (eq. 4).
     pub v_c: Vec2,
     /// v~ = v_c - v, with v as measured.
@@ -62,6 +64,10 @@ pub struct TrackingLaw {
     /// The online delay estimate (robust law, no delay configured).
     delay: DelayEstimator,
     saturated_steps: u64,
+    /// The collision guard changed the command that acted over the last period: the
+    /// adaptation is held this step.
+    #[serde(default)]
+    held: bool,
     /// The velocity measured at the previous step.
     prev_v: Option<Vec2>,
     derivative_kind: DerivativeKind,
@@ -88,6 +94,7 @@ impl TrackingLaw {
             history: History::default(),
             delay: DelayEstimator::default(),
             saturated_steps: 0,
+            held: false,
             prev_v: None,
             derivative_kind: cfg.derivative.kind,
             differentiator: Differentiator::new(&cfg.derivative),
@@ -156,6 +163,7 @@ impl TrackingLaw {
     /// One step at trajectory time `t`, `dt` after the previous one, for the measured `state`
     /// (in the controller's frame), following `reference`.
     pub fn step(&mut self, t: f64, dt: f64, state: &RobotState, reference: &impl Reference) -> Tracked {
+        self.held = state.guard().intervened();
         let measured = Pose { x: state.x, y: state.y, psi: state.psi, v: Vec2::new(state.u, state.w) };
         let h_measured = self.kinematic.point_of_interest(state.x, state.y, state.psi);
         // with a predictor the law acts at t + D, on the pose the robot will have when its
@@ -206,8 +214,9 @@ impl TrackingLaw {
         });
         let prev_v = self.prev_v.replace(measured.v);
 
-        // eq. (13) or (17), or the robust law
-        let adapting = self.adaptation.active(t) && dt > 0.0;
+        // eq. (13) or (17), or the robust law; held while the collision guard changed the
+        // command (the wheels did not do what was asked: nothing to learn from)
+        let adapting = self.adaptation.active(t) && dt > 0.0 && !self.held;
         let mut frozen = false;
         let estimating = self.estimating_delay();
         match &self.robust {
@@ -249,6 +258,7 @@ impl TrackingLaw {
             non_finite,
             adapting,
             frozen,
+            held: self.held,
             v_c: kin.v_c,
             v_tilde: kin.v_c - measured.v,
             h: h_measured,

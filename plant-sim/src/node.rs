@@ -731,7 +731,7 @@ mod world_tests {
             let mut c = core(4.5);
             let x = drive(&mut c, u, 40.0, false);
             let gap = 4.5 - x - 0.25;
-            assert!(gap >= 0.1 && gap < 0.3, "at {u} m/s it rests {gap:.3} m from the wall");
+            assert!((0.1..0.3).contains(&gap), "at {u} m/s it rests {gap:.3} m from the wall");
             assert!(c.at_rest());
         }
     }

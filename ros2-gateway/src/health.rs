@@ -106,7 +106,7 @@ impl Health {
         let state = MissionState::from_code(m.state);
         let lvl = match state {
             MissionState::Failed => level::ERROR,
-            MissionState::Paused | MissionState::Cancelled => level::WARN,
+            MissionState::Paused | MissionState::Cancelled | MissionState::Blocked => level::WARN,
             _ => level::OK,
         };
         Some(DiagnosticStatus {

@@ -24,7 +24,9 @@
 //! - **Away is free.** Points behind the motion never limit it: backing away from a wall, or
 //!   driving away from what is behind, is not limited.
 //! - **Bumpers.** A pressed front bumper stops the robot at once and allows only backing (u < 0);
-//!   a pressed rear one only u > 0; both, nothing. Turning in place is refused while pressed.
+//!   a pressed rear one only u > 0; both, neither. Turning in place stays allowed (a circular
+//!   footprint turning about its centre pushes into nothing), as ARIA's `ArActionBumpers`
+//!   backs and turns away.
 //!
 //! Known limits (documented in the README): a disc that is dead but reads the maximum looks like
 //! free space; its neighbours' beams overlap its own, so a wall dead ahead is still seen. An
@@ -151,6 +153,10 @@ const POSES: usize = 16;
 
 /// The braking curve ends this short of the standoff [m].
 const STOP_MARGIN_M: f64 = 0.05;
+
+/// A command changed by less than this [m/s] is not flagged as limited or stopped (still
+/// counted).
+const NOTICE_MPS: f64 = 0.01;
 
 /// Below this the braking curve's speed is a stop [m/s]: no creeping up on the standoff.
 const MIN_SPEED_MPS: f64 = 0.04;
@@ -383,15 +389,15 @@ impl CollisionGuard {
         let (front, rear) = self.bumped;
         if front || rear {
             flags |= GUARD_BUMPER;
-            let away = (front && !rear && u_ref < 0.0) || (rear && !front && u_ref > 0.0);
-            if !away {
-                let moving = u_ref != 0.0 || w_ref != 0.0;
-                if moving {
-                    self.counts.bumper += 1;
+            let towards = (front && u_ref > 0.0) || (rear && u_ref < 0.0);
+            if towards {
+                // stopped at once; turning in place (a circle about its centre) is kept
+                self.counts.bumper += 1;
+                if u_ref.abs() > NOTICE_MPS {
                     flags |= GUARD_STOPPED;
                 }
                 self.last = GuardStatus { flags, clearance_m: 0.0 };
-                return (0.0, 0.0);
+                return (0.0, w_ref);
             }
         }
         // where everything seen is now, in the robot's frame
@@ -436,7 +442,9 @@ impl CollisionGuard {
         if free < rules.slow_zone_m - rules.standoff_m {
             allowed = allowed.min(rules.slow_speed_mps);
         }
-        if unknown != 0 || pose.is_none() {
+        // no ring at all (a guard switched on without sonar): every sector is unknown
+        let blind = rules.layout.is_empty();
+        if unknown != 0 || blind || pose.is_none() {
             allowed = allowed.min(rules.unknown_speed_mps);
         }
         if unknown != self.unknown_mask {
@@ -450,19 +458,22 @@ impl CollisionGuard {
         }
         let speed = u_ref.abs();
         let clearance = free + rules.standoff_m;
+        // a change under NOTICE_MPS is not told (the controller's law, not the wheels, decides
+        // such creeps; a mission is not blocked by them)
+        let noticed = speed - allowed.min(speed) > NOTICE_MPS;
         let out = if speed <= allowed {
             (u_ref, w_ref)
         } else if allowed <= 0.0 || free <= 0.0 {
-            flags |= GUARD_STOPPED;
+            flags |= if noticed { GUARD_STOPPED } else { 0 };
             self.counts.stopped += 1;
             (0.0, w_ref)
         } else {
-            flags |= GUARD_LIMITING;
+            flags |= if noticed { GUARD_LIMITING } else { 0 };
             self.counts.limited += 1;
             let f = allowed / speed;
             (u_ref * f, w_ref * f)
         };
-        if unknown != 0 && speed > rules.unknown_speed_mps {
+        if (unknown != 0 || blind) && speed > rules.unknown_speed_mps {
             flags |= GUARD_UNKNOWN;
             self.counts.unknown += 1;
         }

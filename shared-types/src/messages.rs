@@ -76,9 +76,10 @@ impl GuardStatus {
     }
 
     /// Whether the guard changed the command (so the wheels did not do what the controller
-    /// asked): limited, stopped or bumped.
+    /// asked): slowed, or stopped (by an obstacle or a pressed bumper). A bumper pressed while
+    /// the robot turns in place or backs away changes nothing.
     pub fn intervened(&self) -> bool {
-        self.flags & (GUARD_LIMITING | GUARD_STOPPED | GUARD_BUMPER) != 0
+        self.flags & (GUARD_LIMITING | GUARD_STOPPED) != 0
     }
 }
 
@@ -210,6 +211,9 @@ pub const TELEMETRY_NONFINITE: u32 = 1 << 3;
 pub const TELEMETRY_IDLE: u32 = 1 << 5;
 /// Teleoperation: the command is the operator's (clamped to the limits), no law ran.
 pub const TELEMETRY_TELEOP: u32 = 1 << 6;
+/// The collision guard changed the command that acted over the last period (slowed, stopped,
+/// a bumper): the adaptation was held, the mission in force is blocked.
+pub const TELEMETRY_GUARDED: u32 = 1 << 7;
 
 /// An operator's velocities for the controller to pass on (`<robot>/teleop`): from the ROS 2
 /// gateway's `cmd_vel` when it runs with `--allow-teleop`. While they keep coming the controller

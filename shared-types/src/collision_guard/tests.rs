@@ -152,18 +152,23 @@ fn a_pressed_bumper_stops_at_once_and_allows_only_motion_away() {
     g.observe_ranges(&r);
     assert_eq!(g.take_news(), Some(GuardNews::Bumped(true, false)));
     assert_eq!(g.limit(t, 0.5, 0.0), (0.0, 0.0), "forward refused");
-    assert_eq!(g.limit(t, 0.0, 0.5), (0.0, 0.0), "turning refused while pressed");
+    assert_eq!(g.limit(t, 0.5, 0.3), (0.0, 0.3), "forward refused, the turn in place kept");
+    assert_eq!(g.limit(t, 0.0, 0.5), (0.0, 0.5), "turning in place allowed");
     assert_eq!(g.limit(t, -0.2, 0.1), (-0.2, 0.1), "backing away allowed");
     assert_ne!(g.status().flags & GUARD_BUMPER, 0);
     r.stall_bumpers = 1 << 3; // rear middle
     g.observe_ranges(&r);
     assert_eq!(g.limit(t, -0.2, 0.0), (0.0, 0.0));
     assert_eq!(g.limit(t, 0.2, 0.0), (0.2, 0.0));
+    r.stall_bumpers = 1 << 3 | 1 << 11; // both
+    g.observe_ranges(&r);
+    assert_eq!(g.limit(t, 0.2, 0.0), (0.0, 0.0));
+    assert_eq!(g.limit(t, -0.2, 0.4), (0.0, 0.4));
     r.stall_bumpers = 1 | 1 << 8; // stalled wheels only: no bumper
     g.observe_ranges(&r);
     assert_eq!(g.take_news(), Some(GuardNews::Released));
     assert_eq!(g.limit(t, 0.3, 0.0), (0.3, 0.0));
-    assert_eq!(g.counts().bumper, 3);
+    assert_eq!(g.counts().bumper, 5);
 }
 
 #[test]

@@ -70,6 +70,10 @@ pub struct MissionConfig {
     pub requests_per_step: u32,
     /// What a runtime mission does when the robot side restarts.
     pub on_new_session: OnNewSession,
+    /// A mission the collision guard blocked resumes once the way has been clear this long [s] ...
+    pub blocked_clear_s: f64,
+    /// ... and fails, with the reason, when blocked this long [s].
+    pub blocked_fail_s: f64,
 }
 
 impl Default for MissionConfig {
@@ -94,6 +98,8 @@ impl Default for MissionConfig {
             queue_max: 8,
             requests_per_step: 4,
             on_new_session: OnNewSession::Fail,
+            blocked_clear_s: 1.0,
+            blocked_fail_s: 30.0,
         }
     }
 }
@@ -118,6 +124,8 @@ impl MissionConfig {
         check::within(&format!("{key}.heading_tolerance_rad"), self.heading_tolerance_rad, 1e-3, 3.2)?;
         check::within(&format!("{key}.settle_s"), self.settle_s, 0.1, 3600.0)?;
         check::within(&format!("{key}.anchor_default_beyond_m"), self.anchor_default_beyond_m, 0.0, 1e4)?;
+        check::within(&format!("{key}.blocked_clear_s"), self.blocked_clear_s, 0.0, 3600.0)?;
+        check::within(&format!("{key}.blocked_fail_s"), self.blocked_fail_s, 0.1, 86400.0)?;
         if !(1..=64).contains(&self.queue_max) {
             return Err(ConfigError::invalid(format!("{key}.queue_max"), self.queue_max, "must be within [1, 64]"));
         }

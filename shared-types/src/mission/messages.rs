@@ -24,6 +24,10 @@ pub enum MissionState {
     Cancelled = 5,
     /// Could not be followed: the robot was stopped.
     Failed = 6,
+    /// The collision guard limits or stops the robot: the mission's time is frozen (as on
+    /// pause) until the way has been clear for `blocked_clear_s`; it fails after
+    /// `blocked_fail_s`.
+    Blocked = 7,
 }
 
 impl MissionState {
@@ -36,6 +40,7 @@ impl MissionState {
             4 => MissionState::Succeeded,
             5 => MissionState::Cancelled,
             6 => MissionState::Failed,
+            7 => MissionState::Blocked,
             _ => MissionState::Idle,
         }
     }
@@ -50,6 +55,7 @@ impl MissionState {
             MissionState::Succeeded => "succeeded",
             MissionState::Cancelled => "cancelled",
             MissionState::Failed => "failed",
+            MissionState::Blocked => "blocked",
         }
     }
 

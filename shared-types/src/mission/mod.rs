@@ -41,6 +41,13 @@ mod tests {
     fn a_mission_round_trips_through_a_request() {
         let r = MissionRequest::send(7, &square()).unwrap();
         assert_eq!(MissionSpec::decode(r.mission_bytes()).unwrap(), square());
+        // a built-in trajectory too (`mission send --eight`): a tagged enum postcard cannot read
+        let eight = MissionSpec {
+            trajectory: Some(crate::config::TrajectoryConfig::Eight { radius: 1.0, omega: 0.25, start: [0.0, 0.0] }),
+            ..Default::default()
+        };
+        let r = MissionRequest::send(7, &eight).unwrap();
+        assert_eq!(MissionSpec::decode(r.mission_bytes()).unwrap(), eight);
     }
 
     #[test]

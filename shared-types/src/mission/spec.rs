@@ -76,7 +76,7 @@ pub struct MissionSpec {
     #[serde(default)]
     pub queue: bool,
     /// A built-in trajectory.
-    #[serde(default)]
+    #[serde(default, with = "trajectory_on_the_wire")]
     pub trajectory: Option<TrajectoryConfig>,
     /// A waypoint path.
     #[serde(default)]
@@ -283,5 +283,29 @@ impl MissionKind {
             5 => "hold",
             _ => "none",
         }
+    }
+}
+
+/// `[trajectory]` is an internally tagged enum (`kind = "eight"`), which a file reads but
+/// postcard (not self-describing) cannot: on the wire it travels as its JSON text.
+mod trajectory_on_the_wire {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    use crate::config::TrajectoryConfig;
+
+    pub fn serialize<S: Serializer>(t: &Option<TrajectoryConfig>, s: S) -> Result<S::Ok, S::Error> {
+        if s.is_human_readable() {
+            return t.serialize(s);
+        }
+        let text = t.as_ref().map(serde_json::to_string).transpose().map_err(serde::ser::Error::custom)?;
+        text.serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<TrajectoryConfig>, D::Error> {
+        if d.is_human_readable() {
+            return Option::<TrajectoryConfig>::deserialize(d);
+        }
+        let text = Option::<String>::deserialize(d)?;
+        text.map(|t| serde_json::from_str(&t).map_err(serde::de::Error::custom)).transpose()
     }
 }

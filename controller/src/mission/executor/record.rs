@@ -42,7 +42,11 @@ impl Missions {
             Some(_) => (1.0, 0.0),
             None => (f64::NAN, f64::INFINITY),
         };
-        let reason = c.stopping.as_ref().map_or(Text::default(), |(_, r)| Text::new(r));
+        let reason = match (&c.stopping, &c.blocked) {
+            (Some((_, r)), _) => Text::new(r),
+            (None, Some(b)) => b.why,
+            (None, None) => Text::default(),
+        };
         MissionStatus {
             timestamp_ns: now_ns,
             mission_id: c.id,
@@ -99,7 +103,7 @@ impl Missions {
         }
         let state = MissionState::from_code(rec.state);
         let restored = (|| {
-            if !matches!(state, MissionState::Active | MissionState::Paused) {
+            if !matches!(state, MissionState::Active | MissionState::Paused | MissionState::Blocked) {
                 return None;
             }
             let spec = MissionSpec::decode(&rec.bytes[..(rec.len as usize).min(MISSION_BYTES)]).ok()?;
