@@ -9,13 +9,19 @@
 //! [`RobotState`]: the axle-centre pose in metres and radians from the unwrapped odometry
 //! counters (units from the robot's subclass), u and w from the wheel speeds or ROTVEL. Each
 //! connection is a new odometry epoch; the session starts with the bridge.
+//!
+//! Each SIP's sonar readings and bumpers become the period's [`Ranges`] (the ring's layout from
+//! the scenario), and feed the collision guard (`shared_types::collision_guard`), which every
+//! command passes before the limits and the ramp; at each SIP the command in force is guarded
+//! again on the new ranges, so a robot whose controller went quiet still stops for a wall.
 
 use aria_protocol::link::{Link, LinkConfig, LinkEvent, LinkState};
 use aria_protocol::packet::Packet;
 use aria_protocol::units::{Odometry, Units};
 use shared_types::messages::{DIAG_BUMPED, DIAG_ESTOP, DIAG_MOTORS_ENABLED, DIAG_STALLED, DIAG_WATCHDOG_STOP};
-use shared_types::{Diagnostics, RobotState, VelocityCommand};
+use shared_types::{Diagnostics, RangeReading, Ranges, RobotState, VelocityCommand};
 
+use shared_types::collision_guard::CollisionGuard;
 use shared_types::command_check::{CommandRules, Judgement};
 use shared_types::messages::DIAG_COMMAND_FAULT;
 
@@ -79,12 +85,23 @@ pub struct BridgeNode {
     implausible: u64,
     misstamped: u64,
     fault: bool,
+    collision: CollisionGuard,
+    ranges: Ranges,
+    /// The last plausible command (before the collision guard): guarded again at each SIP.
+    requested: Option<(f64, f64)>,
 }
 
 impl BridgeNode {
-    /// A link with `cfg`, commands guarded by `limits` and `command_timeout_ns`; the session
-    /// starts at `now`.
-    pub fn new(cfg: LinkConfig, limits: Limits, command_timeout_ns: u64, rules: CommandRules, now: u64) -> Self {
+    /// A link with `cfg`, commands through `collision`, then `limits` and `command_timeout_ns`;
+    /// the session starts at `now`.
+    pub fn new(
+        cfg: LinkConfig,
+        limits: Limits,
+        command_timeout_ns: u64,
+        rules: CommandRules,
+        collision: CollisionGuard,
+        now: u64,
+    ) -> Self {
         let link = Link::new(cfg);
         let units = link.units();
         Self {
@@ -106,7 +123,25 @@ impl BridgeNode {
             implausible: 0,
             misstamped: 0,
             fault: false,
+            collision,
+            ranges: Ranges::default(),
+            requested: None,
         }
+    }
+
+    /// The collision guard (its status, counts).
+    pub fn collision(&self) -> &CollisionGuard {
+        &self.collision
+    }
+
+    /// The collision guard, to take its news.
+    pub fn collision_mut(&mut self) -> &mut CollisionGuard {
+        &mut self.collision
+    }
+
+    /// What the robot sensed with the last SIP (publish it with the state).
+    pub fn ranges(&self) -> &Ranges {
+        &self.ranges
     }
 
     /// Starts connecting at `now`.
@@ -178,6 +213,10 @@ impl BridgeNode {
         };
         // a fault is a stop (ramped at the limits); only a plausible motion clears it
         let (u, w) = if implausible { (0.0, 0.0) } else { (cmd.u_ref, cmd.w_ref) };
+        // safety layer 0: what the ranges allow, whatever was sent (non-finite: a stop)
+        let (u, w) = if u.is_finite() && w.is_finite() { (u, w) } else { (0.0, 0.0) };
+        self.requested = Some((u, w));
+        let (u, w) = self.collision.limit(at, u, w);
         if implausible {
             self.implausible += 1;
             self.fault = true;
@@ -246,6 +285,7 @@ impl BridgeNode {
                     self.prev_sip_ns = self.last_sip_ns;
                     self.last_sip_ns = now;
                     self.sips += 1;
+                    self.sensed(now, &sip, (x, y, psi, u));
                     let d = &mut self.diag;
                     d.battery_v = sip.tail.map_or(sip.battery as f64, |t| t.battery_x10 as f64) / 10.0;
                     d.stall_bumpers = sip.stall_bumpers as u32;
@@ -265,7 +305,7 @@ impl BridgeNode {
                         u,
                         w,
                         epoch: self.epoch,
-                        guard: 0,
+                        guard: self.collision.status().encode(),
                         session_start_ns: self.session_start,
                     })
                 }
@@ -280,6 +320,32 @@ impl BridgeNode {
                 ev => Output::Link(ev),
             };
             return Some(out);
+        }
+    }
+
+    /// A SIP at `now` with the odometry it gave: its sonar readings and bumpers become the
+    /// period's ranges, the guard sees them, and the command in force is guarded again (a
+    /// changed verdict is sent at once).
+    fn sensed(&mut self, now: u64, sip: &aria_protocol::sip::Sip, (x, y, psi, u): (f64, f64, f64, f64)) {
+        let layout = self.collision.rules().layout;
+        let mut r = Ranges {
+            timestamp_ns: now,
+            state_seq: self.seq,
+            max_range_m: layout.max_range_m,
+            stall_bumpers: sip.stall_bumpers as u32,
+            ..Ranges::default()
+        };
+        for &(disc, range) in &sip.sonars[..(sip.sonar_count as usize).min(sip.sonars.len())] {
+            r.push(RangeReading::of_disc(&layout, disc, range as f64 * self.units.range_conv, now));
+        }
+        self.ranges = r;
+        self.collision.observe_odometry(now, self.epoch, x, y, psi, u);
+        self.collision.observe_ranges(&self.ranges);
+        if let Some((u_ref, w_ref)) = self.requested {
+            let (gu, gw) = self.collision.limit(now, u_ref, w_ref);
+            if let Some((su, sw)) = self.guard.resend(now, gu, gw) {
+                self.link.set_velocity(now, (su * 1000.0).round() as i32, sw.to_degrees().round() as i32);
+            }
         }
     }
 
@@ -325,8 +391,16 @@ pub fn link_state_code(s: LinkState) -> u32 {
 mod tests {
     use super::*;
     use aria_protocol::server::{Server, ServerConfig};
+    use shared_types::collision_guard::GuardRules;
+    use shared_types::sonar::SonarLayout;
 
     const MS: u64 = 1_000_000;
+
+    /// The collision guard switched off: these tests are about the link and the commands.
+    fn unguarded() -> CollisionGuard {
+        let cfg = shared_types::config::GuardConfig { enabled: Some(false), ..Default::default() };
+        CollisionGuard::new(GuardRules::new(&cfg, SonarLayout::p3dx(), 0.1))
+    }
 
     /// The bridge's core against the firmware side, in memory, with a simulated clock.
     struct World {
@@ -341,7 +415,7 @@ mod tests {
         fn new() -> World {
             let limits = Limits { u_max: 0.75, w_max: 1.745, du_max: 0.3, dw_max: 1.745 };
             let rules = CommandRules::new(&shared_types::config::Limits::default(), 2.0, 100 * MS);
-            let mut node = BridgeNode::new(LinkConfig::default(), limits, 250 * MS, rules, 0);
+            let mut node = BridgeNode::new(LinkConfig::default(), limits, 250 * MS, rules, unguarded(), 0);
             node.start(0);
             let robot = Server::new(ServerConfig::p3dx("emu", "p3dx-sh"));
             World { node, robot, now: 0, states: vec![], outputs: vec![] }

@@ -87,6 +87,18 @@ impl CommandGuard {
         Verdict::Send(u, w)
     }
 
+    /// The command in force, limited again at `now` (the collision guard changed its verdict
+    /// on new ranges): the setpoint to send, ramped; none while the robot is held stopped. The
+    /// command timeout is not renewed.
+    pub fn resend(&mut self, now: u64, u_ref: f64, w_ref: f64) -> Option<(f64, f64)> {
+        (!self.stopped).then(|| self.limit(now, u_ref, w_ref))
+    }
+
+    /// The setpoint last sent (u [m/s], w [rad/s]).
+    pub fn last_sent(&self) -> (f64, f64) {
+        self.last_sent
+    }
+
     fn limit(&mut self, now: u64, u_ref: f64, w_ref: f64) -> (f64, f64) {
         let l = &self.limits;
         let (u_ref, w_ref) = if u_ref.is_finite() && w_ref.is_finite() { (u_ref, w_ref) } else { (0.0, 0.0) };

@@ -119,6 +119,33 @@ pub struct RangeReading {
     pub status: u32,
 }
 
+impl RangeReading {
+    /// Disc `disc` of `layout` reading `range_mm` at `read_ns`, as the bus carries it: an echo,
+    /// no echo (at or beyond the maximum, kept as the maximum), or invalid (a range of 0, not a
+    /// number, a disc the ring does not have).
+    pub fn of_disc(layout: &crate::sonar::SonarLayout, disc: u8, range_mm: f64, read_ns: u64) -> RangeReading {
+        let d = layout.discs().get(disc as usize).copied().unwrap_or_default();
+        let max_mm = layout.max_range_m * 1000.0;
+        let known = (disc as usize) < layout.len();
+        let status = if !known || !range_mm.is_finite() || range_mm <= 0.0 {
+            RANGE_INVALID
+        } else if range_mm >= max_mm {
+            RANGE_NO_ECHO
+        } else {
+            RANGE_ECHO
+        };
+        RangeReading {
+            read_ns,
+            x_m: d.x_m,
+            y_m: d.y_m,
+            th_rad: d.th_rad,
+            range_m: if range_mm.is_finite() { range_mm.clamp(0.0, max_mm) / 1000.0 } else { 0.0 },
+            disc: disc as u32,
+            status,
+        }
+    }
+}
+
 /// What the robot sensed over one period (`<robot>/ranges`): the sonar readings taken since the
 /// last state, and the bumpers. Published with each state, by plant-sim (from its world) and
 /// by the bridge (from the SIP).

@@ -177,34 +177,9 @@ impl World {
             ..Ranges::default()
         };
         for &(disc, mm, at) in &readings[..n] {
-            out.push(reading(&layout, disc, mm as f64, read_ns(at)));
+            out.push(RangeReading::of_disc(&layout, disc, mm as f64, read_ns(at)));
         }
         out
-    }
-}
-
-/// One reading of disc `disc` of `layout` at `range_mm`, as the bus carries it: an echo, no echo
-/// (at or beyond the maximum), or invalid (a range of 0, a disc the ring does not have).
-pub fn reading(layout: &shared_types::sonar::SonarLayout, disc: u8, range_mm: f64, read_ns: u64) -> RangeReading {
-    use shared_types::messages::{RANGE_ECHO, RANGE_INVALID, RANGE_NO_ECHO};
-    let d = layout.discs().get(disc as usize).copied().unwrap_or_default();
-    let max_mm = layout.max_range_m * 1000.0;
-    let known = (disc as usize) < layout.len();
-    let status = if !known || !range_mm.is_finite() || range_mm <= 0.0 {
-        RANGE_INVALID
-    } else if range_mm >= max_mm {
-        RANGE_NO_ECHO
-    } else {
-        RANGE_ECHO
-    };
-    RangeReading {
-        read_ns,
-        x_m: d.x_m,
-        y_m: d.y_m,
-        th_rad: d.th_rad,
-        range_m: range_mm.min(max_mm) / 1000.0,
-        disc: disc as u32,
-        status,
     }
 }
 
@@ -287,8 +262,8 @@ mod tests {
         let rear = r.used().iter().find(|x| x.disc == 11).unwrap();
         assert_eq!((rear.status, rear.range_m), (RANGE_NO_ECHO, 5.0));
         let l = SonarLayout::p3dx();
-        assert_eq!(reading(&l, 3, 0.0, 0).status, RANGE_INVALID, "a range of 0 is no reading");
-        assert_eq!(reading(&l, 40, 100.0, 0).status, RANGE_INVALID, "no such disc");
-        assert_eq!(reading(&l, 3, 9000.0, 0).status, RANGE_NO_ECHO);
+        assert_eq!(RangeReading::of_disc(&l, 3, 0.0, 0).status, RANGE_INVALID, "a range of 0 is no reading");
+        assert_eq!(RangeReading::of_disc(&l, 40, 100.0, 0).status, RANGE_INVALID, "no such disc");
+        assert_eq!(RangeReading::of_disc(&l, 3, 9000.0, 0).status, RANGE_NO_ECHO);
     }
 }

@@ -9,9 +9,11 @@ use aria_protocol::link::LinkEvent;
 use bridge_serial::node::{BridgeNode, Output};
 use bridge_serial::watchdog::Limits;
 use runtime::clock::monotonic_ns;
+use runtime::guard_log::GuardLog;
 use runtime::loop_watch::{self, LoopWatch};
 use runtime::monitor::{Every, Latency, RateLimit};
 use runtime::summary::Summary;
+use shared_types::collision_guard::{CollisionGuard, GuardRules};
 use shared_types::command_check::CommandRules;
 use tracing::{debug, info, warn};
 
@@ -31,20 +33,7 @@ runtime::loop_stages! {
 /// Runs the bridge until a stop request; whether the robot ever connected (false: it never
 /// answered, or not within `--connect-timeout-s`).
 pub fn run(args: RunArgs) -> Result<bool, Box<dyn std::error::Error>> {
-    let loaded = args.common.load()?;
-    let spec = Spec::from_args(&args)?;
-    let cfg = crate::link_config(&args, &spec, &loaded.run.plant.limits);
-    let lim = loaded.run.plant.limits;
-    let limits = Limits { u_max: lim.u_max, w_max: lim.w_max, du_max: lim.du_max, dw_max: lim.dw_max };
-    let timeout_s = runtime::cli::safety_timeout(
-        "--command-timeout-ms",
-        args.command_timeout_ms,
-        loaded.scenario.runtime.command_timeout_s,
-        loaded.scenario.process_period_s(),
-    )?;
-    let period_ns = (loaded.scenario.process_period_s() * 1e9) as u64;
-    let rules = CommandRules::new(&lim, loaded.scenario.runtime.command_bound_factor, period_ns);
-    let mut node = BridgeNode::new(cfg, limits, (timeout_s * 1e9) as u64, rules, monotonic_ns());
+    let (mut node, spec, timeout_s) = node(&args)?;
 
     let stop = runtime::shutdown::Stop::on_signals()?;
     let bus = runtime::Bus::open(&args.common.robot, "bridge-serial")?;
@@ -53,6 +42,8 @@ pub fn run(args: RunArgs) -> Result<bool, Box<dyn std::error::Error>> {
     let janitor = runtime::bus::Janitor::start(&args.common.robot, "bridge-serial", Duration::from_secs(5))?;
     let (state_pub, state_ready, diag_pub) =
         (bus.state_publisher()?, bus.state_ready_notifier()?, bus.diagnostics_publisher()?);
+    let ranges_pub = bus.ranges_publisher()?;
+    let mut guard_log = GuardLog::start(node.collision(), "bridge-serial", 5.0, monotonic_ns());
     let (cmd_sub, cmd_ready) = (bus.command_subscriber(8)?, bus.command_ready_listener()?);
     // the robot side keeps the controller's mission record for a restarted controller
     let keeper = bus.mission_keeper()?;
@@ -99,6 +90,7 @@ pub fn run(args: RunArgs) -> Result<bool, Box<dyn std::error::Error>> {
             match out {
                 Output::State(state) => {
                     state_pub.send(state)?;
+                    ranges_pub.send(*node.ranges())?;
                     state_ready.notify()?;
                     debug!(seq = state.seq, x = state.x, y = state.y, psi = state.psi, u = state.u, w = state.w, "SIP");
                 }
@@ -190,19 +182,11 @@ pub fn run(args: RunArgs) -> Result<bool, Box<dyn std::error::Error>> {
 
         watch.enter(REPORT);
         keeper.pump()?;
+        guard_log.period(monotonic_ns(), node.collision_mut());
         if summary.due(monotonic_ns()) {
             let (diag, sips) = node.diagnostics(monotonic_ns());
             diag_pub.send(diag)?;
-            line.text("link", "link", node.link_state().name()).latency("SIP->command", "sip_to_command", &latency);
-            line.counts(&[("SIPs", sips)]);
-            line.counts(&[
-                ("packets", diag.packets),
-                ("bad checksum", diag.bad_checksum),
-                ("bad length", diag.bad_length),
-                ("garbage", diag.garbage_bytes),
-            ]);
-            line.counts(&[("losses", diag.link_losses), ("stale commands", diag.stale_commands)]);
-            line.counts(&[("implausible", diag.implausible_commands), ("misstamped", diag.misstamped_commands)]).emit();
+            crate::report::summary(&mut line, node.link_state().name(), &latency, &diag, sips);
             latency.reset();
             janitor.report();
         }
@@ -218,8 +202,32 @@ pub fn run(args: RunArgs) -> Result<bool, Box<dyn std::error::Error>> {
         std::thread::sleep(Duration::from_millis(100));
     }
     // the ports and the janitor go while the watch still looks
-    drop((state_pub, state_ready, diag_pub, cmd_sub, cmd_ready, keeper, janitor));
+    drop((state_pub, ranges_pub, state_ready, diag_pub, cmd_sub, cmd_ready, keeper, janitor));
     drop(watch);
+    guard_log.totals(node.collision());
     info!("bridge-serial stopped: robot link closed");
     Ok(connected)
+}
+
+/// The bridge's core from the flags and the scenario: the link, the command rules, the limits,
+/// the command timeout and the collision guard on the scenario's sonar ring; the link's spec
+/// and the command timeout [s].
+fn node(args: &RunArgs) -> Result<(BridgeNode, Spec, f64), Box<dyn std::error::Error>> {
+    let loaded = args.common.load()?;
+    let spec = Spec::from_args(args)?;
+    let cfg = crate::link_config(args, &spec, &loaded.run.plant.limits);
+    let lim = loaded.run.plant.limits;
+    let limits = Limits { u_max: lim.u_max, w_max: lim.w_max, du_max: lim.du_max, dw_max: lim.dw_max };
+    let sc = &loaded.scenario;
+    let period_s = sc.process_period_s();
+    let timeout_s = runtime::cli::safety_timeout(
+        "--command-timeout-ms",
+        args.command_timeout_ms,
+        sc.runtime.command_timeout_s,
+        period_s,
+    )?;
+    let rules = CommandRules::new(&lim, sc.runtime.command_bound_factor, (period_s * 1e9) as u64);
+    let collision = CollisionGuard::new(GuardRules::new(&sc.guard, sc.sensors.layout(), period_s));
+    let node = BridgeNode::new(cfg, limits, (timeout_s * 1e9) as u64, rules, collision, monotonic_ns());
+    Ok((node, spec, timeout_s))
 }

@@ -76,3 +76,24 @@ pub fn command(taken: &Taken, warn_limit: &mut RateLimit, now: u64) {
         Taken::Guard(Verdict::Send(..)) => {}
     }
 }
+
+/// The summary line of an interval: the link, the SIP-to-command latency, the decoder's and the
+/// link's counters.
+pub fn summary(
+    line: &mut runtime::summary::Summary,
+    link: &str,
+    latency: &runtime::monitor::Latency,
+    diag: &shared_types::Diagnostics,
+    sips: u64,
+) {
+    line.text("link", "link", link).latency("SIP->command", "sip_to_command", latency);
+    line.counts(&[("SIPs", sips)]);
+    line.counts(&[
+        ("packets", diag.packets),
+        ("bad checksum", diag.bad_checksum),
+        ("bad length", diag.bad_length),
+        ("garbage", diag.garbage_bytes),
+    ]);
+    line.counts(&[("losses", diag.link_losses), ("stale commands", diag.stale_commands)]);
+    line.counts(&[("implausible", diag.implausible_commands), ("misstamped", diag.misstamped_commands)]).emit();
+}
