@@ -238,3 +238,41 @@ fn the_live_views_messages_allocate_nothing_once_warm() {
     assert_eq!(n, 0, "{n} allocations for {n_msgs} messages");
     assert_eq!(n_msgs, 15_000 * 7, "pose, state, cmd, reference pose, telemetry, latency, diagnostics per cycle");
 }
+
+/// Issue 24: the robot side's period with a world and the collision guard (plant-sim's core:
+/// the walls, the sonar firing, contact, the ranges, the guard on the command) allocates nothing.
+#[test]
+fn a_guarded_period_in_a_world_allocates_nothing() {
+    use plant_sim::node::{RealTimePlant, Timing};
+    use plant_sim::world::{Map, SonarConfig, SonarRing, World};
+    use shared_types::collision_guard::{CollisionGuard, GuardRules};
+    use shared_types::command_check::CommandRules;
+    use shared_types::sonar::SonarLayout;
+    use shared_types::VelocityCommand;
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let sc = Scenario::deploy();
+    let map = Map::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../maps/room.map")).unwrap();
+    let world = World::new(map, 0.25, SonarRing::new(SonarConfig::default()), vec![]);
+    let guard = CollisionGuard::new(GuardRules::new(&sc.guard, SonarLayout::p3dx(), 0.1));
+    let rules = CommandRules::new(&sc.plant.limits, 2.0, 100_000_000);
+    let timing = Timing { period_s: 0.1, time_scale: 1.0, command_timeout_ns: 250_000_000, start_ns: 0, rules };
+    let mut core = RealTimePlant::new(Plant::new(&sc.plant, 0.2).unwrap(), timing, world, guard);
+    let mut period = |k: u64, core: &mut RealTimePlant| {
+        let t = k * 100_000_000;
+        core.handle_tick(t, 0);
+        let s = core.publish(t);
+        std::hint::black_box(core.ranges());
+        let cmd = VelocityCommand { timestamp_ns: t + 1, seq: k, state_seq: s.seq, u_ref: 0.5, w_ref: 0.2 };
+        core.handle_command(t + 1, cmd);
+    };
+    for k in 1..50 {
+        period(k, &mut core);
+    }
+    let before = mine();
+    for k in 50..1050 {
+        period(k, &mut core);
+    }
+    let n = mine() - before;
+    assert!(core.guard().counts().commands > 900, "the guard saw the commands");
+    assert_eq!(n, 0, "{n} allocations in 1000 guarded periods");
+}

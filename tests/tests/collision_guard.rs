@@ -225,3 +225,32 @@ fn behind_the_bridge_the_emulators_sonar_keeps_the_robot_off_its_wall() {
     eprintln!("emulator behind the bridge: the goto rests {rest:.3} m from the wall; with the stray at 0.75 m/s, closest {closest:.3} m");
     assert!(rest >= STANDOFF && closest >= STANDOFF, "rest {rest:.3}, closest {closest:.3}\n{}", b.stderr());
 }
+
+/// A malformed map is refused at start with its file and line; a configuration that would make
+/// the guard ineffective is refused naming the key.
+#[test]
+fn a_bad_map_or_an_ineffective_guard_is_refused_at_start() {
+    let dir = TempDir::new("guard-bad-map");
+    let bad = dir.path().join("bad.map");
+    std::fs::write(&bad, "2D-Map\nLINES\n0 0 1000 0\n0 0 1000\n").unwrap();
+    let robot = robot_id("guardbadmap");
+    let o = Command::new(bin("plant-sim"))
+        .args(["run", "--robot", &robot, "--map", bad.to_str().unwrap(), "--duration-s", "1"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(err.contains("bad.map") && err.contains("line 4") && err.contains("`0 0 1000`"), "{err}");
+    for (set, key) in [
+        ("guard.standoff_m=-0.1", "guard.standoff_m"),
+        ("guard.slow_zone_m=0.05", "guard.slow_zone_m"),
+        ("guard.decel_mps2=2.0", "guard.decel_mps2"),
+    ] {
+        let o = Command::new(bin("plant-sim"))
+            .args(["run", "--robot", &robot, "--set", set, "--duration-s", "1"])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(key), "{set}: {err}");
+    }
+}

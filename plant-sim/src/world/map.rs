@@ -132,6 +132,16 @@ mod tests {
     }
 
     #[test]
+    fn the_corridor_has_a_box_in_the_robots_way() {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../maps/corridor.map");
+        let m = Map::load(&p).unwrap();
+        assert_eq!(m.lines.len(), 8);
+        // straight ahead of the start the box's near face at 4 m (its right edge on the axis)
+        assert!((m.ray((0.0, 0.1), 0.0, 10.0).unwrap() - 4.0).abs() < 1e-12);
+        assert!((m.ray((0.0, -0.4), 0.0, 20.0).unwrap() - 10.0).abs() < 1e-12, "the right lane runs to the end");
+    }
+
+    #[test]
     fn bad_maps_name_the_line() {
         let e = Map::parse("LINES\n1 2 3\n").unwrap_err();
         assert!(e.contains("line 2") && e.contains("`1 2 3`"), "{e}");
