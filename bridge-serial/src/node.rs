@@ -365,7 +365,8 @@ impl BridgeNode {
             implausible_commands: self.implausible,
             misstamped_commands: self.misstamped,
             ..self.diag
-        };
+        }
+        .with_guard(&self.collision.counts());
         (self.diag, std::mem::take(&mut self.sips))
     }
 

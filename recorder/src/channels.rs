@@ -12,7 +12,10 @@
 //! - `/state`, `/cmd`, `/telemetry`, `/diagnostics`: every field, plottable (`pioneer.*`
 //!   schemas);
 //! - `/latency`: per answered state, the state-to-command round trip [us] and the controller's
-//!   compute time [us].
+//!   compute time [us];
+//! - `/ranges` (`pioneer.Ranges`): each period's sonar ranges by disc and the bumpers;
+//!   `/ranges/echoes` (`foxglove.PosesInFrame`, frame `world`): where the echoes are, each on
+//!   its disc's axis, placed with the robot's last pose (the 3D panel draws them about it).
 
 use serde::Serialize;
 
@@ -85,6 +88,32 @@ impl Serialize for PosesInFrame<'_> {
     }
 }
 
+/// foxglove.PosesInFrame of a period's echoes in the world frame: each echo on its disc's
+/// axis, from the robot's axle pose (x, y, psi); facing along the beam.
+struct Echoes<'a> {
+    timestamp: Stamp,
+    robot: (f64, f64, f64),
+    readings: &'a [shared_types::RangeReading],
+}
+
+impl Serialize for Echoes<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct;
+        let (x, y, psi) = self.robot;
+        let (sn, cs) = psi.sin_cos();
+        let echo = |r: &&shared_types::RangeReading| r.status == shared_types::messages::RANGE_ECHO;
+        let poses = Seq(self.readings.iter().filter(echo).map(move |r| {
+            let (bx, by) = (r.x_m + r.range_m * r.th_rad.cos(), r.y_m + r.range_m * r.th_rad.sin());
+            pose(x + cs * bx - sn * by, y + sn * bx + cs * by, psi + r.th_rad)
+        }));
+        let mut st = s.serialize_struct("PosesInFrame", 3)?;
+        st.serialize_field("timestamp", &self.timestamp)?;
+        st.serialize_field("frame_id", "world")?;
+        st.serialize_field("poses", &poses)?;
+        st.end()
+    }
+}
+
 /// An iterator serialised as a sequence.
 struct Seq<I>(I);
 
@@ -126,6 +155,7 @@ pub fn channels() -> Vec<(&'static str, &'static str, String)> {
         ("/robot/pose", "foxglove.PoseInFrame", pose_in_frame_schema()),
         ("/reference/pose", "foxglove.PoseInFrame", pose_in_frame_schema()),
         ("/reference/path", "foxglove.PosesInFrame", poses_in_frame_schema()),
+        ("/ranges/echoes", "foxglove.PosesInFrame", poses_in_frame_schema()),
         ("/state", "pioneer.RobotState", fields::schema("pioneer.RobotState", &fields::state(&Default::default()))),
         (
             "/cmd",
@@ -141,6 +171,14 @@ pub fn channels() -> Vec<(&'static str, &'static str, String)> {
             "/diagnostics",
             "pioneer.Diagnostics",
             fields::schema("pioneer.Diagnostics", &fields::diagnostics(&Default::default())),
+        ),
+        (
+            "/ranges",
+            "pioneer.Ranges",
+            fields::schema(
+                "pioneer.Ranges",
+                &fields::ranges(&Default::default(), &[0.0; shared_types::sonar::MAX_DISCS]),
+            ),
         ),
         ("/latency", "pioneer.Latency", fields::schema("pioneer.Latency", &latency_fields(0, 0.0, 0.0))),
     ]
@@ -240,13 +278,15 @@ pub struct Converter {
     /// first; the latency message goes out when both are known.
     cmd_at: Pairing,
     compute: Pairing,
+    /// The last state's axle pose (x, y, psi): where the echoes are drawn from.
+    robot: Option<(f64, f64, f64)>,
 }
 
 impl Converter {
     /// `a` places the point of interest ahead of the axle (the pose channel shows h, as the
     /// reference does).
     pub fn new(a: f64) -> Self {
-        Self { a, state_at: Pairing::new(), cmd_at: Pairing::new(), compute: Pairing::new() }
+        Self { a, state_at: Pairing::new(), cmd_at: Pairing::new(), compute: Pairing::new(), robot: None }
     }
 
     fn latency(&mut self, seq: u64, log_time: u64, out: &mut Messages) {
@@ -268,6 +308,7 @@ impl Converter {
         match r {
             Record::State { rx_ns, msg: m } => {
                 self.state_at.insert(m.seq, m.timestamp_ns);
+                self.robot = Some((m.x, m.y, m.psi));
                 let (hx, hy) = (m.x + self.a * m.psi.cos(), m.y + self.a * m.psi.sin());
                 let p = PoseInFrame { timestamp: stamp(m.timestamp_ns), frame_id: "world", pose: pose(hx, hy, m.psi) };
                 out.push("/robot/pose", *rx_ns, m.timestamp_ns, &p);
@@ -293,6 +334,15 @@ impl Converter {
             }
             Record::Diagnostics { rx_ns, msg: m } => {
                 out.push("/diagnostics", *rx_ns, m.timestamp_ns, &fields::Json(&fields::diagnostics(m)))
+            }
+            Record::Ranges { rx_ns, msg: m } => {
+                let mut by_disc = [0.0; shared_types::sonar::MAX_DISCS];
+                fields::ranges_by_disc(m, &mut by_disc);
+                out.push("/ranges", *rx_ns, m.timestamp_ns, &fields::Json(&fields::ranges(m, &by_disc)));
+                if let Some(robot) = self.robot {
+                    let e = Echoes { timestamp: stamp(m.timestamp_ns), robot, readings: m.used() };
+                    out.push("/ranges/echoes", *rx_ns, m.timestamp_ns, &e);
+                }
             }
             Record::Header(_) | Record::Clock { .. } | Record::Snapshot { .. } => {}
         }

@@ -2,7 +2,7 @@
 //! (`export --csv`), the MCAP/Foxglove JSON messages and their schemas (`export --mcap`, the
 //! live view). A field added to a message is added here once and appears in all of them.
 
-use shared_types::{Diagnostics, RobotState, Telemetry, VelocityCommand};
+use shared_types::{Diagnostics, Ranges, RobotState, Telemetry, VelocityCommand};
 
 /// A field's value.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -20,8 +20,8 @@ pub type Field<'a> = (&'static str, Value<'a>);
 
 use Value::{A, F, U};
 
-/// The fields of a robot state.
-pub fn state(m: &RobotState) -> [Field<'_>; 9] {
+/// The fields of a robot state (`guard`: the collision guard's word, `RobotState::guard`).
+pub fn state(m: &RobotState) -> [Field<'_>; 10] {
     [
         ("timestamp_ns", U(m.timestamp_ns)),
         ("seq", U(m.seq)),
@@ -31,6 +31,7 @@ pub fn state(m: &RobotState) -> [Field<'_>; 9] {
         ("u", F(m.u)),
         ("w", F(m.w)),
         ("epoch", U(m.epoch as u64)),
+        ("guard", U(m.guard as u64)),
         ("session_start_ns", U(m.session_start_ns)),
     ]
 }
@@ -64,8 +65,38 @@ pub fn telemetry(m: &Telemetry) -> [Field<'_>; 12] {
     ]
 }
 
+/// The columns of the ranges by disc.
+pub const RANGE_COLUMNS: [&str; shared_types::sonar::MAX_DISCS] = [
+    "range_0", "range_1", "range_2", "range_3", "range_4", "range_5", "range_6", "range_7", "range_8", "range_9",
+    "range_10", "range_11", "range_12", "range_13", "range_14", "range_15", "range_16", "range_17", "range_18",
+    "range_19", "range_20", "range_21", "range_22", "range_23", "range_24", "range_25", "range_26", "range_27",
+    "range_28", "range_29", "range_30", "range_31",
+];
+
+/// Each disc's range of a period [m] (no echo: the maximum; not read this period or invalid:
+/// NaN), indexed by disc, into `out`.
+pub fn ranges_by_disc(m: &Ranges, out: &mut [f64; shared_types::sonar::MAX_DISCS]) {
+    out.fill(f64::NAN);
+    for r in m.used() {
+        if let Some(slot) = out.get_mut(r.disc as usize) {
+            *slot = if r.status == shared_types::messages::RANGE_INVALID { f64::NAN } else { r.range_m };
+        }
+    }
+}
+
+/// The fields of a period's ranges: the readings by disc ([`ranges_by_disc`]) and the bumpers.
+pub fn ranges<'a>(m: &Ranges, by_disc: &'a [f64; shared_types::sonar::MAX_DISCS]) -> [Field<'a>; 5] {
+    [
+        ("timestamp_ns", U(m.timestamp_ns)),
+        ("state_seq", U(m.state_seq)),
+        ("count", U(m.count as u64)),
+        ("stall_bumpers", U(m.stall_bumpers as u64)),
+        ("range_m", A(&RANGE_COLUMNS, by_disc)),
+    ]
+}
+
 /// The fields of the robot link's diagnostics.
-pub fn diagnostics(m: &Diagnostics) -> [Field<'_>; 13] {
+pub fn diagnostics(m: &Diagnostics) -> [Field<'_>; 18] {
     [
         ("timestamp_ns", U(m.timestamp_ns)),
         ("battery_v", F(m.battery_v)),
@@ -80,6 +111,11 @@ pub fn diagnostics(m: &Diagnostics) -> [Field<'_>; 13] {
         ("stale_commands", U(m.stale_commands)),
         ("implausible_commands", U(m.implausible_commands)),
         ("misstamped_commands", U(m.misstamped_commands)),
+        ("guard_limited", U(m.guard_limited)),
+        ("guard_stopped", U(m.guard_stopped)),
+        ("guard_bumper", U(m.guard_bumper)),
+        ("guard_unknown", U(m.guard_unknown)),
+        ("invalid_ranges", U(m.invalid_ranges)),
     ]
 }
 

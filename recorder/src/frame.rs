@@ -57,9 +57,10 @@ pub fn decode(frame: &mut [u8]) -> Result<Record, FrameError> {
     if crc32fast::hash(body) != want {
         return Err(FrameError::Crc);
     }
-    // a format 1 record that the current format no longer reads (diagnostics without the
-    // fault counters) is read as format 1 wrote it
+    // a record of an older format that the current one no longer reads (diagnostics without
+    // the guard's counters, or without the fault counters) is read as that format wrote it
     postcard::from_bytes(body)
+        .or_else(|_| postcard::from_bytes::<crate::record::v3::RecordV3>(body).map(Record::from))
         .or_else(|_| postcard::from_bytes::<crate::record::v1::RecordV1>(body).map(Record::from))
         .map_err(|_| FrameError::Decode)
 }
@@ -90,6 +91,43 @@ mod tests {
             }
             other => panic!("{other:?}"),
         }
+    }
+
+    #[test]
+    fn a_format_3_diagnostics_record_still_reads_and_ranges_round_trip() {
+        // formats 2 and 3's Record::Diagnostics: variant 4, rx_ns, then 14 fields
+        #[derive(serde::Serialize)]
+        enum Old {
+            _H,
+            _S,
+            _C,
+            _T,
+            #[allow(clippy::type_complexity)]
+            Diagnostics {
+                rx_ns: u64,
+                msg: (u64, f64, u32, u32, u32, u32, u64, u64, u64, u64, u64, u64, u64, u64),
+            },
+        }
+        let old = Old::Diagnostics { rx_ns: 9, msg: (1, 12.5, 0, 1, 4, 0, 10, 1, 2, 3, 4, 5, 6, 7) };
+        let mut body = postcard::to_allocvec(&old).unwrap();
+        body.extend_from_slice(&crc32fast::hash(&body).to_le_bytes());
+        let mut frame = cobs::encode_vec(&body);
+        match decode(&mut frame).unwrap() {
+            Record::Diagnostics { rx_ns, msg } => {
+                assert_eq!((rx_ns, msg.packets, msg.implausible_commands, msg.misstamped_commands), (9, 10, 6, 7));
+                assert_eq!((msg.guard_limited, msg.guard_stopped, msg.invalid_ranges), (0, 0, 0));
+            }
+            other => panic!("{other:?}"),
+        }
+        let mut ranges =
+            shared_types::Ranges { timestamp_ns: 5, state_seq: 2, stall_bumpers: 1 << 11, ..Default::default() };
+        let layout = shared_types::sonar::SonarLayout::p3dx();
+        ranges.push(shared_types::RangeReading::of_disc(&layout, 3, 812.0, 4));
+        let r = Record::Ranges { rx_ns: 6, msg: ranges };
+        let mut enc = Encoder::default();
+        let mut f = enc.frame(&r).unwrap().to_vec();
+        f.pop();
+        assert_eq!(decode(&mut f).unwrap(), r);
     }
 
     #[test]

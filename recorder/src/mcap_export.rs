@@ -76,7 +76,8 @@ pub fn write<W: Write + Seek>(w: W, records: &[Record], info: &ExportInfo) -> Re
                 Record::State { rx_ns, .. }
                 | Record::Command { rx_ns, .. }
                 | Record::Telemetry { rx_ns, .. }
-                | Record::Diagnostics { rx_ns, .. } => *rx_ns,
+                | Record::Diagnostics { rx_ns, .. }
+                | Record::Ranges { rx_ns, .. } => *rx_ns,
                 _ => continue,
             };
             samples.clear();

@@ -9,9 +9,12 @@
 //! | `/<ns>/cmd_vel_out` | `geometry_msgs/msg/TwistStamped` | each command |
 //! | `/<ns>/reference` | `geometry_msgs/msg/PoseStamped` (h_d in `odom`) | each controller step |
 //! | `/<ns>/diagnostics` | `diagnostic_msgs/msg/DiagnosticArray` (the link, theta^) | each diagnostics record |
+//! | `/<ns>/ranges` | `sensor_msgs/msg/PointCloud2` (the sonar's echoes in `base_link`) | each ranges record |
+//! | `/tf_static` | `tf2_msgs/msg/TFMessage` (`base_link -> sonar_<i>`) | each disc, when first read |
 
 use ros2_msgs::msgs::{
     level, DiagnosticArray, DiagnosticStatus, Header, KeyValue, Point, Pose, PoseStamped, Quaternion, TfMessage,
+    Transform, TransformStamped, Vector3,
 };
 use ros2_msgs::odometry::{self, Frames, TimeMap, Uncertainty};
 use shared_types::Telemetry;
@@ -26,6 +29,8 @@ pub fn channels(ns: &str) -> Vec<(String, &'static str)> {
         (format!("/{ns}/cmd_vel_out"), "geometry_msgs/msg/TwistStamped"),
         (format!("/{ns}/reference"), "geometry_msgs/msg/PoseStamped"),
         (format!("/{ns}/diagnostics"), "diagnostic_msgs/msg/DiagnosticArray"),
+        (format!("/{ns}/ranges"), "sensor_msgs/msg/PointCloud2"),
+        ("/tf_static".to_string(), "tf2_msgs/msg/TFMessage"),
     ]
 }
 
@@ -36,6 +41,8 @@ pub struct Ros2Converter {
     unc: Uncertainty,
     robot: String,
     telemetry: Option<Telemetry>,
+    /// Discs whose static transform is out (a bit each).
+    discs_out: u32,
 }
 
 impl Ros2Converter {
@@ -47,6 +54,7 @@ impl Ros2Converter {
             unc: Uncertainty::default(),
             robot: robot.into(),
             telemetry: None,
+            discs_out: 0,
         }
     }
 
@@ -92,6 +100,11 @@ impl Ros2Converter {
                         kv("packets", d.packets.to_string()),
                         kv("link_losses", d.link_losses.to_string()),
                         kv("stale_commands", d.stale_commands.to_string()),
+                        kv("stall_bumpers", format!("{:#06x}", d.stall_bumpers)),
+                        kv("guard_limited", d.guard_limited.to_string()),
+                        kv("guard_stopped", d.guard_stopped.to_string()),
+                        kv("guard_bumper", d.guard_bumper.to_string()),
+                        kv("guard_unknown", d.guard_unknown.to_string()),
                     ],
                 }];
                 if let Some(t) = &self.telemetry {
@@ -113,6 +126,33 @@ impl Ros2Converter {
                     status,
                 };
                 out.push((4, unix(&self.time, d.timestamp_ns), ros2_msgs::cdr::encode(&a)?));
+            }
+            Record::Ranges { msg: r, .. } => {
+                let t = unix(&self.time, r.timestamp_ns);
+                out.push((5, t, ros2_msgs::cdr::encode(&ros2_msgs::ranges::cloud(r, &self.time, &self.frames))?));
+                let out_before = self.discs_out;
+                let fresh: Vec<_> =
+                    r.used().iter().filter(|e| e.disc < 32 && out_before & (1 << e.disc) == 0).collect();
+                for e in &fresh {
+                    self.discs_out |= 1 << e.disc;
+                }
+                let new: Vec<TransformStamped> = fresh
+                    .iter()
+                    .map(|e| TransformStamped {
+                        header: Header {
+                            stamp: self.time.stamp(r.timestamp_ns),
+                            frame_id: self.frames.base_link.clone(),
+                        },
+                        child_frame_id: ros2_msgs::ranges::disc_frame(&self.frames, e.disc as usize),
+                        transform: Transform {
+                            translation: Vector3 { x: e.x_m, y: e.y_m, z: 0.0 },
+                            rotation: Quaternion::from_yaw(e.th_rad),
+                        },
+                    })
+                    .collect();
+                if !new.is_empty() {
+                    out.push((6, t, ros2_msgs::cdr::encode(&TfMessage { transforms: new })?));
+                }
             }
             Record::Header(_) | Record::Clock { .. } | Record::Snapshot { .. } => {}
         }

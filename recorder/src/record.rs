@@ -2,12 +2,15 @@
 //! the monotonic time [ns] at which the recorder took them from the bus.
 
 use serde::{Deserialize, Serialize};
-use shared_types::{Diagnostics, RobotState, Telemetry, VelocityCommand};
+use shared_types::{Diagnostics, Ranges, RobotState, Telemetry, VelocityCommand};
 
 /// The recording format's version: readers refuse a newer major version. 2: `Diagnostics` has
 /// the command fault counters (format 1 files read as before, the counters zero). 3: a
 /// [`Record::Clock`] after each file's header (format 2 files read as before, without one).
-pub const FORMAT_VERSION: u32 = 3;
+/// 4: [`Record::Ranges`] (what the robot sensed), `Diagnostics` with the collision guard's
+/// counters (format 2 and 3 files read as before, the counters zero), `RobotState::guard`
+/// (format 3's padding, zero: no guard).
+pub const FORMAT_VERSION: u32 = 4;
 
 /// The first record of every file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -87,6 +90,13 @@ pub enum Record {
         /// The postcard bytes of the controller.
         bytes: Vec<u8>,
     },
+    /// `<robot>/ranges`: the sonar readings and bumpers of a period.
+    Ranges {
+        /// Received [ns].
+        rx_ns: u64,
+        /// The message.
+        msg: Ranges,
+    },
 }
 
 impl Record {
@@ -100,6 +110,7 @@ impl Record {
             Record::Diagnostics { .. } => "diagnostics",
             Record::Clock { .. } => "clock",
             Record::Snapshot { .. } => "snapshot",
+            Record::Ranges { .. } => "ranges",
         }
     }
 }
@@ -160,8 +171,76 @@ pub(crate) mod v1 {
                         garbage_bytes: d.garbage_bytes,
                         link_losses: d.link_losses,
                         stale_commands: d.stale_commands,
-                        implausible_commands: 0,
-                        misstamped_commands: 0,
+                        ..Diagnostics::default()
+                    },
+                },
+            }
+        }
+    }
+}
+
+/// Formats 2 and 3's records, as files written before format 4 hold them (diagnostics without
+/// the guard's counters).
+pub(crate) mod v3 {
+    use serde::Deserialize;
+    use shared_types::{Diagnostics, RobotState, Telemetry, VelocityCommand};
+
+    use super::{Header, Record};
+
+    /// Formats 2 and 3's diagnostics.
+    #[derive(Deserialize)]
+    pub struct DiagnosticsV3 {
+        timestamp_ns: u64,
+        battery_v: f64,
+        stall_bumpers: u32,
+        flags: u32,
+        link_state: u32,
+        _pad: u32,
+        packets: u64,
+        bad_checksum: u64,
+        bad_length: u64,
+        garbage_bytes: u64,
+        link_losses: u64,
+        stale_commands: u64,
+        implausible_commands: u64,
+        misstamped_commands: u64,
+    }
+
+    /// Format 3's record (the variants in the same order).
+    #[derive(Deserialize)]
+    pub enum RecordV3 {
+        Header(Header),
+        State { rx_ns: u64, msg: RobotState },
+        Command { rx_ns: u64, msg: VelocityCommand },
+        Telemetry { rx_ns: u64, msg: Telemetry },
+        Diagnostics { rx_ns: u64, msg: DiagnosticsV3 },
+    }
+
+    impl From<RecordV3> for Record {
+        fn from(r: RecordV3) -> Record {
+            match r {
+                RecordV3::Header(h) => Record::Header(h),
+                RecordV3::State { rx_ns, msg } => Record::State { rx_ns, msg },
+                RecordV3::Command { rx_ns, msg } => Record::Command { rx_ns, msg },
+                RecordV3::Telemetry { rx_ns, msg } => Record::Telemetry { rx_ns, msg },
+                RecordV3::Diagnostics { rx_ns, msg: d } => Record::Diagnostics {
+                    rx_ns,
+                    msg: Diagnostics {
+                        timestamp_ns: d.timestamp_ns,
+                        battery_v: d.battery_v,
+                        stall_bumpers: d.stall_bumpers,
+                        flags: d.flags,
+                        link_state: d.link_state,
+                        _pad: d._pad,
+                        packets: d.packets,
+                        bad_checksum: d.bad_checksum,
+                        bad_length: d.bad_length,
+                        garbage_bytes: d.garbage_bytes,
+                        link_losses: d.link_losses,
+                        stale_commands: d.stale_commands,
+                        implausible_commands: d.implausible_commands,
+                        misstamped_commands: d.misstamped_commands,
+                        ..Diagnostics::default()
                     },
                 },
             }

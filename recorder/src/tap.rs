@@ -1,13 +1,13 @@
 //! A tap on a robot's services: a subscriber to each (state, commands, telemetry,
-//! diagnostics, the controller's snapshots) and the wake-up on new states, drained as
+//! diagnostics, ranges, the controller's snapshots) and the wake-up on new states, drained as
 //! [`Record`]s. The recorder and the
 //! live view both read the bus through it.
 
 use std::time::Duration;
 
 use runtime::bus::{
-    CommandSubscriber, DiagnosticsSubscriber, SnapshotSubscriber, StateSubscriber, TelemetrySubscriber, WakeupListener,
-    TAP_BUFFER,
+    CommandSubscriber, DiagnosticsSubscriber, RangesSubscriber, SnapshotSubscriber, StateSubscriber,
+    TelemetrySubscriber, WakeupListener, RANGES_BUFFER, TAP_BUFFER,
 };
 use runtime::{Bus, BusError};
 
@@ -19,6 +19,7 @@ pub struct Tap {
     cmds: CommandSubscriber,
     tel: TelemetrySubscriber,
     diag: DiagnosticsSubscriber,
+    ranges: RangesSubscriber,
     /// The controller's snapshots (the recorder's tap only: the service takes few subscribers).
     snap: Option<SnapshotSubscriber>,
     wake: WakeupListener,
@@ -32,6 +33,7 @@ impl Tap {
             cmds: bus.command_subscriber(TAP_BUFFER)?,
             tel: bus.telemetry_subscriber(TAP_BUFFER)?,
             diag: bus.diagnostics_subscriber(TAP_BUFFER)?,
+            ranges: bus.ranges_subscriber(RANGES_BUFFER)?,
             snap: None,
             wake: bus.state_ready_listener()?,
         })
@@ -61,6 +63,9 @@ impl Tap {
         }
         while let Some(msg) = self.diag.receive()? {
             f(Record::Diagnostics { rx_ns: now(), msg });
+        }
+        while let Some(msg) = self.ranges.receive()? {
+            f(Record::Ranges { rx_ns: now(), msg });
         }
         while let Some(m) = self.snap.as_ref().map(|s| s.receive()).transpose()?.flatten() {
             f(Record::Snapshot {

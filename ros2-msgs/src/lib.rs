@@ -12,6 +12,7 @@
 pub mod cdr;
 pub mod msgs;
 pub mod odometry;
+pub mod ranges;
 pub mod schemas;
 
 /// A ROS name for a robot id (its namespace): ROS 2 allows letters, digits and `_`, not a

@@ -287,6 +287,48 @@ pub struct Path {
     pub poses: Vec<PoseStamped>,
 }
 
+/// `sensor_msgs/PointField` datatypes.
+pub mod point_field {
+    /// FLOAT32.
+    pub const FLOAT32: u8 = 7;
+}
+
+/// `sensor_msgs/PointField`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PointField {
+    /// The field's name (`x`, `y`, `z`, ...).
+    pub name: String,
+    /// Its byte offset in a point.
+    pub offset: u32,
+    /// One of [`point_field`].
+    pub datatype: u8,
+    /// Elements.
+    pub count: u32,
+}
+
+/// `sensor_msgs/PointCloud2`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PointCloud2 {
+    /// Stamp and the frame of the points.
+    pub header: Header,
+    /// Rows (1: unordered).
+    pub height: u32,
+    /// Points per row.
+    pub width: u32,
+    /// The layout of a point.
+    pub fields: Vec<PointField>,
+    /// Byte order of `data`.
+    pub is_bigendian: bool,
+    /// Bytes per point.
+    pub point_step: u32,
+    /// Bytes per row.
+    pub row_step: u32,
+    /// The points.
+    pub data: Vec<u8>,
+    /// No invalid points.
+    pub is_dense: bool,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

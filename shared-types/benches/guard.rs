@@ -36,7 +36,7 @@ fn guard(c: &mut Criterion) {
         c.bench_function(&format!("guard a command ({name}, arc)"), |b| {
             b.iter(|| {
                 k += 1;
-                let w = if k % 2 == 0 { 0.3 } else { -0.2 };
+                let w = if k.is_multiple_of(2) { 0.3 } else { -0.2 };
                 black_box(g.limit(black_box(t + 1), black_box(0.5), black_box(w)))
             })
         });

@@ -339,6 +339,30 @@ pub struct Diagnostics {
     pub implausible_commands: u64,
     /// Commands dropped for a timestamp before their state or ahead of the clock.
     pub misstamped_commands: u64,
+    /// Commands the collision guard slowed (braking distance, slow zone, unknown sector).
+    pub guard_limited: u64,
+    /// Commands it stopped (an obstacle within the standoff).
+    pub guard_stopped: u64,
+    /// Commands a pressed bumper refused.
+    pub guard_bumper: u64,
+    /// Commands capped towards an unknown sector (stale, silent, invalid or switched-off sonar).
+    pub guard_unknown: u64,
+    /// Range readings that were not readings (a range of 0, a disc the ring does not have).
+    pub invalid_ranges: u64,
+}
+
+impl Diagnostics {
+    /// With the collision guard's counts.
+    pub fn with_guard(self, c: &crate::collision_guard::GuardCounts) -> Self {
+        Diagnostics {
+            guard_limited: c.limited,
+            guard_stopped: c.stopped,
+            guard_bumper: c.bumper,
+            guard_unknown: c.unknown,
+            invalid_ranges: c.invalid_readings,
+            ..self
+        }
+    }
 }
 
 /// Bytes a controller snapshot may take.

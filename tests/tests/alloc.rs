@@ -257,7 +257,7 @@ fn a_guarded_period_in_a_world_allocates_nothing() {
     let rules = CommandRules::new(&sc.plant.limits, 2.0, 100_000_000);
     let timing = Timing { period_s: 0.1, time_scale: 1.0, command_timeout_ns: 250_000_000, start_ns: 0, rules };
     let mut core = RealTimePlant::new(Plant::new(&sc.plant, 0.2).unwrap(), timing, world, guard);
-    let mut period = |k: u64, core: &mut RealTimePlant| {
+    let period = |k: u64, core: &mut RealTimePlant| {
         let t = k * 100_000_000;
         core.handle_tick(t, 0);
         let s = core.publish(t);

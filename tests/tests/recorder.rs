@@ -157,11 +157,15 @@ fn export_writes_one_row_per_message_and_the_latency_histogram() {
     let o = Command::new(bin("export")).arg(&out).args(["--csv", s(&csv_dir)]).output().unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{stdout}{}", String::from_utf8_lossy(&o.stderr));
-    for k in ["state", "cmd", "telemetry"] {
+    for k in ["state", "cmd", "telemetry", "ranges"] {
         let c = Csv::read(&csv_dir.join(format!("{k}.csv")));
         assert_eq!(c.rows.len(), count(k), "{k}");
         assert!(c.rows.len() > 50, "{k}: {}", c.rows.len());
     }
+    // open space: every disc read reads its maximum (5 m)
+    let ranges = Csv::read(&csv_dir.join("ranges.csv"));
+    let r3: Vec<f64> = ranges.present_f64s("range_3").into_iter().filter(|r| !r.is_nan()).collect();
+    assert!(!r3.is_empty() && r3.iter().all(|r| *r == 5.0), "{:?}", &r3[..r3.len().min(5)]);
     assert!(stdout.contains("state -> command") && stdout.contains("samples"), "{stdout}");
     // the histogram was rebuilt from the recording: one sample per answered state
     let n: usize = stdout
@@ -205,11 +209,31 @@ fn the_mcap_export_passes_the_official_reader() {
         }
     }
     let answered = answered.len();
+    // the sonar's echoes are drawn from the robot's pose: from the first state on; the discs'
+    // static transforms go out as each disc is first read
+    let (mut seen_state, mut echoes, mut discs, mut statics) = (false, 0, 0u32, 0);
+    for r in &rec.records {
+        match r {
+            Record::State { .. } => seen_state = true,
+            Record::Ranges { msg, .. } => {
+                echoes += seen_state as usize;
+                let new = msg.used().iter().fold(0u32, |m, e| m | 1 << e.disc) & !discs;
+                statics += (new != 0) as usize;
+                discs |= new;
+            }
+            _ => {}
+        }
+    }
+    assert!(
+        count("ranges") > 50 && discs == 0xFFFF,
+        "plant-sim publishes its 16 discs' ranges each period: {discs:#x}"
+    );
     let expected = format!(
-        r#"{{"/robot/pose": {st}, "/state": {st}, "/cmd": {cmd}, "/telemetry": {tel}, "/reference/pose": {tel}, "/reference/path": 1, "/latency": {answered}}}"#,
+        r#"{{"/robot/pose": {st}, "/state": {st}, "/cmd": {cmd}, "/telemetry": {tel}, "/reference/pose": {tel}, "/reference/path": 1, "/latency": {answered}, "/ranges": {ranges}, "/ranges/echoes": {echoes}}}"#,
         st = count("state"),
         cmd = count("cmd"),
         tel = count("telemetry"),
+        ranges = count("ranges"),
     );
     let mcap = dir.path().join("run.mcap");
     let o = Command::new(bin("export")).arg(&out).args(["--mcap", s(&mcap)]).output().unwrap();
@@ -224,11 +248,12 @@ fn the_mcap_export_passes_the_official_reader() {
     // the same recording as ROS 2 messages, decoded by mcap-ros2-support and by rosbags
     let ns = ros2_msgs::ros_name(&robot);
     let expected = format!(
-        r#"{{"/{ns}/odom": {st}, "/tf": {st}, "/{ns}/cmd_vel_out": {cmd}, "/{ns}/reference": {tel}, "/{ns}/diagnostics": {diag}}}"#,
+        r#"{{"/{ns}/odom": {st}, "/tf": {st}, "/{ns}/cmd_vel_out": {cmd}, "/{ns}/reference": {tel}, "/{ns}/diagnostics": {diag}, "/{ns}/ranges": {ranges}, "/tf_static": {statics}}}"#,
         st = count("state"),
         cmd = count("cmd"),
         tel = count("telemetry"),
         diag = count("diagnostics"),
+        ranges = count("ranges"),
     );
     let ros2 = dir.path().join("run-ros2.mcap");
     let o = Command::new(bin("export")).arg(&out).args(["--mcap", s(&ros2), "--ros2"]).output().unwrap();

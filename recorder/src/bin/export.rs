@@ -4,7 +4,7 @@
 //! `tf2_msgs/TFMessage`, ...; `recorder::mcap_ros2`) that ros2 bag and rosbags read.
 //!
 //! `export <recording> --csv DIR`: one CSV per stream (state.csv, cmd.csv, telemetry.csv,
-//! diagnostics.csv), every field of every message plus the time the recorder received it. It
+//! diagnostics.csv, ranges.csv: each disc's range by period), every field of every message plus the time the recorder received it. It
 //! also prints the run's latency histograms, rebuilt from the recording: state to command
 //! (the command's stamp minus the state's, both CLOCK_MONOTONIC) and the controller's compute
 //! time.
@@ -156,6 +156,9 @@ fn run(args: Args) -> Result<(), String> {
     let mut cmd = create("cmd", &fields::command(&Default::default()))?;
     let mut tel = create("telemetry", &fields::telemetry(&Default::default()))?;
     let mut diag = create("diagnostics", &fields::diagnostics(&Default::default()))?;
+    let no_ranges = [0.0; shared_types::sonar::MAX_DISCS];
+    let mut ranges = create("ranges", &fields::ranges(&Default::default(), &no_ranges))?;
+    let mut by_disc = [0.0; shared_types::sonar::MAX_DISCS];
     let mut cells = vec![];
     let mut row = |out: &mut Out, rx_ns: u64, f: &[Field<'_>]| {
         cells.clear();
@@ -169,10 +172,14 @@ fn run(args: Args) -> Result<(), String> {
             Record::Command { rx_ns, msg } => row(&mut cmd, *rx_ns, &fields::command(msg))?,
             Record::Telemetry { rx_ns, msg } => row(&mut tel, *rx_ns, &fields::telemetry(msg))?,
             Record::Diagnostics { rx_ns, msg } => row(&mut diag, *rx_ns, &fields::diagnostics(msg))?,
+            Record::Ranges { rx_ns, msg } => {
+                fields::ranges_by_disc(msg, &mut by_disc);
+                row(&mut ranges, *rx_ns, &fields::ranges(msg, &by_disc))?
+            }
             Record::Header(_) | Record::Clock { .. } | Record::Snapshot { .. } => {}
         }
     }
-    for o in [state, cmd, tel, diag] {
+    for o in [state, cmd, tel, diag, ranges] {
         let (p, n) = o.close()?;
         println!("  wrote {} ({n} rows)", p.display());
     }

@@ -189,7 +189,7 @@ impl Robot {
                 Record::Command { msg, .. } => s_cmd.seen(msg.seq),
                 Record::Telemetry { .. } => s_tel.n += 1,
                 Record::Diagnostics { .. } => s_diag.n += 1,
-                Record::Header(_) | Record::Clock { .. } | Record::Snapshot { .. } => {}
+                Record::Header(_) | Record::Clock { .. } | Record::Snapshot { .. } | Record::Ranges { .. } => {}
             }
             batch.push(r);
         })?;

@@ -158,15 +158,18 @@ pub fn run(
         if report.summary(monotonic_ns(), || core.take_counts()) {
             let t = core.totals();
             let fault = if core.fault() { DIAG_COMMAND_FAULT } else { 0 };
-            diag_pub.send(Diagnostics {
-                timestamp_ns: monotonic_ns(),
-                flags: DIAG_MOTORS_ENABLED | fault,
-                link_state: 4,
-                stale_commands: t.dropped,
-                implausible_commands: t.implausible,
-                misstamped_commands: t.misstamped,
-                ..Diagnostics::default()
-            })?;
+            diag_pub.send(
+                Diagnostics {
+                    timestamp_ns: monotonic_ns(),
+                    flags: DIAG_MOTORS_ENABLED | fault,
+                    link_state: 4,
+                    stale_commands: t.dropped,
+                    implausible_commands: t.implausible,
+                    misstamped_commands: t.misstamped,
+                    ..Diagnostics::default()
+                }
+                .with_guard(&core.guard().counts()),
+            )?;
             janitor.report();
         }
     }

@@ -101,6 +101,9 @@ struct Ros {
     cmd: Publisher<TwistStamped>,
     diag: Publisher<DiagnosticArray>,
     mission: Publisher<DiagnosticStatus>,
+    /// What the sonar sees (`sensor_msgs/PointCloud2` in base_link) and the discs' frames.
+    ranges: Publisher<ros2_msgs::msgs::PointCloud2>,
+    tf_static: Publisher<TfMessage>,
     plan: Option<Subscription<Path>>,
     cmd_vel: Option<Subscription<Twist>>,
 }
@@ -140,6 +143,16 @@ fn ros(args: &Args, ns: &str) -> Result<Ros, String> {
     let diag = node.create_publisher(&t, None).map_err(err("diagnostics"))?;
     let t = topic(&node, name("mission_status")?, "diagnostic_msgs", "DiagnosticStatus", &qos::latched())?;
     let mission = node.create_publisher(&t, None).map_err(err("mission_status"))?;
+    let t = topic(&node, name("ranges")?, "sensor_msgs", "PointCloud2", &qos::sensor_data())?;
+    let ranges = node.create_publisher(&t, None).map_err(err("ranges"))?;
+    let t = topic(
+        &node,
+        Name::new("/", "tf_static").map_err(|e| format!("{e:?}"))?,
+        "tf2_msgs",
+        "TFMessage",
+        &qos::latched(),
+    )?;
+    let tf_static = node.create_publisher(&t, None).map_err(err("tf_static"))?;
     let plan = if args.accept_paths {
         let n = if args.plan_topic.starts_with('/') {
             Name::parse(&args.plan_topic)
@@ -158,7 +171,7 @@ fn ros(args: &Args, ns: &str) -> Result<Ros, String> {
     } else {
         None
     };
-    Ok(Ros { node, odom, tf, cmd, diag, mission, plan, cmd_vel })
+    Ok(Ros { node, odom, tf, cmd, diag, mission, ranges, tf_static, plan, cmd_vel })
 }
 
 struct Streams {
@@ -166,6 +179,7 @@ struct Streams {
     cmds: CommandSubscriber,
     tel: TelemetrySubscriber,
     link: DiagnosticsSubscriber,
+    ranges: runtime::bus::RangesSubscriber,
     mission: MissionStatusSubscriber,
     client: Option<MissionClient>,
     teleop: Option<runtime::bus::TeleopPublisher>,
@@ -199,6 +213,7 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         cmds: bus.command_subscriber(TAP_BUFFER)?,
         tel: bus.telemetry_subscriber(TAP_BUFFER)?,
         link: bus.diagnostics_subscriber(TAP_BUFFER)?,
+        ranges: bus.ranges_subscriber(16)?,
         mission: bus.mission_status_subscriber()?,
         client: if args.accept_paths { Some(bus.mission_client()?) } else { None },
         teleop: if args.allow_teleop { Some(bus.teleop_publisher()?) } else { None },
@@ -210,7 +225,10 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         robot, namespace = %format!("/{ns}"), domain = ros.node.domain_id(), odom = %frames.odom,
         base_link = %frames.base_link, accept_paths = args.accept_paths, "serving the robot on ROS 2"
     );
+    // the sonar ring's frames, once: latched for RViz and late subscribers
+    let discs = ros2_msgs::ranges::disc_transforms(&loaded.scenario.sensors.layout(), &time, &frames, monotonic_ns());
     let mut health = Health::new(&robot);
+    note(&mut health, &robot, ros.tf_static.publish(TfMessage { transforms: discs }));
     let mut every_s = Every::new(monotonic_ns(), 1_000_000_000);
     let mut last_axle: Option<[f64; 3]> = None;
     let mut published = 0u64;
@@ -224,6 +242,9 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
             last_axle = Some([s.x, s.y, s.psi]);
             health.on_state(&s);
             published += 1;
+        }
+        while let Some(r) = io.ranges.receive()? {
+            note(&mut health, &robot, ros.ranges.publish(ros2_msgs::ranges::cloud(&r, &time, &frames)));
         }
         while let Some(c) = io.cmds.receive()? {
             note(&mut health, &robot, ros.cmd.publish(odometry::command(&c, &time, &frames)));
