@@ -17,7 +17,7 @@ import time
 
 import websockets
 
-WANTED = ["/robot/pose", "/reference/pose", "/telemetry", "/cmd", "/latency"]
+WANTED = ["/robot/pose", "/reference/pose", "/telemetry", "/cmd", "/latency", "/ranges", "/ranges/echoes"]
 
 
 async def main(port: int, subprotocol: str, min_hz: float) -> int:
@@ -28,7 +28,7 @@ async def main(port: int, subprotocol: str, min_hz: float) -> int:
             return 1
         channels = {}
         info = None
-        while len(channels) < 8 or info is None:
+        while len(channels) < 10 or info is None:
             msg = json.loads(await asyncio.wait_for(ws.recv(), 10))
             if msg["op"] == "serverInfo":
                 info = msg
@@ -62,6 +62,10 @@ async def main(port: int, subprotocol: str, min_hz: float) -> int:
                 assert len(body["theta_hat"]) == 6, body
             if topic == "/latency":
                 assert body["round_trip_us"] > 0, body
+            if topic == "/ranges/echoes":
+                assert body["frame_id"] == "world" and isinstance(body["poses"], list), body
+            if topic == "/ranges":
+                assert len(body["range_m"]) == 32 and "stall_bumpers" in body, body
             got[topic] += 1
         poses, t0 = 0, time.monotonic()
         while time.monotonic() - t0 < 3.0:

@@ -157,6 +157,27 @@ class Path(IdlStruct, typename=ros("nav_msgs", "Path")):
 
 
 @dataclass
+class PointField(IdlStruct, typename=ros("sensor_msgs", "PointField")):
+    name: str
+    offset: uint32
+    datatype: uint8
+    count: uint32
+
+
+@dataclass
+class PointCloud2(IdlStruct, typename=ros("sensor_msgs", "PointCloud2")):
+    header: Header
+    height: uint32
+    width: uint32
+    fields: sequence[PointField]
+    is_bigendian: bool
+    point_step: uint32
+    row_step: uint32
+    data: sequence[uint8]
+    is_dense: bool
+
+
+@dataclass
 class TwistMsg(IdlStruct, typename=ros("geometry_msgs", "Twist")):
     linear: Vector3
     angular: Vector3
@@ -168,6 +189,7 @@ TYPES = {
     "TFMessage": TFMessage,
     "DiagnosticArray": DiagnosticArray,
     "DiagnosticStatus": DiagnosticStatus,
+    "PointCloud2": PointCloud2,
 }
 
 
@@ -195,6 +217,13 @@ def as_json(kind, m):
         return {"stamp": stamp(m.header), "status": [status_json(s) for s in m.status]}
     if kind == "DiagnosticStatus":
         return status_json(m)
+    if kind == "PointCloud2":
+        import struct
+        names = [f.name for f in m.fields]
+        raw = bytes(m.data)
+        pts = [struct.unpack_from("<4f", raw, k * m.point_step) for k in range(m.width)]
+        return {"stamp": stamp(m.header), "frame_id": m.header.frame_id, "fields": names, "width": m.width,
+                "point_step": m.point_step, "points": [list(p) for p in pts]}
     raise ValueError(kind)
 
 
@@ -203,8 +232,10 @@ def status_json(s):
 
 
 def qos_for(kind, topic):
-    if kind in ("Odometry", "TwistStamped"):
+    if kind in ("Odometry", "TwistStamped", "PointCloud2"):
         return Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(100))
+    if topic.endswith("tf_static"):
+        return Qos(Policy.Reliability.Reliable(0), Policy.Durability.TransientLocal, Policy.History.KeepLast(1))
     if kind == "DiagnosticStatus":
         return Qos(Policy.Reliability.Reliable(0), Policy.Durability.TransientLocal, Policy.History.KeepLast(1))
     return Qos(Policy.Reliability.Reliable(0), Policy.History.KeepLast(100))

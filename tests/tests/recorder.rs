@@ -300,7 +300,7 @@ fn the_live_view_serves_decodable_messages_to_foxglove_websocket_clients_of_both
         let o = c.wait_with_output().unwrap();
         let stdout = String::from_utf8_lossy(&o.stdout);
         assert!(o.status.success(), "{sub}: {stdout}\nviewer:\n{}", v.stderr());
-        assert!(stdout.contains(&format!("foxglove client ({sub}): ok, 8 channels")), "{stdout}");
+        assert!(stdout.contains(&format!("foxglove client ({sub}): ok, 10 channels")), "{stdout}");
         eprint!("{stdout}");
     }
     drop(stalled);

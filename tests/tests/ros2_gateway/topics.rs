@@ -104,3 +104,59 @@ fn odometry_tf_commands_and_diagnostics_reach_a_cyclone_dds_peer_as_the_plant_lo
     assert!(num("states") > 5.0 && num("latency_p50_us") > 0.0 && num("theta_hat_1") > 0.0, "{v}");
     assert_eq!(mission[0]["values"]["state"].as_str(), Some("active"), "{:?}", mission);
 }
+
+/// Issue 24: what the sonar sees reaches ROS 2: the ranges as a `sensor_msgs/PointCloud2` in
+/// `base_link` each period, and the ring's discs as static transforms on `/tf_static` (latched,
+/// so RViz shows the ring about the robot even when it joins late). plant-sim runs in the
+/// room of `maps/room.map`, the robot at rest at its origin: the front wall 4.5 m ahead, the
+/// back wall 1.5 m behind.
+#[test]
+fn the_sonar_ring_and_its_echoes_reach_a_cyclone_dds_peer() {
+    let _g = serial();
+    let dir = TempDir::new("ros2-ranges");
+    let robot = robot_id("ros2ranges");
+    let domain = "43";
+    let room = system_tests::workspace_root().join("maps/room.map");
+    let mut p = plant(&robot, dir.path(), &["--map", room.to_str().unwrap()]);
+    p.wait_for("running in real time", Duration::from_secs(20));
+    let mut g = gateway("gateway", &robot, domain, dir.path(), &[]);
+    let ns = ns_of(&robot);
+    std::thread::sleep(Duration::from_secs(1));
+    let cloud = listen(None, domain, &format!("rt/{ns}/ranges"), "PointCloud2", 20, 30);
+    let statics = listen(None, domain, "rt/tf_static", "TFMessage", 1, 30);
+    let (cloud, ok, err) = lines(cloud);
+    assert!(ok, "ranges: {err}");
+    let (statics, ok, err) = lines(statics);
+    assert!(ok, "tf_static (a late joiner): {err}");
+    stop(&mut g);
+    stop(&mut p);
+    let tf = statics[0]["transforms"].as_array().unwrap();
+    assert_eq!(tf.len(), 16, "{tf:?}");
+    for (i, t) in tf.iter().enumerate() {
+        assert_eq!(t["parent"].as_str(), Some("base_link"));
+        assert_eq!(t["child"].as_str(), Some(format!("sonar_{i}").as_str()));
+    }
+    assert!((f(&tf[3], "x") - 0.166).abs() < 1e-9 && (f(&tf[3], "yaw") - 10f64.to_radians()).abs() < 1e-9, "{}", tf[3]);
+    let points: Vec<(f64, f64)> = cloud
+        .iter()
+        .flat_map(|c| {
+            assert_eq!(c["frame_id"].as_str(), Some("base_link"));
+            assert_eq!(c["fields"].as_array().unwrap().len(), 4);
+            c["points"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|p| (p[0].as_f64().unwrap(), p[1].as_f64().unwrap()))
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    assert!(
+        points.iter().any(|p| (p.0 - 4.43).abs() < 0.1 && p.1.abs() < 1.0),
+        "the front wall (disc 3, 10 deg left): {points:?}"
+    );
+    assert!(
+        points.iter().any(|p| (p.0 - 2.0).abs() < 0.15 && (p.1 + 0.37).abs() < 0.1),
+        "the box ahead on the right (disc 4): {points:?}"
+    );
+    assert!(points.iter().any(|p| (p.0 + 1.4).abs() < 0.2 && p.1.abs() < 0.5), "the back wall: {points:?}");
+}
