@@ -36,6 +36,9 @@ pub struct Header {
 }
 
 /// One record.
+// Records are handed on by reference (the live view converts them where they are); boxing the
+// large `Ranges` would allocate once per period.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Record {
     /// A file's header.
