@@ -341,10 +341,15 @@ impl BridgeNode {
         self.ranges = r;
         self.collision.observe_odometry(now, self.epoch, x, y, psi, u);
         self.collision.observe_ranges(&self.ranges);
+        // only a stricter verdict is sent at once (a resend restarts the ramp's clock: the
+        // controller's answer a millisecond later could then hardly change the setpoint)
         if let Some((u_ref, w_ref)) = self.requested {
             let (gu, gw) = self.collision.limit(now, u_ref, w_ref);
-            if let Some((su, sw)) = self.guard.resend(now, gu, gw) {
-                self.link.set_velocity(now, (su * 1000.0).round() as i32, sw.to_degrees().round() as i32);
+            let (sent_u, _) = self.guard.last_sent();
+            if gu.abs() + 1e-9 < sent_u.abs() {
+                if let Some((su, sw)) = self.guard.resend(now, gu, gw) {
+                    self.link.set_velocity(now, (su * 1000.0).round() as i32, sw.to_degrees().round() as i32);
+                }
             }
         }
     }

@@ -376,8 +376,13 @@ impl RealTimePlant {
         let mut state = self.plant.measure(stamp);
         state.session_start_ns = start;
         state.epoch = self.epoch;
-        // what the robot sensed since the last state, on the states' clock
+        // what the robot sensed since the last state, on the states' clock (at the first state,
+        // a whole scan of the ring: the robot does not start blind)
         let sim_now = self.simulated_ns();
+        if self.prev.is_none() {
+            let s = *self.plant.true_state();
+            self.world.fire_all(sim_now, (s[0], s[1], s[2]));
+        }
         self.ranges =
             self.world.take_ranges(stamp, state.seq, |fired| stamp.saturating_sub(sim_now.saturating_sub(fired)));
         self.guard.observe_odometry(stamp, state.epoch, state.x, state.y, state.psi, state.u);

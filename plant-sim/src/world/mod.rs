@@ -148,6 +148,11 @@ impl World {
         self.next < self.appear.len()
     }
 
+    /// Every disc reads once at `now` [ns] from `pose`: the first scan at power-on.
+    pub fn fire_all(&mut self, now: u64, pose: (f64, f64, f64)) {
+        self.sonar.fire_all(now, &self.map, pose);
+    }
+
     /// Fires every sonar cycle due up to `now` [ns], all from `pose`, every array on (a
     /// simulation stepping in pieces: no firing is skipped).
     pub fn fire_until(&mut self, now: u64, pose: (f64, f64, f64)) {

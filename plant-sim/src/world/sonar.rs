@@ -138,6 +138,20 @@ impl SonarRing {
         }
     }
 
+    /// Fires every disc once at `now` [ns] from `pose` (a simulated robot's first scan at
+    /// power-on, so that it does not start blind); the schedule is not moved.
+    pub fn fire_all(&mut self, now: u64, map: &Map, pose: (f64, f64, f64)) {
+        for disc in 0..self.cfg.layout.len() {
+            let r = self.range_mm(map, pose, disc).round().clamp(1.0, self.cfg.max_range_mm().min(u16::MAX as f64));
+            if self.count == self.readings.len() {
+                self.readings.copy_within(1.., 0);
+                self.count -= 1;
+            }
+            self.readings[self.count] = (disc as u8, r as u16, now);
+            self.count += 1;
+        }
+    }
+
     /// Fires every cycle due up to `now` [ns] at its own time, from `pose`, every array on.
     pub fn fire_until(&mut self, now: u64, map: &Map, pose: (f64, f64, f64)) {
         let cycle = ((self.cfg.cycle_ms * 1e6) as u64).max(1);
