@@ -341,12 +341,14 @@ impl BridgeNode {
         self.ranges = r;
         self.collision.observe_odometry(now, self.epoch, x, y, psi, u);
         self.collision.observe_ranges(&self.ranges);
-        // only a stricter verdict is sent at once (a resend restarts the ramp's clock: the
-        // controller's answer a millisecond later could then hardly change the setpoint)
+        // only a verdict that changes the command and is stricter than what is sent goes out at
+        // once (a resend restarts the ramp's clock: the controller's answer a millisecond later
+        // could then hardly change the setpoint)
         if let Some((u_ref, w_ref)) = self.requested {
             let (gu, gw) = self.collision.limit(now, u_ref, w_ref);
             let (sent_u, _) = self.guard.last_sent();
-            if gu.abs() + 1e-9 < sent_u.abs() {
+            let changed = (gu - u_ref).abs() > 1e-9;
+            if changed && gu.abs() + 1e-9 < sent_u.abs() {
                 if let Some((su, sw)) = self.guard.resend(now, gu, gw) {
                     self.link.set_velocity(now, (su * 1000.0).round() as i32, sw.to_degrees().round() as i32);
                 }
@@ -415,16 +417,22 @@ mod tests {
         now: u64,
         states: Vec<RobotState>,
         outputs: Vec<Output>,
+        /// The SIPs carry the whole ring reading (disc, mm) this (else no sonar).
+        sonar: Option<u16>,
     }
 
     impl World {
         fn new() -> World {
+            World::with(unguarded(), None)
+        }
+
+        fn with(guard: CollisionGuard, sonar: Option<u16>) -> World {
             let limits = Limits { u_max: 0.75, w_max: 1.745, du_max: 0.3, dw_max: 1.745 };
             let rules = CommandRules::new(&shared_types::config::Limits::default(), 2.0, 100 * MS);
-            let mut node = BridgeNode::new(LinkConfig::default(), limits, 250 * MS, rules, unguarded(), 0);
+            let mut node = BridgeNode::new(LinkConfig::default(), limits, 250 * MS, rules, guard, 0);
             node.start(0);
             let robot = Server::new(ServerConfig::p3dx("emu", "p3dx-sh"));
-            World { node, robot, now: 0, states: vec![], outputs: vec![] }
+            World { node, robot, now: 0, states: vec![], outputs: vec![], sonar }
         }
 
         /// `ms` of time in 10 ms steps: timers, outputs, packets both ways, a SIP every 100 ms.
@@ -437,7 +445,14 @@ mod tests {
                 let v = self.robot.wheel_setpoint();
                 self.robot.servo(self.now, (0.0, 0.0, 0.0), v);
                 if self.now.is_multiple_of(100 * MS) {
-                    self.robot.sip((0.5, -0.25, 0.3), v);
+                    match self.sonar {
+                        Some(mm) => {
+                            let ring: Vec<(u8, u16)> = (0..16).map(|d| (d, mm)).collect();
+                            let sensors = aria_protocol::server::Sensors { sonars: &ring, stall_bumpers: 0 };
+                            self.robot.sip_with((0.5, -0.25, 0.3), v, &sensors);
+                        }
+                        None => self.robot.sip((0.5, -0.25, 0.3), v),
+                    }
                 }
                 while let Some(p) = self.robot.poll_transmit() {
                     self.node.handle_input(self.now, p.bytes());
@@ -524,6 +539,41 @@ mod tests {
             (1, 0),
             "a plausible command clears the fault"
         );
+    }
+
+    /// In open space (every disc reads its maximum) the collision guard changes nothing: the
+    /// wheels get the very setpoints they get without it, speeding up and slowing down; with a
+    /// wall 0.2 m ahead of the discs (every disc reads 200 mm: inside the standoff) the robot is
+    /// stopped, and the states and the diagnostics say so.
+    #[test]
+    fn the_guard_changes_nothing_in_the_open_and_stops_the_robot_at_a_wall() {
+        let on = || CollisionGuard::new(GuardRules::new(&Default::default(), SonarLayout::p3dx(), 0.1));
+        let drive = |w: &mut World| {
+            let mut wheels = vec![];
+            w.run(1500, |_, _, _| {});
+            for (u, ms) in [(0.5, 2000), (0.1, 1500), (0.4, 1000)] {
+                w.run(ms, |node, now, state| {
+                    if let Some(s) = state {
+                        let cmd =
+                            VelocityCommand { timestamp_ns: now, seq: s.seq, state_seq: s.seq, u_ref: u, w_ref: 0.1 };
+                        node.handle_command(now, &cmd);
+                    }
+                });
+                wheels.push(w.robot.commanded());
+            }
+            wheels
+        };
+        let (mut open, mut off) = (World::with(on(), Some(5000)), World::new());
+        assert_eq!(drive(&mut open), drive(&mut off), "open space: the same setpoints with and without the guard");
+        assert!(open.states.iter().all(|s| s.guard().flags == shared_types::messages::GUARD_ON), "no intervention");
+        assert_eq!(open.node.ranges().count, 16, "the SIP's readings on the bus");
+        let mut wall = World::with(on(), Some(200));
+        drive(&mut wall);
+        assert_eq!(wall.robot.commanded().0, 0.0, "stopped short of the wall");
+        let flags = wall.states.last().unwrap().guard().flags;
+        assert_ne!(flags & shared_types::messages::GUARD_STOPPED, 0, "{flags:#x}");
+        let (d, _) = wall.node.diagnostics(wall.now);
+        assert!(d.guard_stopped > 0, "{d:?}");
     }
 
     #[test]

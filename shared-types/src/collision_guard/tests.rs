@@ -235,3 +235,29 @@ fn readings_are_placed_with_the_odometry_they_were_read_at() {
     assert!((interpolated - at_zero - 0.175).abs() < 1e-9, "{interpolated} {at_zero}");
     assert!(at_zero < 0.5, "the wall 0.5 m from the axle now: {at_zero}");
 }
+
+#[test]
+fn a_dead_disc_reading_its_maximum_is_covered_by_its_neighbour() {
+    // disc 3 is dead: it reads 5 m (no echo) whatever is there; disc 4, its mirror, still sees
+    // the wall and the verdict is the intact ring's. Documented: a dead disc alone looks like
+    // free space.
+    let t = 1000 * MS;
+    let verdict = |dead: &dyn Fn(u32) -> bool, wall: f64| {
+        let mut g = CollisionGuard::new(rules());
+        g.observe_odometry(t, 1, 0.0, 0.0, 0.0, 0.0);
+        let mut r = ring_on_wall((0.0, 0.0, 0.0), wall, t);
+        for x in r.readings.iter_mut().filter(|x| dead(x.disc)) {
+            (x.range_m, x.status) = (5.0, RANGE_NO_ECHO);
+        }
+        g.observe_ranges(&r);
+        g.limit(t, 0.5, 0.0).0
+    };
+    for wall in [0.38, 0.5, 0.6] {
+        let intact = verdict(&|_| false, wall);
+        assert!(intact < 0.5, "the wall {wall} m ahead limits: {intact}");
+        assert_eq!(verdict(&|d| d == 3, wall), intact, "disc 3 dead, the wall {wall} m ahead");
+    }
+    assert_eq!(verdict(&|_| false, 0.38), 0.0, "stopped 0.38 m from the wall");
+    assert_eq!(verdict(&|d| d == 3, 0.38), 0.0);
+    assert_eq!(verdict(&|_| true, 0.38), 0.5, "every disc dead at its maximum: free space, as documented");
+}
