@@ -56,7 +56,7 @@ struct Cli {
 }
 
 const MS: u64 = 1_000_000;
-const TARGETS: [&str; 7] = ["decoder", "link", "server", "guard", "config", "csv", "mission"];
+const TARGETS: [&str; 8] = ["decoder", "link", "server", "guard", "collision", "config", "csv", "mission"];
 
 /// Bytes a robot or a client could send: the seeds the mutations start from.
 fn packet_seeds() -> Vec<Vec<u8>> {
@@ -337,6 +337,54 @@ fn guard_input(rng: &mut Pcg64Mcg) -> Vec<u8> {
     v
 }
 
+/// The collision guard on what the outside gives it: random readings (any disc index, status,
+/// range, read time, bumper bits), odometry (NaN, jumps, epochs) and commands. It never panics,
+/// never makes a command faster or reverses it, and its output is finite for finite input.
+fn collision(input: &[u8], _rng: &mut Pcg64Mcg) -> Result<(), String> {
+    use shared_types::collision_guard::{CollisionGuard, GuardRules};
+    use shared_types::{RangeReading, Ranges};
+    let rules = GuardRules::new(&Default::default(), shared_types::sonar::SonarLayout::p3dx(), 0.1);
+    let mut g = CollisionGuard::new(rules);
+    let f = |b: &[u8]| f64::from_le_bytes(b.try_into().unwrap());
+    let u = |b: &[u8]| u64::from_le_bytes(b.try_into().unwrap());
+    for c in input.chunks_exact(40) {
+        let (now, a, b, k) = (u(&c[0..8]), f(&c[8..16]), f(&c[16..24]), u(&c[24..32]));
+        let x = f(&c[32..40]);
+        match k % 3 {
+            0 => g.observe_odometry(now, (k >> 8) as u32 % 3, a, b, x, a - b),
+            1 => {
+                let mut r = Ranges { timestamp_ns: now, stall_bumpers: (k >> 32) as u32, ..Default::default() };
+                for i in 0..((k >> 8) % 40) {
+                    let disc = ((k >> 16).wrapping_add(i * 7) % 256) as u32;
+                    let status = ((k >> 24).wrapping_add(i) % 4) as u32;
+                    let range_m = if i % 2 == 0 { a } else { b };
+                    r.push(RangeReading {
+                        read_ns: now.wrapping_sub(i * 1_000_000),
+                        range_m,
+                        disc,
+                        status,
+                        ..Default::default()
+                    });
+                }
+                g.observe_ranges(&r);
+            }
+            _ => {
+                if !(a.is_finite() && b.is_finite()) {
+                    continue; // the command check makes those a stop first
+                }
+                let (uo, wo) = g.limit(now, a, b);
+                if !(uo.is_finite() && wo.is_finite()) {
+                    return Err(format!("({a}, {b}) became ({uo}, {wo})"));
+                }
+                if uo.abs() > a.abs() || uo * a < 0.0 || wo.abs() > b.abs() || wo * b < 0.0 {
+                    return Err(format!("({a}, {b}) became ({uo}, {wo}): faster or reversed"));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 fn config(input: &[u8], _rng: &mut Pcg64Mcg) -> Result<(), String> {
     let text = String::from_utf8_lossy(input);
     let Ok(s) = Scenario::from_toml_str(&text, "fuzz.toml") else { return Ok(()) };
@@ -425,7 +473,7 @@ fn main() -> std::process::ExitCode {
         let seeds = match target.as_str() {
             "decoder" | "link" | "server" => packet_seeds(),
             "config" | "csv" | "mission" => text_seeds(target, cli.scenarios.as_deref()),
-            "guard" => vec![],
+            "guard" | "collision" => vec![],
             other => {
                 eprintln!("fuzz: error: unknown target `{other}`: use {}", TARGETS.join(", "));
                 return std::process::ExitCode::from(2);
@@ -436,6 +484,7 @@ fn main() -> std::process::ExitCode {
             "link" => link,
             "server" => server,
             "guard" => guard,
+            "collision" => collision,
             "config" => config,
             "mission" => mission,
             _ => csv,
@@ -449,7 +498,7 @@ fn main() -> std::process::ExitCode {
             }
             done += 1;
             let input = match target.as_str() {
-                "guard" => guard_input(&mut rng),
+                "guard" | "collision" => guard_input(&mut rng),
                 "config" | "csv" | "mission" => mutate(&mut rng, &seeds, true),
                 _ => mutate(&mut rng, &seeds, false),
             };
