@@ -166,7 +166,15 @@ fn a_root_directory_this_user_cannot_write_is_named_with_the_fix() {
         &["--robot", &robot, "--duration-s", "5", "--no-record", "--out", own.join("out").to_str().unwrap()],
         &[("PIONEER_IOX2_ROOT", root_s)],
     );
-    assert_eq!(o.status.code(), Some(0), "{}{}", text(&o.stdout), text(&o.stderr));
+    let (out, err) = (text(&o.stdout), text(&o.stderr));
+    // both processes ran their course there; 5 says a VM stall disturbed a period of the 10x
+    // run (its figures then differ from the in-process runner's), which is not this test's matter
+    match o.status.code() {
+        Some(0) => {}
+        Some(5) => assert!(out.contains("periods disturbed"), "{out}{err}"),
+        c => panic!("sim-system exited {c:?}: {out}{err}"),
+    }
+    assert!(err.contains("controller exit 0, plant-sim exit 0"), "{out}{err}");
     use std::os::unix::fs::MetadataExt;
     assert_eq!(std::fs::metadata(&root).unwrap().uid(), 65534, "the root directory is the user's");
     assert!(root.join("nodes").join(&robot).is_dir(), "the robot's nodes live in their own directory");
