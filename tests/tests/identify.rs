@@ -360,3 +360,83 @@ fn the_logs_of_a_real_time_run_are_accepted() {
         }
     }
 }
+
+/// The author's eight at the robot's own limits (the P3-DX with laser, du_max 0.3 m/s^2) with
+/// the author's measurement noise, seeds 1-10, 300 s: the controller passes the noise on to the
+/// wheels, which really do meet their acceleration limit now and then (about a fifth of the
+/// periods), but no log is refused as limit-bound; each is identified, or refused only for a
+/// parameter it does not pin down, named. Without noise the same eight, its bound periods left
+/// out of their windows, gives theta within 1%.
+#[test]
+fn noise_is_not_a_limit_on_the_authors_eight() {
+    let _g = heavy();
+    let dir = TempDir::new("identify-limits");
+    let base = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/author-eight.toml")).unwrap();
+    let mut text = base[..base.find("[[windows]]").unwrap()].replace("duration_s = 200.0", "duration_s = 300.0");
+    text += "[[runs]]\nname = \"clean\"\n";
+    for seed in 1..=10 {
+        text += &format!("[[runs]]\nname = \"seed-{seed}\"\nplant = {{ noise = {{ seed = {seed} }} }}\n");
+    }
+    std::fs::write(dir.path().join("scenario.toml"), &text).unwrap();
+    let s = Scenario::from_toml_str(&text, "limits").unwrap();
+    for r in run_scenario(&s, dir.path()).unwrap() {
+        output::write_csv(dir.path(), &r).unwrap();
+    }
+    let run = |name: &str| {
+        let p = dir.path().join(format!("{name}.csv"));
+        Command::new(bin("identify"))
+            .arg(&p)
+            .args(["--scenario", dir.path().join("scenario.toml").to_str().unwrap(), "--run", name, "--out"])
+            .arg(p.with_extension("id.toml"))
+            .output()
+            .unwrap()
+    };
+    let clean = run("clean");
+    let said = String::from_utf8_lossy(&clean.stdout).to_string();
+    assert!(clean.status.success(), "{said}{}", String::from_utf8_lossy(&clean.stderr));
+    let left_out: usize = said
+        .lines()
+        .find_map(|l| l.trim().split_once(" of ").filter(|_| l.contains("left out")))
+        .and_then(|(k, _)| k.parse().ok())
+        .expect("the bound periods are counted");
+    assert!(left_out > 100, "the eight meets the limits without noise too: {said}");
+    let truth = shared_types::params::preset("p3dx-laser").unwrap().theta.0;
+    let snippet: toml::Table =
+        toml::from_str(&std::fs::read_to_string(dir.path().join("clean.id.toml")).unwrap()).unwrap();
+    let theta: Vec<f64> =
+        snippet["initial_estimate"]["values"].as_array().unwrap().iter().map(|v| v.as_float().unwrap()).collect();
+    for i in 0..6 {
+        let tol = 0.01 * truth[i].abs().max(0.01);
+        assert!((theta[i] - truth[i]).abs() <= tol, "theta_{} {} vs {}: {said}", i + 1, theta[i], truth[i]);
+    }
+    let mut identified = 0;
+    for seed in 1..=10 {
+        let o = run(&format!("seed-{seed}"));
+        let (out, err) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+        println!(
+            "seed {seed}: {}",
+            out.lines()
+                .chain(err.lines())
+                .filter(|l| l.contains("left out") || l.contains("error:"))
+                .collect::<Vec<_>>()
+                .join(" | ")
+        );
+        assert!(!err.contains("limit binding"), "seed {seed} refused as limit-bound: {err}");
+        if o.status.success() {
+            identified += 1;
+            // what is not flagged holds the truth within 3 of its standard deviations (the
+            // screen's own uncertainty among them: what the margin moves)
+            for i in 0..6 {
+                let line = out.lines().find(|l| l.trim().starts_with(&format!("theta_{} =", i + 1))).unwrap();
+                let (v, sd) = line.split_once('=').unwrap().1.split_once("+-").unwrap();
+                let (v, sd): (f64, f64) = (v.trim().parse().unwrap(), sd.trim().parse().unwrap());
+                let flagged = err.contains(&format!("theta_{} is not pinned down", i + 1));
+                let z = (v - truth[i]).abs() / sd;
+                assert!(flagged || z <= 3.0, "seed {seed}: theta_{} = {v} +- {sd} vs {} ({z:.1} SD)", i + 1, truth[i]);
+            }
+        } else {
+            assert!(err.contains("too poorly excited") && err.contains("theta_"), "seed {seed}: {err}");
+        }
+    }
+    assert!(identified >= 8, "{identified} of 10 noisy logs identified");
+}

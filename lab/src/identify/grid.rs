@@ -27,6 +27,17 @@ pub struct Regular {
     pub max_jitter_s: f64,
 }
 
+/// The other reading of a resampled log: its samples as they are, one per period of the grid
+/// (the jitter was the logger's clock, not the robot's). None if the log was not resampled or
+/// a step is more than half a period off (a dropped state: the samples are not one per period).
+pub fn as_logged(s: &Signals, r: &Regular) -> Option<Signals> {
+    if !r.resampled || s.t.windows(2).any(|w| (w[1] - w[0] - r.period).abs() > 0.5 * r.period) {
+        return None;
+    }
+    let t = (0..s.t.len()).map(|k| s.t[0] + k as f64 * r.period).collect();
+    Some(Signals { t, ..s.clone() })
+}
+
 /// `s` on the grid of its median step.
 pub fn regularise(s: &Signals) -> Result<Regular, IdentifyError> {
     let mut steps: Vec<f64> = s.t.windows(2).map(|w| w[1] - w[0]).collect();

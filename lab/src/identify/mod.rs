@@ -22,8 +22,12 @@
 //! Before the fit (each in its own file):
 //! - `grid.rs`: a real-time log's jittered steps are resampled onto the grid of its median
 //!   period;
-//! - `screen.rs`: windows where a limit of the robot binds (eq. (1) cannot hold there) are
-//!   dropped and counted; a log made mostly of them is refused;
+//! - `screen.rs`: periods where a limit of the robot binds (eq. (1) cannot hold there) are
+//!   left out of their windows' equations and counted; a log made mostly of them is refused.
+//!   They are judged from eq. (1)'s predicted acceleration, with the inertias theta_1, theta_2
+//!   two standard deviations above a first fit (measurement noise is not a limit), and judged
+//!   again with the screened fit; how far the fit moves when the periods are judged with no
+//!   margin is added to the standard deviations;
 //! - `window.rs` holds the window equations, their IV fit, the delay search and the output
 //!   error;
 //! - `servo.rs`: a velocity-servo model is fitted too, and a log it describes far better than
@@ -218,14 +222,31 @@ pub struct Identified {
     pub stop_rows: usize,
 }
 
+/// A log shorter than this is refused.
+const MIN_ROWS: usize = 100;
+
 /// Identifies eq. (1) and the delay from `s`.
 pub fn identify(s: &Signals, opt: &Options) -> Result<Identified, IdentifyError> {
-    const MIN_ROWS: usize = 100;
     if s.t.len() < MIN_ROWS {
         return Err(IdentifyError::TooShort { rows: s.t.len(), needed: MIN_ROWS });
     }
     let regular = grid::regularise(s)?;
-    let (s, period) = (&regular.signals, regular.period);
+    let mut found = on_grid(&regular.signals, regular.period, opt)?;
+    found.resampled = regular.resampled.then_some(regular.max_jitter_s);
+    // a resampled log's times jitter: whether that is the robot's (resampled) or the logger's
+    // clock (the samples as they are, one per period) is not known, so how far the second
+    // reading moves the fit is added to the standard deviations
+    if let Some(alt) = grid::as_logged(s, &regular).and_then(|a| on_grid(&a, regular.period, opt).ok()) {
+        for i in 0..6 {
+            found.std[i] = found.std[i].hypot(found.theta[i] - alt.theta[i]);
+        }
+        (found.warnings, found.not_pinned) = not_pinned(&found.theta, &found.std);
+    }
+    Ok(found)
+}
+
+/// Identifies eq. (1) and the delay from `s`, one sample per `period`.
+fn on_grid(s: &Signals, period: f64, opt: &Options) -> Result<Identified, IdentifyError> {
     let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt();
     if rms(&s.w) < 1e-3 || rms(&s.w_ref) < 1e-3 {
         return Err(IdentifyError::NotExcited {
@@ -255,19 +276,40 @@ pub fn identify(s: &Signals, opt: &Options) -> Result<Identified, IdentifyError>
     } else {
         s
     };
-    // a first fit on every window, then again without the windows where a limit bound
+    // a first fit on every window, then again without the periods where a limit bound, judged
+    // with that fit; then once more, judged with the screened fit
     let ((m, f), u0, w0, unc0, _) = fit_all(s, n, period, opt, None).ok_or_else(not_solvable)?;
-    let first = theta_of(&u0, &w0, unc0, period);
-    let physical = first[0] > 0.0 && first[1] > 0.0;
-    let bound = physical.then(|| screen::bound_periods(s, &opt.limits, &first, m, f));
     let periods = s.t.len().saturating_sub(m + 1);
-    let screened = bound.as_deref().and_then(|b| fit_all(s, n, period, opt, Some(b)));
+    let mut fitted = ((m, f), u0, w0, unc0, 0);
+    for _ in 0..screen::PASSES {
+        let ((m, f), u, w, unc, _) = &fitted;
+        let Some(bound) = screen::estimate(u, w, *unc, period, screen::INERTIA_SD)
+            .map(|theta| screen::bound_periods(s, &opt.limits, &theta, *m, *f))
+        else {
+            break;
+        };
+        match fit_all(s, n, period, opt, Some(&bound)) {
+            Some(r) => fitted = r,
+            // no solvable system is left without the bound periods: all of them count
+            None => {
+                fitted.4 = bound.iter().skip(m + 1).filter(|x| **x).count();
+                break;
+            }
+        }
+    }
+    // the screen's own uncertainty: the fit again with the periods the plain estimate (no margin)
+    // finds bound; how far it moves is added to the standard deviations (with noise, clamps too
+    // small to tell from it stay in or go out with the margin, and bias theta_1 and theta_2)
+    let ((m, f), u, w, unc, _) = &fitted;
+    let screen_shift = screen::estimate(u, w, *unc, period, 0.0)
+        .map(|theta| screen::bound_periods(s, &opt.limits, &theta, *m, *f))
+        .and_then(|bound| fit_all(s, n, period, opt, Some(&bound)))
+        .map(|(_, ua, wa, unca, _)| {
+            let (a, b) = (theta_of(u, w, *unc, period), theta_of(&ua, &wa, unca, period));
+            std::array::from_fn::<f64, 6, _>(|i| (a[i] - b[i]).abs())
+        });
+    let ((m, f), u_row, w_row, uncorrected, skipped) = fitted;
     let servo = servo::fit(s, period, &opt.limits, opt.max_delay_s);
-    let ((m, f), u_row, w_row, uncorrected, skipped) = match screened {
-        Some(r) => r,
-        // no solvable system is left without the bound periods: all of them count
-        None => ((m, f), u0, w0, unc0, bound.as_ref().map_or(0, |b| b.iter().skip(m + 1).filter(|x| **x).count())),
-    };
     let output_error = output_error(s, &u_row, &w_row, m, f, period, &opt.limits);
     let mostly_bound = periods > 0 && skipped as f64 > MAX_BOUND_FRACTION * periods as f64;
     if let Some(sv) = servo {
@@ -310,7 +352,45 @@ pub fn identify(s: &Signals, opt: &Options) -> Result<Identified, IdentifyError>
     }
     let delay_s = (m as f64 + f) * period;
     let theta = theta_of(&u_row, &w_row, uncorrected, period);
-    let std = [u_row.std[0], w_row.std[0], u_row.std[1], u_row.std[2], w_row.std[1], w_row.std[2]];
+    let mut std = [u_row.std[0], w_row.std[0], u_row.std[1], u_row.std[2], w_row.std[1], w_row.std[2]];
+    if let Some(shift) = screen_shift {
+        for (sd, d) in std.iter_mut().zip(shift) {
+            *sd = sd.hypot(d);
+        }
+    }
+    let (warnings, not_pinned) = not_pinned(&theta, &std);
+    for (p, i) in [(1, 0), (2, 1)] {
+        if theta[i] <= 0.0 {
+            return Err(IdentifyError::NotExcited {
+                params: format!("theta_{p}"),
+                why: format!(
+                    "it comes out {:.4} +- {:.4}, and no robot has theta_{p} <= 0: the log does not pin it down \
+                     (too noisy, or too little of the motion it multiplies); no estimate is written",
+                    theta[i], std[i]
+                ),
+            });
+        }
+    }
+    Ok(Identified {
+        theta,
+        std,
+        delay_s,
+        period_s: period,
+        u_row,
+        w_row,
+        warnings,
+        not_pinned,
+        resampled: None,
+        bound_periods: (skipped, periods),
+        output_error,
+        servo,
+        stop_rows,
+    })
+}
+
+/// The warnings for the parameters `std` does not pin down (relative standard deviation above
+/// 10%), and their indices.
+fn not_pinned(theta: &[f64; 6], std: &[f64; 6]) -> (Vec<String>, Vec<usize>) {
     let mut warnings = vec![];
     let mut not_pinned = vec![];
     for i in 0..6 {
@@ -334,33 +414,7 @@ pub fn identify(s: &Signals, opt: &Options) -> Result<Identified, IdentifyError>
             not_pinned.push(i);
         }
     }
-    for (p, i) in [(1, 0), (2, 1)] {
-        if theta[i] <= 0.0 {
-            return Err(IdentifyError::NotExcited {
-                params: format!("theta_{p}"),
-                why: format!(
-                    "it comes out {:.4} +- {:.4}, and no robot has theta_{p} <= 0: the log does not pin it down \
-                     (too noisy, or too little of the motion it multiplies); no estimate is written",
-                    theta[i], std[i]
-                ),
-            });
-        }
-    }
-    Ok(Identified {
-        theta,
-        std,
-        delay_s,
-        period_s: period,
-        u_row,
-        w_row,
-        warnings,
-        not_pinned,
-        resampled: regular.resampled.then_some(regular.max_jitter_s),
-        bound_periods: (skipped, periods),
-        output_error,
-        servo,
-        stop_rows,
-    })
+    (warnings, not_pinned)
 }
 
 #[cfg(test)]

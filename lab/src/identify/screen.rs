@@ -1,19 +1,42 @@
 //! Periods where eq. (1) cannot hold because a limit of the robot binds: the velocity at its
-//! limit, a command at it (the controller clamped it), or eq. (1), with the first estimate and
-//! the command on the wheels, asking for an acceleration beyond the robot's (the firmware or the
-//! drive then delivers only the limit). The windows that hold such a period are dropped before
-//! the final fit, and counted; a log made mostly of them is refused. The predicted rather than
-//! the measured acceleration is used: differencing noisy velocities would flag half of a noisy
-//! log.
+//! limit, a command at it (the controller clamped it), or eq. (1), with an estimate and the
+//! command on the wheels, asking for an acceleration beyond the robot's (the firmware or the
+//! drive then delivers only the limit). Such periods are left out of their windows' equations
+//! before the final fit, and counted; a log made mostly of them is refused. The predicted rather
+//! than the measured acceleration is used: differencing noisy velocities would flag half of a
+//! noisy log (the estimate's inertias are taken at the top of their confidence, `mod.rs`, so a
+//! loosely pinned theta_2 does not turn noise into accelerations either).
 
 use shared_types::config::Limits;
 
-use super::Signals;
+use super::window::theta_of;
+use super::{RowFit, Signals};
 
 /// A command or velocity within this fraction of a velocity limit is at it.
 const AT_VELOCITY_LIMIT: f64 = 0.99;
 /// A predicted acceleration above this fraction of a limit binds.
 const AT_ACCELERATION_LIMIT: f64 = 0.9;
+
+/// Screens, each with the fit of the one before: the first with the fit on every window.
+pub const PASSES: usize = 2;
+
+/// How many standard deviations above their fit a screen takes theta_1 and theta_2.
+pub const INERTIA_SD: f64 = 2.0;
+
+/// The estimate a screen judges the periods with: the fit, with theta_1 and theta_2 (the
+/// inertias that divide eq. (1)'s accelerations) `sd` standard deviations larger, so that a
+/// period counts as limit-bound only if it is for every inertia the log allows (a noisy log's
+/// loosely pinned theta_2 would otherwise predict its measurement noise as accelerations beyond
+/// the limit). None if the fit is not physical (theta_1 or theta_2 <= 0).
+pub fn estimate(u: &RowFit, w: &RowFit, uncorrected: bool, period: f64, sd: f64) -> Option<[f64; 6]> {
+    let mut theta = theta_of(u, w, uncorrected, period);
+    if theta[0] <= 0.0 || theta[1] <= 0.0 {
+        return None;
+    }
+    theta[0] += sd * u.std[0];
+    theta[1] += sd * w.std[0];
+    Some(theta)
+}
 
 /// Per period i (from sample i to i + 1): whether a limit bound in it, with the command on the
 /// wheels the one sent `m` periods before (or `m + 1` for the first fraction `f`) and eq. (1)'s

@@ -21,8 +21,10 @@ type Row = ([f64; 3], f64);
 /// each period's trapezoid is corrected to third order by the endpoint-derivative term
 /// (T^2/12)(g'(t_i+) - g'(t_i+1-)), the derivatives taken from eq. (1) with that estimate (the
 /// command is held within the period, so both one-sided derivatives are known).
-/// Windows hold no period of `bound`: one starts after the last such period it would hold. The
-/// last value counts the periods of `bound` (left out).
+/// A period of `bound` is left out of its window's equations (its increment of u and w on the
+/// left and its integrals on the right: eq. (1) holds period by period, so the sum over the
+/// others still holds), and a window more than half bound is dropped. The last value counts
+/// the periods of `bound` (left out).
 fn equations(
     s: &Signals,
     n: usize,
@@ -42,13 +44,16 @@ fn equations(
     };
     let mut j = m + 1;
     while j + n < len {
-        // a window starts after the last limit-bound period it would hold
-        if let Some(b) = bound.and_then(|b| b[j..j + n].iter().rposition(|x| *x)) {
-            j += b + 1;
+        let is_bound = |i: usize| bound.is_some_and(|b| b[i]);
+        if 2 * (j..j + n).filter(|&i| is_bound(i)).count() > n {
+            j += n;
             continue;
         }
+        let (mut du, mut dw) = (0.0, 0.0);
         let (mut iu, mut iw, mut iw2, mut iuw) = (0.0, 0.0, 0.0, 0.0);
-        for i in j..j + n {
+        for i in (j..j + n).filter(|&i| !is_bound(i)) {
+            du += s.u[i + 1] - s.u[i];
+            dw += s.w[i + 1] - s.w[i];
             iu += 0.5 * period * (s.u[i] + s.u[i + 1]);
             iw += 0.5 * period * (s.w[i] + s.w[i + 1]);
             iw2 += 0.5 * period * (s.w[i] * s.w[i] + s.w[i + 1] * s.w[i + 1]);
@@ -65,11 +70,12 @@ fn equations(
                 iuw += c * ((du0 * w0 + u0 * dw0) - (du1 * w1 + u1 * dw1));
             }
         }
-        let ur: Option<f64> = (j..j + n).map(|i| held_integral(&s.u_ref, i, m, f, period)).sum();
-        let wr: Option<f64> = (j..j + n).map(|i| held_integral(&s.w_ref, i, m, f, period)).sum();
+        let free = || (j..j + n).filter(|&i| !is_bound(i));
+        let ur: Option<f64> = free().map(|i| held_integral(&s.u_ref, i, m, f, period)).sum();
+        let wr: Option<f64> = free().map(|i| held_integral(&s.w_ref, i, m, f, period)).sum();
         if let (Some(ur), Some(wr)) = (ur, wr) {
-            eu.push(([s.u[j + n] - s.u[j], -iw2, iu], ur));
-            ew.push(([s.w[j + n] - s.w[j], iuw, iw], wr));
+            eu.push(([du, -iw2, iu], ur));
+            ew.push(([dw, iuw, iw], wr));
         }
         j += n;
     }
