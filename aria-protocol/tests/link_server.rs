@@ -127,6 +127,8 @@ fn a_robot_left_open_is_closed_and_resynced() {
 #[test]
 fn keepalive_holds_off_the_firmware_watchdog_and_its_absence_halts_then_resumes() {
     let mut w = World::new(LinkConfig::default());
+    // the real firmware's watchdog alone (the emulator's pulse watchdog would halt first)
+    w.server = Server::new(ServerConfig { pulse_watchdog_ms: 0, ..ServerConfig::p3dx("emu", "p3dx-sh") });
     w.link.start(0);
     w.run(300);
     w.link.set_velocity(w.now, 300, 10);

@@ -43,7 +43,8 @@ pub struct AriaClient {
     pub sync_failures: usize,
 }
 
-fn raw(port: &File) -> std::io::Result<()> {
+/// Puts the pty at `port` in raw mode, 8N1, as a serial port is opened.
+pub fn raw(port: &File) -> std::io::Result<()> {
     // SAFETY: termios calls on a descriptor we own, with a zeroed struct they fill in.
     unsafe {
         let fd = port.as_raw_fd();

@@ -1,6 +1,7 @@
 //! Helpers for the system tests: where the shipped scenarios are, and the real binaries.
 
 pub mod aria_client;
+pub mod aria_connect;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -237,7 +237,8 @@ fn a_killed_client_leaves_the_robot_stopped_and_a_new_client_connects_at_once() 
     let died = runtime::clock::monotonic_ns();
     a.die();
     std::thread::sleep(Duration::from_millis(2500));
-    // after the watchdog (2 s) the firmware decelerates at 300 mm/s^2: stopped 0.83 s later
+    // after the pulse watchdog (1 s without a command while driving on a velocity; the
+    // firmware's own watchdog would wait 2 s) it decelerates at 300 mm/s^2: stopped 0.83 s later
     let mut b = connect(&e, LinkConfig::default());
     assert_eq!((b.connects, b.sync_failures), (1, 0), "the new client connected at its first attempt");
     assert!(b.run_until(2 * S, |c| c.sips.len() > 3 && !c.last().sip.moving), "the new session reports stopped");
@@ -261,8 +262,9 @@ fn a_killed_client_leaves_the_robot_stopped_and_a_new_client_connects_at_once() 
     let (mono, u) = (log.f64s("mono_ns"), log.f64s("u"));
     let rest = (0..mono.len()).find(|&i| mono[i] > died as f64 && u[i] == 0.0).expect("came to rest");
     let after_ms = (mono[rest] - died as f64) / 1e6;
-    assert!(after_ms < 2000.0 + 834.0 + 150.0, "at rest {after_ms:.0} ms after the death");
-    assert!(after_ms > 1900.0, "the firmware waited for its watchdog: {after_ms:.0} ms");
+    assert!(after_ms < 1000.0 + 834.0 + 150.0, "at rest {after_ms:.0} ms after the death");
+    // (the watchdog counts from the last VEL, which the link refreshes every 500 ms)
+    assert!(after_ms > 1000.0 - 500.0 + 834.0 - 150.0, "the firmware waited for its watchdog: {after_ms:.0} ms");
 }
 
 #[test]
@@ -326,7 +328,8 @@ fn an_aria_program_restarted_while_the_robot_moves_connects_and_the_robot_stops(
     let (mono, u, u_ref) = (log.f64s("mono_ns"), log.f64s("u"), log.f64s("u_ref"));
     let rest = (0..mono.len()).find(|&i| mono[i] > died as f64 && u[i] == 0.0).expect("came to rest");
     let rest_ms = (mono[rest] - died as f64) / 1e6;
-    // the pulse watchdog (2 s) and then the deceleration from 300 mm/s at 300 mm/s^2 (1 s)
+    // the pulse watchdog (1 s; the firmware watchdog 2 s) and then the deceleration from 300 mm/s
+    // at 300 mm/s^2 (1 s)
     assert!(rest_ms < 2000.0 + 1000.0 + 300.0, "at rest {rest_ms:.0} ms after the death");
     assert!((rest..mono.len()).all(|i| u_ref[i] == 0.0 && u[i] == 0.0), "the dead client's velocity never came back");
 }

@@ -23,6 +23,12 @@ pub struct ServerConfig {
     pub pulse_watchdog_ms: u16,
 }
 
+/// The pulse watchdog's default [ms]: twice the 500 ms at which ARIA's state reflection (and
+/// bridge-serial's link) resend the velocity, so no live client of those is halted, and short
+/// enough that a new ARIA program whose SYNC0s land in a dead client's moving session (it reads
+/// a "moving" SIP for each and gives up after 10) sees the halt within its first two attempts.
+pub const PULSE_WATCHDOG_MS: u16 = 1000;
+
 impl ServerConfig {
     /// A P3-DX ("p3dx-sh": mm units) named `name`, serial "EMU" (not "SIM": ARIA would then
     /// expect in-band laser packets), watchdog 2000 ms, SIP cycle 100 ms, sonar cycle 40 ms,
@@ -73,7 +79,7 @@ impl ServerConfig {
             config,
             units: Units::for_subclass(subclass).expect("known subclass"),
             watchdog: true,
-            pulse_watchdog_ms: 2000,
+            pulse_watchdog_ms: PULSE_WATCHDOG_MS,
         }
     }
 

@@ -21,7 +21,7 @@ mod commands;
 mod config;
 mod report;
 
-pub use config::ServerConfig;
+pub use config::{ServerConfig, PULSE_WATCHDOG_MS};
 
 const MS: u64 = 1_000_000;
 
@@ -50,7 +50,10 @@ pub enum ServerEvent {
     WatchdogHalt,
     /// A moving robot's session sent nothing but PULSE/SYNC0 for the pulse watchdog's time:
     /// the robot halts.
-    PulseOnlyHalt,
+    PulseOnlyHalt {
+        /// The pulse watchdog's time [ms].
+        after_ms: u16,
+    },
     /// Packets are back after a watchdog halt: motion resumes.
     WatchdogResume,
     /// A CLOSE before sync, ignored.
@@ -315,7 +318,7 @@ impl Server {
         let moving = velocity(0) || velocity(1);
         if pw > 0 && moving && now.saturating_sub(self.last_command_rx) >= pw {
             self.halted = true;
-            self.event(ServerEvent::PulseOnlyHalt);
+            self.event(ServerEvent::PulseOnlyHalt { after_ms: self.cfg.pulse_watchdog_ms });
         }
     }
 

@@ -16,8 +16,13 @@ impl Server {
     /// Queues the SIP for the true pose and velocities, with the sonar readings and the stall
     /// and bumper bits, then IOpac when streaming and ENCODERpac when requested. Odometry is
     /// reported relative to the last SETO, as wrapping 16-bit counters; CONTROL is the heading
-    /// setpoint (the current heading when none is held). The SIP says "moving" while the
-    /// profile or the wheels are moving at the SIP's resolution or more.
+    /// setpoint (the current heading when none is held). The SIP says "moving" (0x33) while the
+    /// firmware drives and the profile or the wheels are moving at the SIP's resolution or more;
+    /// a robot the watchdog halted says "stopped" (0x32): its servers no longer drive it, and
+    /// the velocities show it slowing to rest. That is also what a new ARIA program needs to
+    /// end the dead client's session: `asyncConnectHandler` closes a session and drains the link
+    /// on a "stopped" SIP only; a "moving" one met in place of its sync echo leaves it reading
+    /// every reply one packet late (`tests/tests/aria_reconnect.rs`).
     pub fn sip_with(&mut self, pose: (f64, f64, f64), vel: (f64, f64), sensors: &Sensors) {
         if self.mode != Mode::Open {
             return;
@@ -34,7 +39,7 @@ impl Server {
         let v_mm = vel.0 * 1000.0;
         let half = vel.1 / u.diff_conv; // (R - L)/2 in mm/s
         let (pu, pw) = self.motion.profiled();
-        let moving = pu != 0.0 || pw != 0.0 || vel.0.abs() >= STOPPED.0 || vel.1.abs() >= STOPPED.1;
+        let moving = !self.halted && (pu != 0.0 || pw != 0.0 || vel.0.abs() >= STOPPED.0 || vel.1.abs() >= STOPPED.1);
         let control = match self.motion.mode(1) {
             AxisMode::Position(h) => wrap(h - oth),
             AxisMode::Velocity(_) => th,

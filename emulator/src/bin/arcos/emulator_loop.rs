@@ -57,9 +57,9 @@ pub fn run(
             while let Some(e) = fw.poll_event() {
                 match e {
                     ServerEvent::WatchdogHalt => {
-                        warn!("firmware watchdog: no command for {watchdog_ms} ms, robot halted")
+                        warn!("firmware watchdog: no packet for {watchdog_ms} ms, robot halted")
                     }
-                    ServerEvent::PulseOnlyHalt => warn!("pulse watchdog: only PULSE/SYNC0 while moving for {} ms (a dead client's keep-alive, or a new client's sync): robot halted; the next SYNC0 starts a new session", watchdog_ms),
+                    ServerEvent::PulseOnlyHalt { after_ms } => warn!("pulse watchdog: no command but PULSE/SYNC0 while moving for {after_ms} ms (a dead client, its keep-alive, or a new client's sync): robot halted; the next SYNC0 starts a new session"),
                     ServerEvent::WatchdogResume => info!("firmware watchdog: commands are back, motion resumes"),
                     ServerEvent::Opened => info!("session open: streaming SIPs"),
                     ServerEvent::Closed => info!("session closed: back to wait mode, robot stopped"),

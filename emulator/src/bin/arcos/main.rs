@@ -71,7 +71,7 @@ pub struct ArcosArgs {
     /// Halt a moving robot whose client has sent only PULSE/SYNC0 for this long [ms] (0: off,
     /// as the real firmware; clients that send VEL once and then only pulse, as Soar does,
     /// need 0).
-    #[arg(long, default_value_t = 2000)]
+    #[arg(long, default_value_t = aria_protocol::server::PULSE_WATCHDOG_MS)]
     pulse_watchdog_ms: u16,
     /// Offer AUTOBAUD = 2 in CONFIG, so that clients switch the rate with HOSTBAUD (a pty
     /// ignores rates; the request is logged).
