@@ -17,7 +17,7 @@ use shared_types::{ConfigError, RobotState, Telemetry, Theta, VelocityCommand};
 
 use shared_types::mission::{MissionRecord, MissionReply, MissionRequest, MissionStatus};
 
-use crate::kinematic::KinematicLaw;
+use crate::kinematic::{Heading, KinematicLaw};
 use crate::mission::executor::Missions;
 use crate::mission::reference::Start;
 use crate::session::Session;
@@ -274,7 +274,7 @@ impl Controller {
 
     /// The telemetry of a step no law ran in (idle, teleoperation): h as the reference too.
     fn untracked_telemetry(&mut self, now_ns: u64, t: f64, state: &RobotState, flags: u32) {
-        let h = self.tracking.kinematic().point_of_interest(state.x, state.y, state.psi);
+        let h = self.tracking.kinematic().point_of_interest(state.x, state.y, Heading::of(state.psi));
         self.telemetry = Telemetry {
             timestamp_ns: now_ns,
             state_seq: state.seq,

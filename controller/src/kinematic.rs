@@ -19,6 +19,25 @@ pub struct KinematicLaw {
     a: f64,
 }
 
+/// sin psi and cos psi, evaluated once per step and shared by eq. (2), eq. (4) and its rate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Heading {
+    /// psi [rad].
+    pub psi: f64,
+    /// sin psi.
+    pub sin: f64,
+    /// cos psi.
+    pub cos: f64,
+}
+
+impl Heading {
+    /// The heading psi.
+    pub fn of(psi: f64) -> Self {
+        let (sin, cos) = psi.sin_cos();
+        Self { psi, sin, cos }
+    }
+}
+
 /// What eq. (4) produced for one sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct KinematicOutput {
@@ -28,6 +47,8 @@ pub struct KinematicOutput {
     pub h_tilde: Vec2,
     /// The saturated terms [l_x tanh(k_x/l_x x~), l_y tanh(k_y/l_y y~)] [m/s].
     pub saturated: Vec2,
+    /// [tanh(k_x/l_x x~), tanh(k_y/l_y y~)], for the rate's sech^2 = 1 - tanh^2.
+    tanh: Vec2,
 }
 
 impl KinematicLaw {
@@ -46,52 +67,48 @@ impl KinematicLaw {
         self.a
     }
 
-    /// h: the point of interest, a ahead of the axle centre (x, y) along the heading psi.
-    pub fn point_of_interest(&self, x: f64, y: f64, psi: f64) -> Vec2 {
-        Vec2::new(x + self.a * psi.cos(), y + self.a * psi.sin())
+    /// h: the point of interest, a ahead of the axle centre (x, y) along the heading.
+    pub fn point_of_interest(&self, x: f64, y: f64, hd: Heading) -> Vec2 {
+        Vec2::new(x + self.a * hd.cos, y + self.a * hd.sin)
     }
 
     /// Eq. (2): h' = A(psi) v.
-    pub fn h_dot(&self, psi: f64, v: Vec2) -> Vec2 {
-        let (s, c) = psi.sin_cos();
+    pub fn h_dot(&self, hd: Heading, v: Vec2) -> Vec2 {
+        let (s, c) = (hd.sin, hd.cos);
         Vec2::new(v.x * c - self.a * v.y * s, v.x * s + self.a * v.y * c)
     }
 
-    fn saturation(&self, h_tilde: Vec2) -> Vec2 {
-        let g = &self.gains;
-        Vec2::new(g.lx * (g.kx / g.lx * h_tilde.x).tanh(), g.ly * (g.ky / g.ly * h_tilde.y).tanh())
-    }
-
-    fn a_inv_times(&self, psi: f64, q: Vec2) -> Vec2 {
-        let (s, c) = psi.sin_cos();
+    fn a_inv_times(&self, hd: Heading, q: Vec2) -> Vec2 {
+        let (s, c) = (hd.sin, hd.cos);
         Vec2::new(c * q.x + s * q.y, (-s * q.x + c * q.y) / self.a)
     }
 
-    /// Eq. (4): v_c for the point of interest `h` with heading `psi` and reference `r`.
-    pub fn command(&self, h: Vec2, psi: f64, r: &RefPoint) -> KinematicOutput {
-        let h_tilde = r.pos - h;
-        let saturated = self.saturation(h_tilde);
-        let v_c = self.a_inv_times(psi, r.vel + saturated);
-        KinematicOutput { v_c, h_tilde, saturated }
-    }
-
-    /// d/dt of eq. (4), analytically: with q = h_d' + L tanh(K h~ / L),
-    /// v_c' = (dA^-1/dt) q + A^-1 q', psi' = w, q'_i = h_d''_i + k_i sech^2(k_i h~_i / l_i) h~'_i and
-    /// h~' = h_d' - A(psi) v. Needs the reference's second derivative and the measured v.
-    pub fn command_rate(&self, h: Vec2, psi: f64, v: Vec2, r: &RefPoint) -> Vec2 {
+    /// Eq. (4): v_c for the point of interest `h` with heading `hd` and reference `r`.
+    pub fn command(&self, h: Vec2, hd: Heading, r: &RefPoint) -> KinematicOutput {
         let g = &self.gains;
         let h_tilde = r.pos - h;
-        let q = r.vel + self.saturation(h_tilde);
-        let h_tilde_dot = r.vel - self.h_dot(psi, v);
-        let sech2 = |k: f64, l: f64, e: f64| 1.0 - (k / l * e).tanh().powi(2);
+        let tanh = Vec2::new((g.kx / g.lx * h_tilde.x).tanh(), (g.ky / g.ly * h_tilde.y).tanh());
+        let saturated = Vec2::new(g.lx * tanh.x, g.ly * tanh.y);
+        let v_c = self.a_inv_times(hd, r.vel + saturated);
+        KinematicOutput { v_c, h_tilde, saturated, tanh }
+    }
+
+    /// d/dt of eq. (4), analytically, from that step's `out`: with q = h_d' + L tanh(K h~ / L),
+    /// v_c' = (dA^-1/dt) q + A^-1 q', psi' = w, q'_i = h_d''_i + k_i sech^2(k_i h~_i / l_i) h~'_i and
+    /// h~' = h_d' - A(psi) v. Needs the reference's second derivative and the measured v.
+    pub fn command_rate(&self, out: &KinematicOutput, hd: Heading, v: Vec2, r: &RefPoint) -> Vec2 {
+        let g = &self.gains;
+        let q = r.vel + out.saturated;
+        let h_tilde_dot = r.vel - self.h_dot(hd, v);
+        let sech2 = |t: f64| 1.0 - t.powi(2);
         let q_dot = Vec2::new(
-            r.acc.x + g.kx * sech2(g.kx, g.lx, h_tilde.x) * h_tilde_dot.x,
-            r.acc.y + g.ky * sech2(g.ky, g.ly, h_tilde.y) * h_tilde_dot.y,
+            r.acc.x + g.kx * sech2(out.tanh.x) * h_tilde_dot.x,
+            r.acc.y + g.ky * sech2(out.tanh.y) * h_tilde_dot.y,
         );
-        let (s, c) = psi.sin_cos();
+        let (s, c) = (hd.sin, hd.cos);
         let w = v.y;
         let d_ainv_q = Vec2::new(w * (-s * q.x + c * q.y), w * (-c * q.x - s * q.y) / self.a);
-        d_ainv_q + self.a_inv_times(psi, q_dot)
+        d_ainv_q + self.a_inv_times(hd, q_dot)
     }
 }
 
@@ -116,7 +133,7 @@ mod tests {
         #[test]
         fn tanh_terms_stay_within_l(ex in -1e6f64..1e6, ey in -1e6f64..1e6, psi in -10.0f64..10.0) {
             let k = law();
-            let out = k.command(Vec2::zeros(), psi, &reference(ex, ey, 0.0, 0.0));
+            let out = k.command(Vec2::zeros(), Heading::of(psi), &reference(ex, ey, 0.0, 0.0));
             prop_assert!(out.saturated.x.abs() <= 0.2 + 1e-12);
             prop_assert!(out.saturated.y.abs() <= 0.25 + 1e-12);
         }
@@ -132,9 +149,9 @@ mod tests {
             let k = law();
             let h = Vec2::new(0.3, -0.1);
             let r = reference(h.x + ex, h.y + ey, vx, vy);
-            let out = k.command(h, psi, &r);
+            let out = k.command(h, Heading::of(psi), &r);
             // Perfect tracking: the robot moves with v = v_c, so h' = A v_c (eq. 2).
-            let h_tilde_dot = r.vel - k.h_dot(psi, out.v_c);
+            let h_tilde_dot = r.vel - k.h_dot(Heading::of(psi), out.v_c);
             let v_dot = out.h_tilde.dot(&h_tilde_dot);
             prop_assert!(v_dot < 0.0, "V' = {v_dot}");
             // and h~' is exactly the closed loop of eq. (5)
@@ -163,14 +180,15 @@ mod tests {
                 } else {
                     (u / w * (p.sin() - psi.sin()), -u / w * (p.cos() - psi.cos()))
                 };
-                (k.point_of_interest(x, y, p), p)
+                (k.point_of_interest(x, y, Heading::of(p)), Heading::of(p))
             };
             let dt = 1e-5;
             let (hp, pp) = pose(dt);
             let (hm, pm) = pose(-dt);
             let numeric = (k.command(hp, pp, &eight(dt)).v_c - k.command(hm, pm, &eight(-dt)).v_c) / (2.0 * dt);
             let (h0, p0) = pose(0.0);
-            let analytic = k.command_rate(h0, p0, v, &eight(0.0));
+            let out = k.command(h0, p0, &eight(0.0));
+            let analytic = k.command_rate(&out, p0, v, &eight(0.0));
             prop_assert!((numeric - analytic).norm() < 1e-5 * (1.0 + analytic.norm()), "{numeric} vs {analytic}");
         }
     }
@@ -180,7 +198,7 @@ mod tests {
         // Paper Note 1: w_c = 0 when x~ = y~ = 0 and x_d' = y_d' = 0.
         let k = law();
         let h = Vec2::new(1.0, 2.0);
-        let out = k.command(h, 0.7, &reference(1.0, 2.0, 0.0, 0.0));
+        let out = k.command(h, Heading::of(0.7), &reference(1.0, 2.0, 0.0, 0.0));
         assert_eq!(out.v_c, Vec2::zeros());
     }
 }

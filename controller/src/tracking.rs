@@ -15,7 +15,7 @@ use crate::adaptive::Adaptation;
 use crate::delay::DelayEstimator;
 use crate::derivative::Differentiator;
 use crate::dynamic::DynamicCompensation;
-use crate::kinematic::KinematicLaw;
+use crate::kinematic::{Heading, KinematicLaw};
 use crate::predictor::{predict, Pose};
 use crate::robust::{bounds, History, RobustLaw, StepRecord, Update};
 use crate::trajectory::Reference;
@@ -165,27 +165,27 @@ impl TrackingLaw {
     pub fn step(&mut self, t: f64, dt: f64, state: &RobotState, reference: &impl Reference) -> Tracked {
         self.held = state.guard().intervened();
         let measured = Pose { x: state.x, y: state.y, psi: state.psi, v: Vec2::new(state.u, state.w) };
-        let h_measured = self.kinematic.point_of_interest(state.x, state.y, state.psi);
+        let hd_measured = Heading::of(state.psi);
+        let h_measured = self.kinematic.point_of_interest(state.x, state.y, hd_measured);
         // with a predictor the law acts at t + D, on the pose the robot will have when its
         // command arrives
         // (a measurement delay is carried over too, but the reference is taken only the command
         // delay ahead: the predicted pose is the robot's when its command acts)
         let (lead_delay, total_delay) = self.delays();
-        let (lead, p) = match self.robust.as_ref() {
+        let (lead, v, hd, h) = match self.robust.as_ref() {
             Some(r) if r.config().predictor != Predictor::None && total_delay > 0.0 => {
                 let c = r.config();
                 let p = predict(measured, t, total_delay, &self.history, c.predictor, &self.theta_hat, &self.limits);
-                (lead_delay, p)
+                let hd = Heading::of(p.psi);
+                (lead_delay, p.v, hd, self.kinematic.point_of_interest(p.x, p.y, hd))
             }
-            _ => (0.0, measured),
+            _ => (0.0, measured.v, hd_measured, h_measured),
         };
-        let (psi, v) = (p.psi, p.v);
-        let h = self.kinematic.point_of_interest(p.x, p.y, psi);
         let r = reference.sample(t + lead);
         // eq. (4)
-        let kin = self.kinematic.command(h, psi, &r);
+        let kin = self.kinematic.command(h, hd, &r);
         let v_c_dot = match self.derivative_kind {
-            DerivativeKind::Analytic => self.kinematic.command_rate(h, psi, v, &r),
+            DerivativeKind::Analytic => self.kinematic.command_rate(&kin, hd, v, &r),
             _ => self.differentiator.update(t, kin.v_c),
         };
         let s_max = self

@@ -78,7 +78,7 @@ impl<P: Port> AriaConnect<P> {
             }
             let now = self.t0.elapsed().as_nanos() as u64;
             let pending = &mut self.pending;
-            self.decoder.feed_at(now, &buf[..n], |p| pending.push_back(p.clone()));
+            self.decoder.feed_at(now, &buf[..n], |p| pending.push_back(*p));
         }
         self.pending.pop_front()
     }
