@@ -426,13 +426,13 @@ fn noise_is_not_a_limit_on_the_authors_eight() {
             identified += 1;
             // what is not flagged holds the truth within 3 of its standard deviations (the
             // screen's own uncertainty among them: what the margin moves)
-            for i in 0..6 {
+            for (i, truth) in truth.iter().enumerate() {
                 let line = out.lines().find(|l| l.trim().starts_with(&format!("theta_{} =", i + 1))).unwrap();
                 let (v, sd) = line.split_once('=').unwrap().1.split_once("+-").unwrap();
                 let (v, sd): (f64, f64) = (v.trim().parse().unwrap(), sd.trim().parse().unwrap());
                 let flagged = err.contains(&format!("theta_{} is not pinned down", i + 1));
-                let z = (v - truth[i]).abs() / sd;
-                assert!(flagged || z <= 3.0, "seed {seed}: theta_{} = {v} +- {sd} vs {} ({z:.1} SD)", i + 1, truth[i]);
+                let z = (v - truth).abs() / sd;
+                assert!(flagged || z <= 3.0, "seed {seed}: theta_{} = {v} +- {sd} vs {truth} ({z:.1} SD)", i + 1);
             }
         } else {
             assert!(err.contains("too poorly excited") && err.contains("theta_"), "seed {seed}: {err}");
