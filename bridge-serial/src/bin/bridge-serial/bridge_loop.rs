@@ -5,7 +5,6 @@
 
 use std::time::Duration;
 
-use aria_protocol::link::LinkEvent;
 use bridge_serial::node::{BridgeNode, Output};
 use bridge_serial::watchdog::Limits;
 use runtime::clock::monotonic_ns;
@@ -17,7 +16,8 @@ use shared_types::collision_guard::{CollisionGuard, GuardRules};
 use shared_types::command_check::CommandRules;
 use tracing::{debug, info, warn};
 
-use crate::transport::{Spec, Transport};
+use crate::robot_link::RobotLink;
+use crate::transport::Spec;
 use crate::RunArgs;
 
 runtime::loop_stages! {
@@ -49,43 +49,25 @@ pub fn run(args: RunArgs) -> Result<bool, Box<dyn std::error::Error>> {
     let keeper = bus.mission_keeper()?;
     info!(robot = bus.robot(), link = %spec, "bridge-serial starting");
 
-    let mut transport: Option<Transport> = None;
-    let mut buf = [0u8; 512];
+    let mut link = RobotLink::new(spec);
     let (mut latency, mut line) = (Latency::new(), Summary::new());
     let mut summary = Every::new(monotonic_ns(), 5_000_000_000);
-    let (mut open_warn, mut stale_warn) = (RateLimit::new(5_000_000_000), RateLimit::new(1_000_000_000));
+    let mut stale_warn = RateLimit::new(1_000_000_000);
     let timeout_ms = runtime::cli::ms(timeout_s);
     node.start(monotonic_ns());
     // stuck after a stop request, the process exits, which closes the link (the firmware's
     // watchdog then stops the wheels)
     let limits = loop_watch::Limits { warn_after: Duration::from_secs(1), exit_after: Duration::from_secs(3) };
     let watch = LoopWatch::start("bridge-serial", STAGES, limits, stop.clone());
-    let mut last_turn = monotonic_ns();
-    let (started, mut connected) = (monotonic_ns(), false);
-    let give_up = args.connect_timeout_s.map(|s| started + (s * 1e9) as u64);
+    let give_up = args.connect_timeout_s.map(|s| monotonic_ns() + (s * 1e9) as u64);
     while !stop.requested() {
-        if !connected && give_up.is_some_and(|g| monotonic_ns() > g) {
-            warn!(link = %spec, "the robot did not answer within --connect-timeout-s: giving up");
+        if !link.connected && give_up.is_some_and(|g| monotonic_ns() > g) {
+            warn!(link = %link.spec(), "the robot did not answer within --connect-timeout-s: giving up");
             break;
         }
         watch.enter(EVENTS);
-        let now = monotonic_ns();
-        // back from a stall of our own (SIGSTOP, a VM pause): what waits in the transport came
-        // while we were away; read it before judging the link by its silence
-        if now.saturating_sub(last_turn) > 50_000_000 {
-            if let Some(t) = transport.as_mut() {
-                let drained = crate::transport::drain(t, &mut buf, |bytes| node.handle_input(monotonic_ns(), bytes));
-                if drained > 0 {
-                    info!(
-                        stall_ms = (now - last_turn) as f64 / 1e6,
-                        drained, "back from a stall of this process: read the {drained} bytes waiting first"
-                    );
-                }
-            }
-        }
-        last_turn = monotonic_ns();
-        let now = last_turn;
-        node.handle_timeout(now);
+        link.catch_up(&mut node);
+        node.handle_timeout(monotonic_ns());
         while let Some(out) = node.poll_output(monotonic_ns()) {
             match out {
                 Output::State(state) => {
@@ -94,29 +76,7 @@ pub fn run(args: RunArgs) -> Result<bool, Box<dyn std::error::Error>> {
                     state_ready.notify()?;
                     debug!(seq = state.seq, x = state.x, y = state.y, psi = state.psi, u = state.u, w = state.w, "SIP");
                 }
-                Output::Link(LinkEvent::Reopen) => {
-                    transport = Transport::open(&spec)
-                        .inspect(|_| info!(link = %spec, "transport open; syncing"))
-                        .inspect_err(|e| {
-                            if let Some(held_back) = open_warn.allow(now) {
-                                warn!(link = %spec, held_back, "cannot open the robot link: {e}; retrying");
-                            }
-                        })
-                        .ok();
-                    if transport.is_none() {
-                        node.handle_transport_lost(now);
-                    }
-                }
-                Output::Link(ev @ (LinkEvent::Lost { .. } | LinkEvent::SyncFailed { .. })) => {
-                    crate::report::link_down(&ev, &mut open_warn, now);
-                    transport = None;
-                }
-                Output::Link(LinkEvent::SetBaud { baud }) => {
-                    info!(baud, "switching the serial line to {baud} baud (HOSTBAUD)");
-                    if let Some(Err(e)) = transport.as_mut().map(|t| t.set_baud(baud)) {
-                        warn!(baud, "cannot change the baud rate: {e}");
-                    }
-                }
+                Output::Link(ev) => link.on_event(&mut node, ev, monotonic_ns()),
                 Output::CommandTimeout { silent_ns } => {
                     let silent_ms = silent_ns as f64 / 1e6;
                     warn!(
@@ -124,10 +84,6 @@ pub fn run(args: RunArgs) -> Result<bool, Box<dyn std::error::Error>> {
                         timeout_ms,
                         "no fresh command for {silent_ms:.0} ms (timeout {timeout_ms} ms): stopping the robot"
                     );
-                }
-                Output::Link(ev) => {
-                    connected |= matches!(ev, LinkEvent::Connected { .. });
-                    crate::report::link_up(&ev)
                 }
             }
         }
@@ -140,22 +96,7 @@ pub fn run(args: RunArgs) -> Result<bool, Box<dyn std::error::Error>> {
         node.check_commands(monotonic_ns());
 
         watch.enter(WRITE);
-        match transport.as_mut() {
-            Some(t) => {
-                while let Some(p) = node.poll_transmit() {
-                    if let Err(e) = t.write_all(p.bytes()) {
-                        warn!("write to the robot failed: {e}");
-                        node.handle_transport_lost(monotonic_ns());
-                        transport = None;
-                        break;
-                    }
-                }
-                if let Some(l) = node.written(monotonic_ns()) {
-                    latency.record_ns(l);
-                }
-            }
-            None => while node.poll_transmit().is_some() {},
-        }
+        link.write(&mut node, &mut latency);
 
         // wait: for the controller's answer right after a state, else for robot bytes, and
         // wake for the link's timers and the command watchdog's deadline
@@ -166,19 +107,7 @@ pub fn run(args: RunArgs) -> Result<bool, Box<dyn std::error::Error>> {
             continue;
         }
         watch.enter(READ);
-        match transport
-            .as_mut()
-            .map(|t| t.read_timeout(&mut buf, Duration::from_nanos(until.clamp(100_000, 5_000_000))))
-        {
-            Some(Ok(n)) if n > 0 => node.handle_input(monotonic_ns(), &buf[..n]),
-            Some(Ok(_)) => {}
-            Some(Err(e)) => {
-                warn!("robot link closed: {e}; reconnecting");
-                node.handle_transport_lost(monotonic_ns());
-                transport = None;
-            }
-            None => std::thread::sleep(Duration::from_nanos(until.clamp(100_000, 10_000_000))),
-        }
+        link.read(&mut node, until);
 
         watch.enter(REPORT);
         keeper.pump()?;
@@ -194,19 +123,13 @@ pub fn run(args: RunArgs) -> Result<bool, Box<dyn std::error::Error>> {
 
     // clean close: zero velocity, motors off, CLOSE
     watch.enter(CLOSE);
-    node.close(monotonic_ns());
-    if let Some(t) = transport.as_mut() {
-        while let Some(p) = node.poll_transmit() {
-            let _ = t.write_all(p.bytes());
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    link.close(&mut node);
     // the ports and the janitor go while the watch still looks
     drop((state_pub, ranges_pub, state_ready, diag_pub, cmd_sub, cmd_ready, keeper, janitor));
     drop(watch);
     guard_log.totals(node.collision());
     info!("bridge-serial stopped: robot link closed");
-    Ok(connected)
+    Ok(link.connected)
 }
 
 /// The bridge's core from the flags and the scenario: the link, the command rules, the limits,

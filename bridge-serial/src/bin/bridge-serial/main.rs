@@ -6,6 +6,7 @@
 
 mod bridge_loop;
 mod report;
+mod robot_link;
 mod transport;
 
 use std::process::ExitCode;

@@ -60,13 +60,7 @@ pub fn run(
         None => monotonic_ns(),
     };
     let scaled = s.time_scale != 1.0;
-    let timing = Timing {
-        period_s: s.period_s,
-        time_scale: s.time_scale,
-        command_timeout_ns: (s.command_timeout_s * 1e9).round() as u64,
-        start_ns: start,
-        rules: CommandRules::new(&s.loaded.run.plant.limits, s.loaded.scenario.runtime.command_bound_factor, period_ns),
-    };
+    let timing = timing(s, start, period_ns);
     let (world, guard) = world_and_guard(s, start)?;
     let ranges_pub = bus.ranges_publisher()?;
     let mut core = RealTimePlant::new(plant, timing, world, guard);
@@ -83,15 +77,7 @@ pub fn run(
     let mut report = Report::new(start, s.summary_every_s, timeout_ms, scaled);
     let mut flush = Every::new(start, 1_000_000_000);
     loop {
-        if !core.stopping() && stop.requested() {
-            info!("stop requested: bringing the robot to rest along its limits");
-            core.request_stop(monotonic_ns());
-        } else if !core.stopping()
-            && end.is_some_and(|e| (if scaled { core.simulated_ns() } else { monotonic_ns() }) >= e)
-        {
-            info!("duration reached: bringing the robot to rest along its limits");
-            core.request_stop(monotonic_ns());
-        }
+        stop_when_asked(&mut core, stop, end, scaled);
         watch.enter(WAIT_TICK);
         let tick = ticker.wait();
         watch.enter(APPLY);
@@ -156,20 +142,7 @@ pub fn run(
             log.as_mut().map(|l| l.flush()).transpose()?;
         }
         if report.summary(monotonic_ns(), || core.take_counts()) {
-            let t = core.totals();
-            let fault = if core.fault() { DIAG_COMMAND_FAULT } else { 0 };
-            diag_pub.send(
-                Diagnostics {
-                    timestamp_ns: monotonic_ns(),
-                    flags: DIAG_MOTORS_ENABLED | fault,
-                    link_state: 4,
-                    stale_commands: t.dropped,
-                    implausible_commands: t.implausible,
-                    misstamped_commands: t.misstamped,
-                    ..Diagnostics::default()
-                }
-                .with_guard(&core.guard().counts()),
-            )?;
+            diag_pub.send(diagnostics(&core, monotonic_ns()))?;
             janitor.report();
         }
     }
@@ -188,6 +161,49 @@ pub fn run(
         warn!(u = st[3], w = st[4], "plant-sim stopped after 5 s of braking; the robot is still moving");
     }
     Ok(())
+}
+
+/// The core's timing: the period, the time scale, the command timeout and the command rules.
+fn timing(s: &Settings, start: u64, period_ns: u64) -> Timing {
+    Timing {
+        period_s: s.period_s,
+        time_scale: s.time_scale,
+        command_timeout_ns: (s.command_timeout_s * 1e9).round() as u64,
+        start_ns: start,
+        rules: CommandRules::new(&s.loaded.run.plant.limits, s.loaded.scenario.runtime.command_bound_factor, period_ns),
+    }
+}
+
+/// A stop request, or the duration reached (simulated time when time-scaled): the robot is
+/// brought to rest along its limits, once.
+fn stop_when_asked(core: &mut RealTimePlant, stop: &runtime::shutdown::Stop, end: Option<u64>, scaled: bool) {
+    if core.stopping() {
+        return;
+    }
+    if stop.requested() {
+        info!("stop requested: bringing the robot to rest along its limits");
+        core.request_stop(monotonic_ns());
+    } else if end.is_some_and(|e| (if scaled { core.simulated_ns() } else { monotonic_ns() }) >= e) {
+        info!("duration reached: bringing the robot to rest along its limits");
+        core.request_stop(monotonic_ns());
+    }
+}
+
+/// What the simulated robot reports as the real one's bridge does: the command faults and the
+/// collision guard's counts.
+fn diagnostics(core: &RealTimePlant, now: u64) -> Diagnostics {
+    let t = core.totals();
+    let fault = if core.fault() { DIAG_COMMAND_FAULT } else { 0 };
+    Diagnostics {
+        timestamp_ns: now,
+        flags: DIAG_MOTORS_ENABLED | fault,
+        link_state: 4,
+        stale_commands: t.dropped,
+        implausible_commands: t.implausible,
+        misstamped_commands: t.misstamped,
+        ..Diagnostics::default()
+    }
+    .with_guard(&core.guard().counts())
 }
 
 /// The scenario's world (`--map` over `[world] map`) and the collision guard on its sonar ring.
