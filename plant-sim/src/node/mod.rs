@@ -20,7 +20,10 @@ use shared_types::{Ranges, RobotState, VelocityCommand};
 use crate::world::World;
 use crate::{ModelState, Plant};
 
+mod status;
 mod world;
+
+pub use status::StopCause;
 
 /// How the core runs.
 #[derive(Debug, Clone, Copy)]

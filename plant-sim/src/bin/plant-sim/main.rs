@@ -7,6 +7,7 @@
 mod lockstep;
 mod realtime;
 mod report;
+mod setup;
 
 use std::path::PathBuf;
 use std::process::ExitCode;

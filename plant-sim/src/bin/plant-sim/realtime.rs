@@ -6,19 +6,14 @@
 
 use std::time::Duration;
 
-use plant_sim::node::{RealTimePlant, Timing};
-use plant_sim::world::World;
+use plant_sim::node::RealTimePlant;
 use runtime::clock::{monotonic_ns, Ticker};
 use runtime::guard_log::GuardLog;
 use runtime::loop_watch::{Limits, LoopWatch};
 use runtime::monitor::Every;
 use runtime::Bus;
-use shared_types::collision_guard::{CollisionGuard, GuardRules};
-use shared_types::command_check::CommandRules;
 use shared_types::config::WaitMode;
-use shared_types::messages::{DIAG_COMMAND_FAULT, DIAG_MOTORS_ENABLED};
-use shared_types::Diagnostics;
-use tracing::{info, warn};
+use tracing::info;
 
 use crate::report::Report;
 use crate::{Parts, Settings};
@@ -60,8 +55,8 @@ pub fn run(
         None => monotonic_ns(),
     };
     let scaled = s.time_scale != 1.0;
-    let timing = timing(s, start, period_ns);
-    let (world, guard) = world_and_guard(s, start)?;
+    let timing = crate::setup::timing(s, start, period_ns);
+    let (world, guard) = crate::setup::world_and_guard(s, start)?;
     let ranges_pub = bus.ranges_publisher()?;
     let mut core = RealTimePlant::new(plant, timing, world, guard);
     let mut guard_log = GuardLog::start(core.guard(), "plant-sim", s.summary_every_s, start);
@@ -77,7 +72,9 @@ pub fn run(
     let mut report = Report::new(start, s.summary_every_s, timeout_ms, scaled);
     let mut flush = Every::new(start, 1_000_000_000);
     loop {
-        stop_when_asked(&mut core, stop, end, scaled);
+        if let Some(cause) = core.stop_when_due(monotonic_ns(), stop.requested(), end) {
+            crate::report::stopping(cause);
+        }
         watch.enter(WAIT_TICK);
         let tick = ticker.wait();
         watch.enter(APPLY);
@@ -142,7 +139,7 @@ pub fn run(
             log.as_mut().map(|l| l.flush()).transpose()?;
         }
         if report.summary(monotonic_ns(), || core.take_counts()) {
-            diag_pub.send(diagnostics(&core, monotonic_ns()))?;
+            diag_pub.send(core.diagnostics(monotonic_ns()))?;
             janitor.report();
         }
     }
@@ -154,65 +151,6 @@ pub fn run(
     // the ports and the janitor go while the watch still looks
     drop((state_pub, ranges_pub, state_ready, cmd_sub, cmd_ready, keeper, diag_pub, janitor));
     drop(watch);
-    let st = core.plant().true_state();
-    if core.at_rest() {
-        info!(u = st[3], w = st[4], "plant-sim stopped; robot at rest");
-    } else {
-        warn!(u = st[3], w = st[4], "plant-sim stopped after 5 s of braking; the robot is still moving");
-    }
+    crate::report::stopped(&core);
     Ok(())
-}
-
-/// The core's timing: the period, the time scale, the command timeout and the command rules.
-fn timing(s: &Settings, start: u64, period_ns: u64) -> Timing {
-    Timing {
-        period_s: s.period_s,
-        time_scale: s.time_scale,
-        command_timeout_ns: (s.command_timeout_s * 1e9).round() as u64,
-        start_ns: start,
-        rules: CommandRules::new(&s.loaded.run.plant.limits, s.loaded.scenario.runtime.command_bound_factor, period_ns),
-    }
-}
-
-/// A stop request, or the duration reached (simulated time when time-scaled): the robot is
-/// brought to rest along its limits, once.
-fn stop_when_asked(core: &mut RealTimePlant, stop: &runtime::shutdown::Stop, end: Option<u64>, scaled: bool) {
-    if core.stopping() {
-        return;
-    }
-    if stop.requested() {
-        info!("stop requested: bringing the robot to rest along its limits");
-        core.request_stop(monotonic_ns());
-    } else if end.is_some_and(|e| (if scaled { core.simulated_ns() } else { monotonic_ns() }) >= e) {
-        info!("duration reached: bringing the robot to rest along its limits");
-        core.request_stop(monotonic_ns());
-    }
-}
-
-/// What the simulated robot reports as the real one's bridge does: the command faults and the
-/// collision guard's counts.
-fn diagnostics(core: &RealTimePlant, now: u64) -> Diagnostics {
-    let t = core.totals();
-    let fault = if core.fault() { DIAG_COMMAND_FAULT } else { 0 };
-    Diagnostics {
-        timestamp_ns: now,
-        flags: DIAG_MOTORS_ENABLED | fault,
-        link_state: 4,
-        stale_commands: t.dropped,
-        implausible_commands: t.implausible,
-        misstamped_commands: t.misstamped,
-        ..Diagnostics::default()
-    }
-    .with_guard(&core.guard().counts())
-}
-
-/// The scenario's world (`--map` over `[world] map`) and the collision guard on its sonar ring.
-fn world_and_guard(s: &Settings, start: u64) -> Result<(World, CollisionGuard), String> {
-    let sc = &s.loaded.scenario;
-    let world = World::from_config(&sc.world, &sc.sensors, sc.guard.radius_m, s.map.as_deref(), 40.0, start)?;
-    let walls = world.map().lines.len();
-    if walls > 0 {
-        info!(walls, "plant-sim: the robot's world has {walls} walls");
-    }
-    Ok((world, CollisionGuard::new(GuardRules::new(&sc.guard, sc.sensors.layout(), s.period_s))))
 }

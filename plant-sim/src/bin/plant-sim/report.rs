@@ -2,7 +2,7 @@
 //! answered commands, and the live summary every few seconds (state-to-command latency, period
 //! jitter, states and what became of their answers, missed ticks).
 
-use plant_sim::node::{Counts, Received, Stale};
+use plant_sim::node::{Counts, RealTimePlant, Received, Stale, StopCause};
 use runtime::clock::Tick;
 use runtime::monitor::{Every, Latency, RateLimit};
 use runtime::summary::Summary;
@@ -145,5 +145,23 @@ impl Report {
         let n = [("states", states), ("answered", answered), ("unanswered", unanswered), ("late", late)];
         l.counts(&[n[0], n[1], n[2], n[3], ("dropped", c.dropped), ("missed ticks", c.missed_ticks)]);
         l.counts(&[("implausible", c.implausible), ("misstamped", c.misstamped)]).emit();
+    }
+}
+
+/// The robot is being brought to rest, and why.
+pub fn stopping(cause: StopCause) {
+    match cause {
+        StopCause::Requested => info!("stop requested: bringing the robot to rest along its limits"),
+        StopCause::Duration => info!("duration reached: bringing the robot to rest along its limits"),
+    }
+}
+
+/// The run is over: where the robot was left.
+pub fn stopped(core: &RealTimePlant) {
+    let st = core.plant().true_state();
+    if core.at_rest() {
+        info!(u = st[3], w = st[4], "plant-sim stopped; robot at rest");
+    } else {
+        warn!(u = st[3], w = st[4], "plant-sim stopped after 5 s of braking; the robot is still moving");
     }
 }
