@@ -179,3 +179,62 @@ fn a_root_directory_this_user_cannot_write_is_named_with_the_fix() {
     assert_eq!(std::fs::metadata(&root).unwrap().uid(), 65534, "the root directory is the user's");
     assert!(root.join("nodes").join(&robot).is_dir(), "the robot's nodes live in their own directory");
 }
+
+/// Issue 28 (1): tools of another user (root here) against a robot whose processes run as
+/// nobody cannot map their segments. That used to hold the loops for iceoryx2's 1 s creation
+/// timeout per port (20-48 periods unanswered in 5 s, the robot stopped); now a port setup
+/// gives up within 10 ms, the failure is named in one line with the other user, and every
+/// period is answered.
+#[test]
+fn tools_of_another_user_do_not_stall_the_loops() {
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 || Command::new("setpriv").arg("--version").output().is_err() {
+        eprintln!("skipped: needs root (to run as nobody) and setpriv");
+        return;
+    }
+    let dir = TempDir::new("bystander");
+    let own = dir.path().join("own");
+    std::fs::create_dir(&own).unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o755)).unwrap();
+    let c = std::ffi::CString::new(own.to_str().unwrap()).unwrap();
+    // SAFETY: chown of a path we made.
+    assert_eq!(unsafe { libc::chown(c.as_ptr(), 65534, 65534) }, 0);
+    let root = own.join("iceoryx2").to_str().unwrap().to_string();
+    let robot = robot_id("bystander");
+    let out = own.join("out").to_str().unwrap().to_string();
+    let mission = bin("mission");
+    let (r, o) = (robot.clone(), root.clone());
+    let system = std::thread::spawn(move || {
+        as_nobody(
+            "sim-system",
+            &["--robot", &r, "--idle", "--duration-s", "12", "--time-scale", "1", "--no-record", "--out", &out],
+            &[("PIONEER_IOX2_ROOT", &o)],
+        )
+    });
+    // the robot's processes are up (their node directory made, as nobody) and running
+    let nodes = own.join("iceoryx2").join("nodes").join(&robot);
+    let t0 = std::time::Instant::now();
+    while !nodes.is_dir() && t0.elapsed() < Duration::from_secs(60) {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    std::thread::sleep(Duration::from_secs(2));
+    // root's tools, one after the other: each a new client, subscriber and publisher
+    for _ in 0..4 {
+        let o = Command::new(&mission)
+            .args(["--robot", &robot, "status"])
+            .env("PIONEER_IOX2_ROOT", &root)
+            .stdin(Stdio::null())
+            .output()
+            .unwrap();
+        assert_ne!(o.status.code(), Some(0), "root's tool cannot reach nobody's controller");
+    }
+    let o = system.join().unwrap();
+    let err = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    let unanswered: u64 =
+        err.split("unanswered ").skip(1).filter_map(|s| s.split_whitespace().next()?.parse::<u64>().ok()).sum();
+    assert_eq!(unanswered, 0, "every period answered while root's tools came and went:\n{err}");
+    assert!(err.contains("could not be connected") && err.contains("uid 0 (root)"), "named with the user: {err}");
+    assert!(!err.contains("origin="), "no dump of iceoryx2's structures: {err}");
+}

@@ -19,7 +19,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::request_response;
 use shared_types::mission::{MissionRecord, MissionReply, MissionRequest, MissionStatus};
 
-use super::{iox, Bus, BusError, Svc};
+use super::{degraded, iox, Bus, BusError, Svc};
 
 type Factory = request_response::PortFactory<Svc, MissionRequest, (), MissionReply, ()>;
 
@@ -131,19 +131,29 @@ impl Bus {
     /// The controller's mission server: refused when another controller serves this robot.
     pub fn mission_server(&self) -> Result<MissionServer, BusError> {
         let f = self.mission_service()?;
-        let server = f.server_builder().create().map_err(|e| match e {
-            iceoryx2::service::port_factory::server::ServerCreateError::ExceedsMaxSupportedServers => {
-                BusError::AlreadyPublished { robot: self.robot.clone(), stream: "mission", who: "controller" }
-            }
-            e => iox("create the mission server")(e),
-        })?;
+        let server = f
+            .server_builder()
+            .set_request_degradation_handler(degraded::handler(&self.robot, "mission requests"))
+            .set_response_degradation_handler(degraded::handler(&self.robot, "mission replies"))
+            .create()
+            .map_err(|e| match e {
+                iceoryx2::service::port_factory::server::ServerCreateError::ExceedsMaxSupportedServers => {
+                    BusError::AlreadyPublished { robot: self.robot.clone(), stream: "mission", who: "controller" }
+                }
+                e => iox("create the mission server")(e),
+            })?;
         Ok(MissionServer { server })
     }
 
     /// A mission client.
     pub fn mission_client(&self) -> Result<MissionClient, BusError> {
         let factory = self.mission_service()?;
-        let client = factory.client_builder().create().map_err(iox("create a mission client"))?;
+        let client = factory
+            .client_builder()
+            .set_request_degradation_handler(degraded::handler(&self.robot, "mission requests"))
+            .set_response_degradation_handler(degraded::handler(&self.robot, "mission replies"))
+            .create()
+            .map_err(iox("create a mission client"))?;
         Ok(MissionClient { client, factory })
     }
 
@@ -156,7 +166,12 @@ impl Bus {
     /// A mission status subscriber (the newest first: history 1).
     pub fn mission_status_subscriber(&self) -> Result<MissionStatusSubscriber, BusError> {
         let f = self.pubsub::<MissionStatus>(&format!("{}/mission/status", self.robot), 1, 16)?;
-        let s = f.subscriber_builder().buffer_size(16).create().map_err(iox("create mission status subscriber"))?;
+        let s = f
+            .subscriber_builder()
+            .set_degradation_handler(degraded::handler(&self.robot, f.name().as_str()))
+            .buffer_size(16)
+            .create()
+            .map_err(iox("create mission status subscriber"))?;
         Ok(MissionStatusSubscriber(s))
     }
 
@@ -170,7 +185,11 @@ impl Bus {
     pub fn mission_keeper(&self) -> Result<MissionKeeper, BusError> {
         let f = self.pubsub::<MissionRecord>(&format!("{}/mission/record", self.robot), 1, 2)?;
         let records = MissionRecordSubscriber(
-            f.subscriber_builder().buffer_size(2).create().map_err(iox("create mission record subscriber"))?,
+            f.subscriber_builder()
+                .set_degradation_handler(degraded::handler(&self.robot, f.name().as_str()))
+                .buffer_size(2)
+                .create()
+                .map_err(iox("create mission record subscriber"))?,
         );
         let k = self.pubsub::<MissionRecord>(&format!("{}/mission/kept", self.robot), 1, 2)?;
         let kept = MissionRecordPublisher(self.publisher(&k, "kept mission", "simulator or bridge")?);
@@ -189,7 +208,11 @@ impl Bus {
             return Ok(None);
         }
         let sub = MissionRecordSubscriber(
-            k.subscriber_builder().buffer_size(2).create().map_err(iox("create kept mission subscriber"))?,
+            k.subscriber_builder()
+                .set_degradation_handler(degraded::handler(&self.robot, k.name().as_str()))
+                .buffer_size(2)
+                .create()
+                .map_err(iox("create kept mission subscriber"))?,
         );
         let until = Instant::now() + wait;
         loop {

@@ -32,6 +32,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use shared_types::{ControllerSnapshot, Diagnostics, Ranges, RobotState, Telemetry, TeleopCommand, VelocityCommand};
 
+pub mod degraded;
 #[macro_use]
 mod ports;
 mod janitor;
@@ -256,7 +257,12 @@ impl Bus {
     ) -> Result<Publisher<Svc, T, ()>, BusError> {
         // a subscriber that stops reading (a dead or frozen peer) never holds up the loop: its
         // samples are dropped (the services overflow safely, and this makes it explicit)
-        match factory.publisher_builder().backpressure_strategy(BackpressureStrategy::DiscardData).create() {
+        match factory
+            .publisher_builder()
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .set_degradation_handler(degraded::handler(&self.robot, factory.name().as_str()))
+            .create()
+        {
             Ok(p) => Ok(p),
             Err(PublisherCreateError::ExceedsMaxSupportedPublishers) => {
                 Err(BusError::AlreadyPublished { robot: self.robot.clone(), stream, who })
@@ -280,7 +286,12 @@ impl Bus {
     /// A snapshot subscriber (the newest first: history 1).
     pub fn snapshot_subscriber(&self) -> Result<SnapshotSubscriber, BusError> {
         let f = self.snapshot_service()?;
-        let s = f.subscriber_builder().buffer_size(2).create().map_err(iox("create snapshot subscriber"))?;
+        let s = f
+            .subscriber_builder()
+            .set_degradation_handler(degraded::handler(&self.robot, f.name().as_str()))
+            .buffer_size(2)
+            .create()
+            .map_err(iox("create snapshot subscriber"))?;
         Ok(SnapshotSubscriber(s))
     }
 
@@ -293,7 +304,12 @@ impl Bus {
     /// The controller's teleoperation subscriber (the newest few).
     pub fn teleop_subscriber(&self) -> Result<TeleopSubscriber, BusError> {
         let f = self.pubsub::<TeleopCommand>(&format!("{}/teleop", self.robot), 1, 4)?;
-        let s = f.subscriber_builder().buffer_size(4).create().map_err(iox("create teleop subscriber"))?;
+        let s = f
+            .subscriber_builder()
+            .set_degradation_handler(degraded::handler(&self.robot, f.name().as_str()))
+            .buffer_size(4)
+            .create()
+            .map_err(iox("create teleop subscriber"))?;
         Ok(TeleopSubscriber(s))
     }
 
@@ -308,6 +324,7 @@ impl Bus {
         let f = self.pubsub::<RobotState>(&self.names.state, 1, TAP_BUFFER)?;
         Ok(StateSubscriber(
             f.subscriber_builder()
+                .set_degradation_handler(degraded::handler(&self.robot, f.name().as_str()))
                 .buffer_size(buffer.clamp(1, TAP_BUFFER))
                 .create()
                 .map_err(iox("create state subscriber"))?,
@@ -326,6 +343,7 @@ impl Bus {
         let f = self.pubsub::<VelocityCommand>(&self.names.command, 0, TAP_BUFFER)?;
         Ok(CommandSubscriber(
             f.subscriber_builder()
+                .set_degradation_handler(degraded::handler(&self.robot, f.name().as_str()))
                 .buffer_size(buffer.clamp(1, TAP_BUFFER))
                 .create()
                 .map_err(iox("create command subscriber"))?,
@@ -343,6 +361,7 @@ impl Bus {
         let f = self.pubsub::<Telemetry>(&self.names.telemetry, 0, TAP_BUFFER)?;
         Ok(TelemetrySubscriber(
             f.subscriber_builder()
+                .set_degradation_handler(degraded::handler(&self.robot, f.name().as_str()))
                 .buffer_size(buffer.clamp(1, TAP_BUFFER))
                 .create()
                 .map_err(iox("create telemetry subscriber"))?,
@@ -360,6 +379,7 @@ impl Bus {
         let f = self.pubsub::<Ranges>(&self.names.ranges, 1, RANGES_BUFFER)?;
         Ok(RangesSubscriber(
             f.subscriber_builder()
+                .set_degradation_handler(degraded::handler(&self.robot, f.name().as_str()))
                 .buffer_size(buffer.clamp(1, RANGES_BUFFER))
                 .create()
                 .map_err(iox("create ranges subscriber"))?,
@@ -377,6 +397,7 @@ impl Bus {
         let f = self.pubsub::<Diagnostics>(&self.names.diagnostics, 1, TAP_BUFFER)?;
         Ok(DiagnosticsSubscriber(
             f.subscriber_builder()
+                .set_degradation_handler(degraded::handler(&self.robot, f.name().as_str()))
                 .buffer_size(buffer.clamp(1, TAP_BUFFER))
                 .create()
                 .map_err(iox("create diagnostics subscriber"))?,

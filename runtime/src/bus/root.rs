@@ -68,5 +68,7 @@ pub(super) fn config_for(robot: &str) -> Result<Config, BusError> {
     let path = |p: &str| IoxPath::new(p.as_bytes()).map_err(|e| root_err(format!("not usable by iceoryx2: {e:?}")));
     config.global.set_root_path(&path(&dir)?);
     config.global.node.directory = path(&format!("nodes/{robot}"))?;
+    // a peer's segment this user may not map must not hold a loop for iceoryx2's 1 s
+    config.global.creation_timeout = super::degraded::PORT_SETUP_TIMEOUT;
     Ok(config)
 }
