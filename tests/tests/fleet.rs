@@ -107,6 +107,25 @@ fn a_fleet_whose_robot_is_taken_is_refused_before_anything_starts() {
     }
 }
 
+/// Whether this test may run processes as nobody (root, with setpriv); says why not.
+fn can_run_as_nobody() -> bool {
+    // SAFETY: geteuid has no preconditions.
+    let ok = unsafe { libc::geteuid() } == 0 && Command::new("setpriv").arg("--version").output().is_ok();
+    if !ok {
+        eprintln!("skipped: needs root (to run as nobody) and setpriv");
+    }
+    ok
+}
+
+/// Makes `dir`, owned by nobody.
+fn nobodys_dir(dir: &std::path::Path) -> std::path::PathBuf {
+    std::fs::create_dir(dir).unwrap();
+    let c = std::ffi::CString::new(dir.to_str().unwrap()).unwrap();
+    // SAFETY: chown of a path we made.
+    assert_eq!(unsafe { libc::chown(c.as_ptr(), 65534, 65534) }, 0);
+    dir.to_path_buf()
+}
+
 /// Runs `bin args` as user nobody with `env`.
 fn as_nobody(name: &str, args: &[&str], env: &[(&str, &str)]) -> Output {
     let b = bin(name);
@@ -122,9 +141,7 @@ fn as_nobody(name: &str, args: &[&str], env: &[(&str, &str)]) -> Output {
 
 #[test]
 fn a_root_directory_this_user_cannot_write_is_named_with_the_fix() {
-    // SAFETY: geteuid has no preconditions.
-    if unsafe { libc::geteuid() } != 0 || Command::new("setpriv").arg("--version").output().is_err() {
-        eprintln!("skipped: needs root (to run as nobody) and setpriv");
+    if !can_run_as_nobody() {
         return;
     }
     let dir = TempDir::new("iox-root");
@@ -154,11 +171,7 @@ fn a_root_directory_this_user_cannot_write_is_named_with_the_fix() {
     assert!(err.contains(&format!("its parent {} is missing", parent.display())), "{err}");
     assert!(!err.contains("rm -r"), "nothing to remove: {err}");
     // a directory the user owns: made with its permissions, and the processes run there
-    let own = dir.path().join("own");
-    std::fs::create_dir(&own).unwrap();
-    let c = std::ffi::CString::new(own.to_str().unwrap()).unwrap();
-    // SAFETY: chown of a path we made.
-    assert_eq!(unsafe { libc::chown(c.as_ptr(), 65534, 65534) }, 0);
+    let own = nobodys_dir(&dir.path().join("own"));
     let root = own.join("iceoryx2");
     let root_s = root.to_str().unwrap();
     let o = as_nobody(
@@ -187,19 +200,13 @@ fn a_root_directory_this_user_cannot_write_is_named_with_the_fix() {
 /// period is answered.
 #[test]
 fn tools_of_another_user_do_not_stall_the_loops() {
-    // SAFETY: geteuid has no preconditions.
-    if unsafe { libc::geteuid() } != 0 || Command::new("setpriv").arg("--version").output().is_err() {
-        eprintln!("skipped: needs root (to run as nobody) and setpriv");
+    if !can_run_as_nobody() {
         return;
     }
     let dir = TempDir::new("bystander");
-    let own = dir.path().join("own");
-    std::fs::create_dir(&own).unwrap();
     use std::os::unix::fs::PermissionsExt;
     std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o755)).unwrap();
-    let c = std::ffi::CString::new(own.to_str().unwrap()).unwrap();
-    // SAFETY: chown of a path we made.
-    assert_eq!(unsafe { libc::chown(c.as_ptr(), 65534, 65534) }, 0);
+    let own = nobodys_dir(&dir.path().join("own"));
     let root = own.join("iceoryx2").to_str().unwrap().to_string();
     let robot = robot_id("bystander");
     let out = own.join("out").to_str().unwrap().to_string();
