@@ -193,11 +193,14 @@ fn a_root_directory_this_user_cannot_write_is_named_with_the_fix() {
     assert!(root.join("nodes").join(&robot).is_dir(), "the robot's nodes live in their own directory");
 }
 
-/// Issue 28 (1): tools of another user (root here) against a robot whose processes run as
-/// nobody cannot map their segments. That used to hold the loops for iceoryx2's 1 s creation
-/// timeout per port (20-48 periods unanswered in 5 s, the robot stopped); now a port setup
-/// gives up within 10 ms, the failure is named in one line with the other user, and every
-/// period is answered.
+/// Issue 28 (1, 2): a robot whose processes run as nobody, and root beside it. Root's tool is
+/// refused at start, before any port, naming the bus's owner and the fix (iceoryx2 0.10's
+/// segments are their owner's alone: it could connect to none). A program of root's that is not
+/// ours (`stranger`: plain iceoryx2, a new subscriber and mission client every 200 ms) makes the
+/// robot's processes try to connect to segments they may not map: that used to hold their loops
+/// for iceoryx2's 1 s creation timeout per port (20-48 of 50 periods unanswered in 5 s, the robot
+/// stopped); now a port setup gives up within 10 ms, the failure is named in one line with the
+/// other user, and every period is answered.
 #[test]
 fn tools_of_another_user_do_not_stall_the_loops() {
     if !can_run_as_nobody() {
@@ -210,7 +213,7 @@ fn tools_of_another_user_do_not_stall_the_loops() {
     let root = own.join("iceoryx2").to_str().unwrap().to_string();
     let robot = robot_id("bystander");
     let out = own.join("out").to_str().unwrap().to_string();
-    let mission = bin("mission");
+    let (mission, stranger) = (bin("mission"), bin("stranger"));
     let (r, o) = (robot.clone(), root.clone());
     let system = std::thread::spawn(move || {
         as_nobody(
@@ -226,22 +229,31 @@ fn tools_of_another_user_do_not_stall_the_loops() {
         std::thread::sleep(Duration::from_millis(100));
     }
     std::thread::sleep(Duration::from_secs(2));
-    // root's tools, one after the other: each a new client, subscriber and publisher
-    for _ in 0..4 {
-        let o = Command::new(&mission)
-            .args(["--robot", &robot, "status"])
-            .env("PIONEER_IOX2_ROOT", &root)
-            .stdin(Stdio::null())
-            .output()
-            .unwrap();
-        assert_ne!(o.status.code(), Some(0), "root's tool cannot reach nobody's controller");
-    }
+    // root's tool: refused at once, naming who owns the bus
+    let o = Command::new(&mission)
+        .args(["--robot", &robot, "status"])
+        .env("PIONEER_IOX2_ROOT", &root)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    let said = text(&o.stderr);
+    assert_ne!(o.status.code(), Some(0), "{said}");
+    assert!(
+        said.contains("belongs to uid 65534 (nobody")
+            && said.contains("runs as uid 0 (root)")
+            && said.contains("sudo -u nobody"),
+        "{said}"
+    );
+    // root's own program on that bus
+    let o = Command::new(&stranger).args([robot.as_str(), "6"]).env("PIONEER_IOX2_ROOT", &root).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(text(&o.stdout).contains("subscribers and clients made"), "{}", text(&o.stdout));
     let o = system.join().unwrap();
     let err = text(&o.stderr);
     assert_eq!(o.status.code(), Some(0), "{err}");
     let unanswered: u64 =
         err.split("unanswered ").skip(1).filter_map(|s| s.split_whitespace().next()?.parse::<u64>().ok()).sum();
-    assert_eq!(unanswered, 0, "every period answered while root's tools came and went:\n{err}");
+    assert_eq!(unanswered, 0, "every period answered while root's ports came and went:\n{err}");
     assert!(err.contains("could not be connected") && err.contains("uid 0 (root)"), "named with the user: {err}");
     assert!(!err.contains("origin="), "no dump of iceoryx2's structures: {err}");
 }

@@ -103,7 +103,7 @@ fn strangers(robot: &str) -> String {
 }
 
 /// The login name of `uid`, or "?".
-fn user_name(uid: u32) -> String {
+pub(super) fn user_name(uid: u32) -> String {
     let mut pwd: libc::passwd = unsafe { std::mem::zeroed() };
     let mut buf = [0 as libc::c_char; 1024];
     let mut out = std::ptr::null_mut();

@@ -64,6 +64,7 @@ pub(super) fn config_for(robot: &str) -> Result<Config, BusError> {
             })?,
         }
     }
+    others_bus(&root.join("nodes").join(robot)).map_err(root_err)?;
     let mut config = Config::default();
     let path = |p: &str| IoxPath::new(p.as_bytes()).map_err(|e| root_err(format!("not usable by iceoryx2: {e:?}")));
     config.global.set_root_path(&path(&dir)?);
@@ -71,4 +72,29 @@ pub(super) fn config_for(robot: &str) -> Result<Config, BusError> {
     // a peer's segment this user may not map must not hold a loop for iceoryx2's 1 s
     config.global.creation_timeout = super::degraded::PORT_SETUP_TIMEOUT;
     Ok(config)
+}
+
+/// Refuses a robot's bus that another user's processes made: iceoryx2 0.10 makes every segment
+/// its owner's alone (its one alternative, the `dev_permissions` feature, opens them to every
+/// user), so a process of another user could connect to none of them, and would only wait for
+/// its ports. Refused before any port is touched, naming the directory, its owner, group and
+/// mode, the user this process runs as, and the fix.
+fn others_bus(nodes: &std::path::Path) -> Result<(), String> {
+    use std::os::unix::fs::MetadataExt;
+    let Ok(m) = std::fs::metadata(nodes) else { return Ok(()) };
+    // SAFETY: geteuid has no preconditions.
+    let me = unsafe { libc::geteuid() };
+    if m.uid() == me {
+        return Ok(());
+    }
+    let (owner, group) = (super::degraded::user_name(m.uid()), m.gid());
+    Err(format!(
+        "{} belongs to uid {} ({owner}, group {group}, mode {:o}) and this process runs as uid {me} ({}): the \
+         robot's processes share their segments with their own user only; run this as {owner} (`sudo -u {owner} \
+         ...` with the same {ROOT_ENV}), or, if none of its processes runs any more, remove the directory",
+        nodes.display(),
+        m.uid(),
+        m.mode() & 0o7777,
+        super::degraded::user_name(me),
+    ))
 }
