@@ -166,12 +166,7 @@ impl Bus {
     /// A mission status subscriber (the newest first: history 1).
     pub fn mission_status_subscriber(&self) -> Result<MissionStatusSubscriber, BusError> {
         let f = self.pubsub::<MissionStatus>(&format!("{}/mission/status", self.robot), 1, 16)?;
-        let s = f
-            .subscriber_builder()
-            .set_degradation_handler(degraded::handler(&self.robot, f.name().as_str()))
-            .buffer_size(16)
-            .create()
-            .map_err(iox("create mission status subscriber"))?;
+        let s = self.subscriber(&f, 16, "create mission status subscriber")?;
         Ok(MissionStatusSubscriber(s))
     }
 
@@ -184,13 +179,7 @@ impl Bus {
     /// The robot side's keeper of the controller's records.
     pub fn mission_keeper(&self) -> Result<MissionKeeper, BusError> {
         let f = self.pubsub::<MissionRecord>(&format!("{}/mission/record", self.robot), 1, 2)?;
-        let records = MissionRecordSubscriber(
-            f.subscriber_builder()
-                .set_degradation_handler(degraded::handler(&self.robot, f.name().as_str()))
-                .buffer_size(2)
-                .create()
-                .map_err(iox("create mission record subscriber"))?,
-        );
+        let records = MissionRecordSubscriber(self.subscriber(&f, 2, "create mission record subscriber")?);
         let k = self.pubsub::<MissionRecord>(&format!("{}/mission/kept", self.robot), 1, 2)?;
         let kept = MissionRecordPublisher(self.publisher(&k, "kept mission", "simulator or bridge")?);
         // "nothing kept" (next id 0: a controller's record always has one) first: a controller starting beside a fresh robot side
@@ -207,13 +196,7 @@ impl Bus {
         if k.dynamic_config().number_of_publishers() == 0 {
             return Ok(None);
         }
-        let sub = MissionRecordSubscriber(
-            k.subscriber_builder()
-                .set_degradation_handler(degraded::handler(&self.robot, k.name().as_str()))
-                .buffer_size(2)
-                .create()
-                .map_err(iox("create kept mission subscriber"))?,
-        );
+        let sub = MissionRecordSubscriber(self.subscriber(&k, 2, "create kept mission subscriber")?);
         let until = Instant::now() + wait;
         loop {
             let (newest, _) = sub.latest()?;

@@ -28,6 +28,7 @@ use std::time::Duration;
 
 use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
+use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use shared_types::{ControllerSnapshot, Diagnostics, Ranges, RobotState, Telemetry, TeleopCommand, VelocityCommand};
@@ -271,6 +272,21 @@ impl Bus {
         }
     }
 
+    /// A subscriber of `f` keeping at most `buffer` unread samples, with the degradation handler
+    /// every port here has (`degraded.rs`); `what` names it in an error.
+    fn subscriber<T: core::fmt::Debug + ZeroCopySend>(
+        &self,
+        f: &publish_subscribe::PortFactory<Svc, T, ()>,
+        buffer: usize,
+        what: &str,
+    ) -> Result<Subscriber<Svc, T, ()>, BusError> {
+        f.subscriber_builder()
+            .set_degradation_handler(degraded::handler(&self.robot, f.name().as_str()))
+            .buffer_size(buffer)
+            .create()
+            .map_err(iox(what))
+    }
+
     /// `<robot>/snapshot`: 256 KiB samples, so few subscribers and a short buffer (a recorder
     /// and a tool or two; a snapshot every few seconds).
     fn snapshot_service(&self) -> Result<publish_subscribe::PortFactory<Svc, ControllerSnapshot, ()>, BusError> {
@@ -286,12 +302,7 @@ impl Bus {
     /// A snapshot subscriber (the newest first: history 1).
     pub fn snapshot_subscriber(&self) -> Result<SnapshotSubscriber, BusError> {
         let f = self.snapshot_service()?;
-        let s = f
-            .subscriber_builder()
-            .set_degradation_handler(degraded::handler(&self.robot, f.name().as_str()))
-            .buffer_size(2)
-            .create()
-            .map_err(iox("create snapshot subscriber"))?;
+        let s = self.subscriber(&f, 2, "create snapshot subscriber")?;
         Ok(SnapshotSubscriber(s))
     }
 
@@ -304,12 +315,7 @@ impl Bus {
     /// The controller's teleoperation subscriber (the newest few).
     pub fn teleop_subscriber(&self) -> Result<TeleopSubscriber, BusError> {
         let f = self.pubsub::<TeleopCommand>(&format!("{}/teleop", self.robot), 1, 4)?;
-        let s = f
-            .subscriber_builder()
-            .set_degradation_handler(degraded::handler(&self.robot, f.name().as_str()))
-            .buffer_size(4)
-            .create()
-            .map_err(iox("create teleop subscriber"))?;
+        let s = self.subscriber(&f, 4, "create teleop subscriber")?;
         Ok(TeleopSubscriber(s))
     }
 
@@ -322,13 +328,7 @@ impl Bus {
     /// A robot-state subscriber keeping at most `buffer` unread states (1: only the newest).
     pub fn state_subscriber(&self, buffer: usize) -> Result<StateSubscriber, BusError> {
         let f = self.pubsub::<RobotState>(&self.names.state, 1, TAP_BUFFER)?;
-        Ok(StateSubscriber(
-            f.subscriber_builder()
-                .set_degradation_handler(degraded::handler(&self.robot, f.name().as_str()))
-                .buffer_size(buffer.clamp(1, TAP_BUFFER))
-                .create()
-                .map_err(iox("create state subscriber"))?,
-        ))
+        Ok(StateSubscriber(self.subscriber(&f, buffer.clamp(1, TAP_BUFFER), "create state subscriber")?))
     }
 
     /// The command publisher: refused when another controller holds it.
@@ -341,13 +341,7 @@ impl Bus {
     /// recorder: up to [`TAP_BUFFER`]).
     pub fn command_subscriber(&self, buffer: usize) -> Result<CommandSubscriber, BusError> {
         let f = self.pubsub::<VelocityCommand>(&self.names.command, 0, TAP_BUFFER)?;
-        Ok(CommandSubscriber(
-            f.subscriber_builder()
-                .set_degradation_handler(degraded::handler(&self.robot, f.name().as_str()))
-                .buffer_size(buffer.clamp(1, TAP_BUFFER))
-                .create()
-                .map_err(iox("create command subscriber"))?,
-        ))
+        Ok(CommandSubscriber(self.subscriber(&f, buffer.clamp(1, TAP_BUFFER), "create command subscriber")?))
     }
 
     /// The telemetry publisher.
@@ -359,13 +353,7 @@ impl Bus {
     /// A telemetry subscriber buffering up to `buffer` samples.
     pub fn telemetry_subscriber(&self, buffer: usize) -> Result<TelemetrySubscriber, BusError> {
         let f = self.pubsub::<Telemetry>(&self.names.telemetry, 0, TAP_BUFFER)?;
-        Ok(TelemetrySubscriber(
-            f.subscriber_builder()
-                .set_degradation_handler(degraded::handler(&self.robot, f.name().as_str()))
-                .buffer_size(buffer.clamp(1, TAP_BUFFER))
-                .create()
-                .map_err(iox("create telemetry subscriber"))?,
-        ))
+        Ok(TelemetrySubscriber(self.subscriber(&f, buffer.clamp(1, TAP_BUFFER), "create telemetry subscriber")?))
     }
 
     /// The ranges publisher (the simulator or the bridge), one per robot.
@@ -377,13 +365,7 @@ impl Bus {
     /// A ranges subscriber keeping up to `buffer` unread periods (at most [`RANGES_BUFFER`]).
     pub fn ranges_subscriber(&self, buffer: usize) -> Result<RangesSubscriber, BusError> {
         let f = self.pubsub::<Ranges>(&self.names.ranges, 1, RANGES_BUFFER)?;
-        Ok(RangesSubscriber(
-            f.subscriber_builder()
-                .set_degradation_handler(degraded::handler(&self.robot, f.name().as_str()))
-                .buffer_size(buffer.clamp(1, RANGES_BUFFER))
-                .create()
-                .map_err(iox("create ranges subscriber"))?,
-        ))
+        Ok(RangesSubscriber(self.subscriber(&f, buffer.clamp(1, RANGES_BUFFER), "create ranges subscriber")?))
     }
 
     /// The diagnostics publisher (the bridge).
@@ -395,13 +377,7 @@ impl Bus {
     /// A diagnostics subscriber buffering up to `buffer` samples.
     pub fn diagnostics_subscriber(&self, buffer: usize) -> Result<DiagnosticsSubscriber, BusError> {
         let f = self.pubsub::<Diagnostics>(&self.names.diagnostics, 1, TAP_BUFFER)?;
-        Ok(DiagnosticsSubscriber(
-            f.subscriber_builder()
-                .set_degradation_handler(degraded::handler(&self.robot, f.name().as_str()))
-                .buffer_size(buffer.clamp(1, TAP_BUFFER))
-                .create()
-                .map_err(iox("create diagnostics subscriber"))?,
-        ))
+        Ok(DiagnosticsSubscriber(self.subscriber(&f, buffer.clamp(1, TAP_BUFFER), "create diagnostics subscriber")?))
     }
 
     /// Notifier for "a new state was published".
