@@ -31,6 +31,8 @@ pub struct GatewayCounts {
     pub teleop_refused: u64,
     /// Operator commands overtaken by a newer one within one poll.
     pub teleop_dropped: u64,
+    /// The follow_path action's.
+    pub action: crate::follow_path::ActionCounts,
 }
 
 /// The accumulated figures.
@@ -208,7 +210,7 @@ impl Health {
     fn gateway_status(&self) -> DiagnosticStatus {
         let c = &self.counts;
         DiagnosticStatus {
-            level: if c.paths_refused > 0 { level::WARN } else { level::OK },
+            level: if c.paths_refused + c.action.goals_invalid > 0 { level::WARN } else { level::OK },
             name: format!("{}: ros2 gateway", self.robot),
             message: if self.last_refusal.is_empty() {
                 "ok".into()
@@ -224,6 +226,12 @@ impl Health {
                 kv("teleop_sent", c.teleop_sent),
                 kv("teleop_refused", c.teleop_refused),
                 kv("teleop_dropped", c.teleop_dropped),
+                kv("goals_taken", c.action.goals_taken),
+                kv("goals_invalid", c.action.goals_invalid),
+                kv("goals_superseded", c.action.goals_superseded),
+                kv("action_malformed", c.action.malformed),
+                kv("cancels", c.action.cancels),
+                kv("action_send_errors", c.action.send_errors),
             ],
         }
     }

@@ -6,12 +6,15 @@
 //!   the MCAP export);
 //! - [`health`]: `diagnostic_msgs/DiagnosticArray` and the mission status;
 //! - [`plan`]: a `nav_msgs/Path` as a waypoint mission;
+//! - [`follow_path`]: Nav2's `follow_path` action: its types, the goals' lifecycle, the result
+//!   codes for a mission's end, the distance left along the path;
 //! - [`teleop`]: `cmd_vel` as teleoperation, with the gateway's own timeout;
 //!
 //! The gateway is a bystander: it only subscribes to the robot's streams (their publishers
 //! discard what a slow subscriber does not take), so the control loop's timing and commands are
 //! the same with it, without it, and when it is killed.
 
+pub mod follow_path;
 pub mod health;
 pub mod plan;
 pub mod qos;

@@ -8,6 +8,8 @@
 //! | `diagnostics` (default) | reliable | volatile | keep last 10 |
 //! | `mission_status` | reliable | transient local | keep last 1 |
 //! | `plan`, `cmd_vel` (subscribed) | reliable | volatile | keep last 4 |
+//! | `follow_path`'s services (services default) | reliable | volatile | keep last 10 |
+//! | `follow_path`'s feedback (default), status (latched) | as above | | |
 //!
 //! `plan` and `cmd_vel` are subscribed reliable: Nav2's planner and the teleop tools publish
 //! with the default (reliable) QoS, and a path lost on the wire is sent again (a best-effort
@@ -55,4 +57,13 @@ pub fn inbound() -> QosProfile {
         .reliability_reliable(WhenFull::Fail)
         .durability(Durability::Volatile)
         .history(History::KeepLast { depth: 4 })
+}
+
+/// `rmw_qos_profile_services_default`: what rcl's action server uses for its goal, cancel and
+/// result services.
+pub fn services() -> QosProfile {
+    QosProfile::subscription_default()
+        .reliability_reliable(WhenFull::Fail)
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 10 })
 }

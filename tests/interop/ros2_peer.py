@@ -8,6 +8,15 @@ message types written out in IDL as rosidl generates them (`<pkg>::msg::dds_::<T
   send-path --topic rt/pioneer/plan --frame odom --points "x,y;x,y;..." [--yaw Y] [--repeat N]
   send-twist --topic rt/pioneer/cmd_vel --u U --w W --rate HZ --seconds S   prints the
            CLOCK_MONOTONIC time [ns] of the last one sent
+  follow-path --ns pioneer --frame odom --points "x,y;..." [--yaw Y] [--cancel-after S]
+           Nav2's side of the follow_path action (nav2_msgs/action/FollowPath, rmw_cyclonedds's
+           request header: the client's 64-bit id and a sequence number before each request's
+           fields): the goal response, every feedback (with its CLOCK_MONOTONIC time), the
+           status array's entries for the goal, the cancel response and the result, one JSON
+           line each
+  cancel-unknown --ns pioneer   a cancel for a goal id no one sent: the cancel response
+  send-garbage --ns pioneer     a send_goal request whose bytes are not a goal
+  probe-action --ns pioneer --timeout S   whether a follow_path server matches the goal writer
 
 Used by tests/tests/ros2_gateway.rs. Prints JSON lines on stdout; exits 1 when fewer than
 --count messages came within --timeout.
@@ -26,7 +35,7 @@ from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.idl import IdlStruct
-from cyclonedds.idl.types import int32, uint32, uint8, float64, sequence, array
+from cyclonedds.idl.types import int8, int32, int64, uint8, uint16, uint32, uint64, float32, float64, sequence, array
 
 
 def ros(pkg, name):
@@ -183,6 +192,129 @@ class TwistMsg(IdlStruct, typename=ros("geometry_msgs", "Twist")):
     angular: Vector3
 
 
+def act(pkg, name):
+    return f"{pkg}::action::dds_::{name}_"
+
+
+@dataclass
+class UUID(IdlStruct, typename=ros("unique_identifier_msgs", "UUID")):
+    uuid: array[uint8, 16]
+
+
+@dataclass
+class GoalInfo(IdlStruct, typename=ros("action_msgs", "GoalInfo")):
+    goal_id: UUID
+    stamp: Time
+
+
+@dataclass
+class GoalStatus(IdlStruct, typename=ros("action_msgs", "GoalStatus")):
+    goal_info: GoalInfo
+    status: int8
+
+
+@dataclass
+class GoalStatusArray(IdlStruct, typename=ros("action_msgs", "GoalStatusArray")):
+    status_list: sequence[GoalStatus]
+
+
+@dataclass
+class Empty(IdlStruct, typename=ros("std_msgs", "Empty")):
+    structure_needs_at_least_one_member: uint8
+
+
+@dataclass
+class FollowPathGoal(IdlStruct, typename=act("nav2_msgs", "FollowPath_Goal")):
+    path: Path
+    controller_id: str
+    goal_checker_id: str
+    progress_checker_id: str
+
+
+@dataclass
+class FollowPathResult(IdlStruct, typename=act("nav2_msgs", "FollowPath_Result")):
+    result: Empty
+    error_code: uint16
+    error_msg: str
+
+
+@dataclass
+class FollowPathFeedback(IdlStruct, typename=act("nav2_msgs", "FollowPath_Feedback")):
+    distance_to_goal: float32
+    speed: float32
+
+
+# rmw_cyclonedds_cpp writes each request and reply as (client id, sequence number, fields)
+@dataclass
+class SendGoalRequest(IdlStruct, typename=act("nav2_msgs", "FollowPath_SendGoal_Request")):
+    client: uint64
+    seq: int64
+    goal_id: UUID
+    goal: FollowPathGoal
+
+
+@dataclass
+class GoalBadText(IdlStruct, typename=act("nav2_msgs", "FollowPath_Goal")):
+    path: Path
+    controller_id: sequence[uint8]
+    goal_checker_id: str
+    progress_checker_id: str
+
+
+# a goal whose controller_id is not UTF-8 (a CDR string and a byte sequence are alike on the
+# wire: a length, then the bytes)
+@dataclass
+class SendGoalGarbage(IdlStruct, typename=act("nav2_msgs", "FollowPath_SendGoal_Request")):
+    client: uint64
+    seq: int64
+    goal_id: UUID
+    goal: GoalBadText
+
+
+@dataclass
+class SendGoalResponse(IdlStruct, typename=act("nav2_msgs", "FollowPath_SendGoal_Response")):
+    client: uint64
+    seq: int64
+    accepted: bool
+    stamp: Time
+
+
+@dataclass
+class GetResultRequest(IdlStruct, typename=act("nav2_msgs", "FollowPath_GetResult_Request")):
+    client: uint64
+    seq: int64
+    goal_id: UUID
+
+
+@dataclass
+class GetResultResponse(IdlStruct, typename=act("nav2_msgs", "FollowPath_GetResult_Response")):
+    client: uint64
+    seq: int64
+    status: int8
+    result: FollowPathResult
+
+
+@dataclass
+class CancelGoalRequest(IdlStruct, typename="action_msgs::srv::dds_::CancelGoal_Request_"):
+    client: uint64
+    seq: int64
+    goal_info: GoalInfo
+
+
+@dataclass
+class CancelGoalResponse(IdlStruct, typename="action_msgs::srv::dds_::CancelGoal_Response_"):
+    client: uint64
+    seq: int64
+    return_code: int8
+    goals_canceling: sequence[GoalInfo]
+
+
+@dataclass
+class FeedbackMessage(IdlStruct, typename=act("nav2_msgs", "FollowPath_FeedbackMessage")):
+    goal_id: UUID
+    feedback: FollowPathFeedback
+
+
 TYPES = {
     "Odometry": Odometry,
     "TwistStamped": TwistStamped,
@@ -311,11 +443,170 @@ def send_twist(args):
     return 0
 
 
+SERVICE_QOS = Qos(Policy.Reliability.Reliable(1_000_000_000), Policy.History.KeepLast(10))
+REPLY_QOS = Qos(Policy.Reliability.Reliable(1_000_000_000), Policy.History.KeepLast(100))
+
+
+class ActionClient:
+    """The client side of ns/follow_path as rclcpp's action client uses it on rmw_cyclonedds."""
+
+    def __init__(self, domain, ns, timeout):
+        import random
+        self.dp = DomainParticipant(domain)
+        base = f"{ns}/follow_path/_action/"
+        self.client = random.getrandbits(63)
+        self.seq = 0
+        def pair(name, req, resp):
+            w = DataWriter(self.dp, Topic(self.dp, f"rq/{base}{name}Request", req), qos=SERVICE_QOS)
+            r = DataReader(self.dp, Topic(self.dp, f"rr/{base}{name}Reply", resp), qos=REPLY_QOS)
+            return w, r
+        self.goal_w, self.goal_r = pair("send_goal", SendGoalRequest, SendGoalResponse)
+        self.result_w, self.result_r = pair("get_result", GetResultRequest, GetResultResponse)
+        self.cancel_w, self.cancel_r = pair("cancel_goal", CancelGoalRequest, CancelGoalResponse)
+        self.feedback = DataReader(self.dp, Topic(self.dp, f"rt/{base}feedback", FeedbackMessage),
+                                   qos=Qos(Policy.Reliability.Reliable(0), Policy.History.KeepLast(100)))
+        self.status = DataReader(self.dp, Topic(self.dp, f"rt/{base}status", GoalStatusArray),
+                                 qos=Qos(Policy.Reliability.Reliable(0), Policy.Durability.TransientLocal,
+                                         Policy.History.KeepLast(1)))
+        self.matched = self.wait_matched(timeout)
+
+    def wait_matched(self, timeout):
+        until = time.monotonic() + timeout
+        ends = [(self.goal_w, "s"), (self.result_w, "s"), (self.cancel_w, "s"),
+                (self.goal_r, "p"), (self.result_r, "p"), (self.cancel_r, "p")]
+        while time.monotonic() < until:
+            if all((e.get_matched_subscriptions() if k == "s" else e.get_matched_publications()) for e, k in ends):
+                # the reply writers' readers must match the other way too: give discovery a moment
+                time.sleep(0.3)
+                return True
+            time.sleep(0.05)
+        return False
+
+    def next_seq(self):
+        self.seq += 1
+        return self.seq
+
+    def reply(self, reader, seq, timeout):
+        until = time.monotonic() + timeout
+        while True:
+            for m in reader.take(N=100):
+                if m.client == self.client and m.seq == seq:
+                    return m
+            if time.monotonic() >= until:
+                return None
+            time.sleep(0.005)
+
+
+def uuid_json(u):
+    return bytes(u.uuid).hex()
+
+
+def follow_path(args):
+    import os
+    c = ActionClient(args.domain, args.ns, args.timeout)
+    if not c.matched:
+        print(json.dumps({"matched": False}), flush=True)
+        return 1
+    pts = [tuple(float(v) for v in p.split(",")) for p in args.points.split(";") if p]
+    now = time.time()
+    hdr = lambda: Header(Time(int(now), int((now % 1) * 1e9)), args.frame)
+    q = Quaternion(0.0, 0.0, math.sin(args.yaw / 2), math.cos(args.yaw / 2))
+    path = Path(hdr(), [PoseStamped(hdr(), Pose(Point(x, y, 0.0), q)) for (x, y) in pts])
+    goal_id = UUID(list(os.urandom(16)))
+    seq = c.next_seq()
+    c.goal_w.write(SendGoalRequest(c.client, seq, goal_id, FollowPathGoal(path, "FollowPath", "goal_checker", "progress_checker")))
+    r = c.reply(c.goal_r, seq, 10.0)
+    if r is None:
+        print(json.dumps({"goal_response": None}), flush=True)
+        return 1
+    print(json.dumps({"goal_response": {"accepted": bool(r.accepted), "stamp": r.stamp.sec + r.stamp.nanosec * 1e-9,
+                                        "goal_id": uuid_json(goal_id)}}), flush=True)
+    if not r.accepted:
+        return 0
+    rseq = c.next_seq()
+    c.result_w.write(GetResultRequest(c.client, rseq, goal_id))
+    start = time.monotonic()
+    until = start + args.timeout
+    cancelled = False
+    last_status = None
+    while time.monotonic() < until:
+        for fb in c.feedback.take(N=100):
+            if bytes(fb.goal_id.uuid) == bytes(goal_id.uuid):
+                print(json.dumps({"feedback": {"t": time.monotonic(), "distance_to_goal": fb.feedback.distance_to_goal,
+                                               "speed": fb.feedback.speed}}), flush=True)
+        for st in c.status.take(N=10):
+            for s in st.status_list:
+                if bytes(s.goal_info.goal_id.uuid) == bytes(goal_id.uuid) and s.status != last_status:
+                    last_status = s.status
+                    print(json.dumps({"status": s.status, "t": time.monotonic()}), flush=True)
+        if args.cancel_after > 0 and not cancelled and time.monotonic() - start >= args.cancel_after:
+            cancelled = True
+            cseq = c.next_seq()
+            c.cancel_w.write(CancelGoalRequest(c.client, cseq, GoalInfo(goal_id, Time(0, 0))))
+            cr = c.reply(c.cancel_r, cseq, 10.0)
+            print(json.dumps({"cancel_response": None if cr is None else
+                              {"return_code": cr.return_code, "goals": [uuid_json(g.goal_id) for g in cr.goals_canceling],
+                               "t": time.monotonic()}}), flush=True)
+        res = c.reply(c.result_r, rseq, 0.0)
+        if res is not None:
+            print(json.dumps({"result": {"status": res.status, "error_code": res.result.error_code,
+                                         "error_msg": res.result.error_msg, "t": time.monotonic()}}), flush=True)
+            return 0
+        time.sleep(0.01)
+    print(json.dumps({"result": None}), flush=True)
+    return 1
+
+
+def cancel_unknown(args):
+    import os
+    c = ActionClient(args.domain, args.ns, args.timeout)
+    if not c.matched:
+        print(json.dumps({"matched": False}), flush=True)
+        return 1
+    seq = c.next_seq()
+    c.cancel_w.write(CancelGoalRequest(c.client, seq, GoalInfo(UUID(list(os.urandom(16))), Time(0, 0))))
+    cr = c.reply(c.cancel_r, seq, 10.0)
+    print(json.dumps({"cancel_response": None if cr is None else {"return_code": cr.return_code,
+                                                                 "goals": len(cr.goals_canceling)}}), flush=True)
+    return 0 if cr is not None else 1
+
+
+def send_garbage(args):
+    dp = DomainParticipant(args.domain)
+    w = DataWriter(dp, Topic(dp, f"rq/{args.ns}/follow_path/_action/send_goalRequest", SendGoalGarbage), qos=SERVICE_QOS)
+    until = time.monotonic() + args.timeout
+    while not w.get_matched_subscriptions() and time.monotonic() < until:
+        time.sleep(0.05)
+    if not w.get_matched_subscriptions():
+        print(json.dumps({"matched": False}), flush=True)
+        return 1
+    for k in range(args.repeat):
+        hdr = Header(Time(0, 0), "odom")
+        bad = GoalBadText(Path(hdr, []), [0xFF, 0xFE, 0x00], "", "")
+        w.write(SendGoalGarbage(1, k + 1, UUID([7] * 16), bad))
+    w.wait_for_acks(5_000_000_000)
+    print(json.dumps({"matched": True, "sent": args.repeat}), flush=True)
+    return 0
+
+
+def probe_action(args):
+    dp = DomainParticipant(args.domain)
+    w = DataWriter(dp, Topic(dp, f"rq/{args.ns}/follow_path/_action/send_goalRequest", SendGoalRequest), qos=SERVICE_QOS)
+    until = time.monotonic() + args.timeout
+    while not w.get_matched_subscriptions() and time.monotonic() < until:
+        time.sleep(0.05)
+    print(json.dumps({"matched": len(w.get_matched_subscriptions()) > 0}), flush=True)
+    return 0
+
+
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("mode", choices=["listen", "send-path", "send-twist"])
+    ap.add_argument("mode", choices=["listen", "send-path", "send-twist", "follow-path", "cancel-unknown",
+                                     "send-garbage", "probe-action"])
     ap.add_argument("--domain", type=int, default=0)
-    ap.add_argument("--topic", required=True)
+    ap.add_argument("--topic", default="")
+    ap.add_argument("--ns", default="")
+    ap.add_argument("--cancel-after", type=float, default=0.0)
     ap.add_argument("--type", default="Odometry", choices=sorted(TYPES))
     ap.add_argument("--count", type=int, default=1)
     ap.add_argument("--timeout", type=float, default=20.0)
@@ -329,7 +620,8 @@ def main():
     ap.add_argument("--seconds", type=float, default=1.0)
     ap.add_argument("--until", default="", help="listen: stop at a status whose values have KEY=VALUE")
     args = ap.parse_args()
-    modes = {"listen": listen, "send-path": send_path, "send-twist": send_twist}
+    modes = {"listen": listen, "send-path": send_path, "send-twist": send_twist, "follow-path": follow_path,
+             "cancel-unknown": cancel_unknown, "send-garbage": send_garbage, "probe-action": probe_action}
     sys.exit(modes[args.mode](args))
 
 

@@ -7,9 +7,11 @@
 //! Every test runs on its own DDS domain, so that the tests (and anything else on the host)
 //! never see each other's topics. The modules: `peer` (the processes and the Cyclone DDS peer),
 //! `topics` (what the gateway publishes), `paths` (paths in, across a veth pair too),
-//! `bystander` (teleoperation, and the control loop untouched by the gateway or its death).
+//! `bystander` (teleoperation, and the control loop untouched by the gateway or its death),
+//! `follow_path` (Nav2's controller action, the peer playing the BT navigator).
 
 mod bystander;
+mod follow_path;
 mod paths;
 mod peer;
 mod topics;

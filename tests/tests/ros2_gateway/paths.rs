@@ -10,7 +10,7 @@ use crate::peer::*;
 
 /// A planner's path (a pose every 5 cm, from the robot's axle) along the heading for `l1`,
 /// then to the left for `l2`; and its end.
-fn planner_l(x0: f64, y0: f64, psi: f64, l1: f64, l2: f64) -> (String, [f64; 2]) {
+pub(crate) fn planner_l(x0: f64, y0: f64, psi: f64, l1: f64, l2: f64) -> (String, [f64; 2]) {
     let (c, sn) = (psi.cos(), psi.sin());
     let mut pts = vec![];
     let n1 = (l1 / 0.05).round() as usize;

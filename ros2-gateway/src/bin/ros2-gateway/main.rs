@@ -10,9 +10,12 @@
 //! | `mission_status` | `diagnostic_msgs/DiagnosticStatus` (latched) | every mission status |
 //! | `plan` (with `--accept-paths`) | `nav_msgs/Path`, taken as a waypoint mission | ROS 2 |
 //! | `cmd_vel` (with `--allow-teleop`) | `geometry_msgs/Twist`, teleoperation | ROS 2 |
+//! | `follow_path` (with `--accept-paths`) | `nav2_msgs/action/FollowPath`, Nav2's controller action | ROS 2 |
 //!
 //! The loop polls the robot's subscribers every `--poll-ms` and DDS's readers; nothing it does
 //! reaches the control loop but a mission request, which the controller answers between steps.
+
+mod action;
 
 use std::process::ExitCode;
 use std::time::Duration;
@@ -61,6 +64,12 @@ struct Args {
     /// The topic paths come on (relative: in the robot's namespace).
     #[arg(long, default_value = "plan")]
     plan_topic: String,
+    /// How the follow_path action's services are mapped onto DDS: `cyclone` (rmw_cyclonedds_cpp:
+    /// the client's id and a sequence number before each request's fields) or `fastrtps`
+    /// (rmw_fastrtps_cpp, the RPC over DDS "enhanced" mapping: the sample identity in the
+    /// inline QoS). The peer's RMW decides; Nav2's peers on one host usually share one.
+    #[arg(long, value_enum, default_value_t = Mapping::Cyclone)]
+    service_mapping: Mapping,
     /// Poses within this of the simplified path are dropped [m].
     #[arg(long, default_value_t = plan::Thinning::default().tolerance_m)]
     path_tolerance_m: f64,
@@ -85,6 +94,15 @@ struct Args {
     poll_ms: u64,
 }
 
+/// The RMW whose service mapping the follow_path action speaks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Mapping {
+    /// rmw_cyclonedds_cpp.
+    Cyclone,
+    /// rmw_fastrtps_cpp (and rmw_connextdds in its "extended" mapping).
+    Fastrtps,
+}
+
 fn main() -> ExitCode {
     let args = runtime::cli::parse::<Args>(BIN);
     runtime::logging::init(args.common.json);
@@ -106,6 +124,8 @@ struct Ros {
     tf_static: Publisher<TfMessage>,
     plan: Option<Subscription<Path>>,
     cmd_vel: Option<Subscription<Twist>>,
+    /// Nav2's `follow_path` action.
+    follow: Option<action::FollowPath>,
 }
 
 fn ros(args: &Args, ns: &str) -> Result<Ros, String> {
@@ -171,7 +191,16 @@ fn ros(args: &Args, ns: &str) -> Result<Ros, String> {
     } else {
         None
     };
-    Ok(Ros { node, odom, tf, cmd, diag, mission, ranges, tf_static, plan, cmd_vel })
+    let follow = if args.accept_paths {
+        let mapping = match args.service_mapping {
+            Mapping::Cyclone => ros2_client::ServiceMapping::Cyclone,
+            Mapping::Fastrtps => ros2_client::ServiceMapping::Enhanced,
+        };
+        Some(action::FollowPath::new(&mut node, &ns_abs, mapping, monotonic_ns())?)
+    } else {
+        None
+    };
+    Ok(Ros { node, odom, tf, cmd, diag, mission, ranges, tf_static, plan, cmd_vel, follow })
 }
 
 struct Streams {
@@ -218,7 +247,7 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         client: if args.accept_paths { Some(bus.mission_client()?) } else { None },
         teleop: if args.allow_teleop { Some(bus.teleop_publisher()?) } else { None },
     };
-    let ros = ros(&args, &ns)?;
+    let mut ros = ros(&args, &ns)?;
     let frames = Frames::new(&args.frame_prefix);
     let time = TimeMap::now(monotonic_ns());
     info!(
@@ -231,6 +260,7 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     note(&mut health, &robot, ros.tf_static.publish(TfMessage { transforms: discs }));
     let mut every_s = Every::new(monotonic_ns(), 1_000_000_000);
     let mut last_axle: Option<[f64; 3]> = None;
+    let mut last_speed = 0.0;
     let mut published = 0u64;
     let mut request_id = 0u64;
     let mut teleop = ros2_gateway::teleop::Teleop::new(args.teleop_timeout_ms * 1_000_000);
@@ -240,6 +270,7 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
             let tf = TfMessage { transforms: vec![odometry::transform(&s, &time, &frames)] };
             note(&mut health, &robot, ros.tf.publish(tf));
             last_axle = Some([s.x, s.y, s.psi]);
+            last_speed = s.u.abs();
             health.on_state(&s);
             published += 1;
         }
@@ -258,6 +289,9 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         }
         if let (Some(m), _) = io.mission.latest()? {
             health.on_mission(&m);
+            if let Some(f) = &mut ros.follow {
+                f.on_mission(&m);
+            }
             if let Some(st) = health.mission_status() {
                 note(&mut health, &robot, ros.mission.publish(st));
             }
@@ -285,6 +319,24 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
             if let Some(p) = newest {
                 request_id += 1;
                 take_path(&p, &frames, last_axle, a, &thin, client, request_id, &mut health, &robot);
+            }
+        }
+        if let (Some(f), Some(client)) = (&mut ros.follow, &io.client) {
+            let r = action::Robot {
+                name: &robot,
+                frames: &frames,
+                time: &time,
+                client,
+                axle: last_axle,
+                speed: last_speed,
+                a,
+                thin: &thin,
+                now_ns: monotonic_ns(),
+            };
+            f.poll(&r, &mut request_id);
+            health.counts.action = f.counts;
+            if !f.last_refusal.is_empty() {
+                health.last_refusal.clone_from(&f.last_refusal);
             }
         }
         if let (Some(sub), Some(p)) = (&ros.cmd_vel, &io.teleop) {

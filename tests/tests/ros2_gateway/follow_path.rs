@@ -1,0 +1,153 @@
+//! Nav2's `follow_path` action, with the Cyclone DDS peer as Nav2's BT navigator
+//! (rmw_cyclonedds's request/reply mapping): a goal followed to success with feedback at the
+//! promised rate, bad goals aborted with Nav2's codes, a cancel that brings the robot to rest,
+//! unknown and malformed requests, no server without `--accept-paths`, and a gateway killed
+//! mid-goal that leaves the mission to end on its own.
+
+use std::time::Duration;
+
+use serde_json::Value;
+use system_tests::{bin, robot_id, Csv, Proc, TempDir};
+
+use crate::paths::planner_l;
+use crate::peer::*;
+
+/// GoalStatus codes (action_msgs/msg/GoalStatus).
+const SUCCEEDED: i64 = 4;
+const CANCELED: i64 = 5;
+const ABORTED: i64 = 6;
+
+/// The peer's `follow-path` run: its JSON lines.
+fn goal(domain: &str, ns: &str, frame: &str, points: &str, yaw: f64, extra: &[&str]) -> Vec<Value> {
+    let yaw = yaw.to_string();
+    let mut args =
+        vec!["follow-path", "--domain", domain, "--ns", ns, "--frame", frame, "--points", points, "--yaw", &yaw];
+    args.extend_from_slice(extra);
+    let (v, _, err) = lines(peer(None, &args));
+    assert!(v.iter().any(|j| j.get("goal_response").is_some_and(|r| !r.is_null())), "no goal response: {v:?}\n{err}");
+    v
+}
+
+fn result_of(v: &[Value]) -> &Value {
+    v.iter().find_map(|j| j.get("result").filter(|r| !r.is_null())).unwrap_or_else(|| panic!("no result: {v:?}"))
+}
+
+fn feedback(v: &[Value]) -> Vec<&Value> {
+    v.iter().filter_map(|j| j.get("feedback")).collect()
+}
+
+#[test]
+fn nav2s_follow_path_action_is_served_as_the_controller_server_serves_it() {
+    let _g = serial();
+    let dir = TempDir::new("ros2-follow");
+    let robot = robot_id("ros2follow");
+    let ns = ns_of(&robot);
+    let domain = "45";
+    let plant_log = dir.path().join("plant.csv");
+    let mut p = Proc::spawn(
+        "plant",
+        &bin("plant-sim"),
+        &["run", "--robot", &robot, "--deploy", "--log", s(&plant_log), "--time-scale", "3"],
+        dir.path(),
+    );
+    p.wait_for("plant-sim running", Duration::from_secs(30));
+    let mut c = controller(&robot, dir.path(), &["--deploy"]);
+    c.wait_for("first state", Duration::from_secs(30));
+
+    // without --accept-paths no follow_path server is discoverable
+    let mut g = gateway("gateway-closed", &robot, domain, dir.path(), &[]);
+    let (v, _, err) = lines(peer(None, &["probe-action", "--domain", domain, "--ns", &ns, "--timeout", "4"]));
+    assert_eq!(v.first().map(|j| j["matched"].clone()), Some(Value::Bool(false)), "{v:?} {err}");
+    stop(&mut g);
+
+    let mut g = gateway("gateway", &robot, domain, dir.path(), &["--accept-paths"]);
+    let (o, ok, err) = lines(listen(None, domain, &format!("rt/{ns}/odom"), "Odometry", 1, 30));
+    assert!(ok, "odometry: {err}");
+    let (x0, y0, psi0) = (f(&o[0], "x"), f(&o[0], "y"), f(&o[0], "yaw"));
+
+    // goals that cannot be followed: accepted and aborted at once with Nav2's codes
+    let v = goal(domain, &ns, "odom", "", 0.0, &[]);
+    let r = result_of(&v);
+    assert_eq!((r["status"].as_i64(), r["error_code"].as_i64()), (Some(ABORTED), Some(103)), "INVALID_PATH: {r}");
+    assert!(r["error_msg"].as_str().unwrap().contains("no poses"), "{r}");
+    let v = goal(domain, &ns, "map", &format!("{},{}", x0 + 1.0, y0), 0.0, &[]);
+    let r = result_of(&v);
+    assert_eq!((r["status"].as_i64(), r["error_code"].as_i64()), (Some(ABORTED), Some(102)), "TF_ERROR: {r}");
+    let v = goal(domain, &ns, "odom", &format!("{},{};{},nan", x0 + 0.5, y0, x0 + 1.0), 0.0, &[]);
+    assert_eq!(result_of(&v)["error_code"].as_i64(), Some(103), "a NaN pose: {v:?}");
+
+    // a planner's dense L: followed to success, with feedback at 10 Hz
+    let (points, end) = planner_l(x0, y0, psi0, 1.2, 0.8);
+    let goal_yaw = psi0 + std::f64::consts::FRAC_PI_2;
+    let v = goal(domain, &ns, "odom", &points, goal_yaw, &["--timeout", "90"]);
+    let r = result_of(&v);
+    assert_eq!((r["status"].as_i64(), r["error_code"].as_i64()), (Some(SUCCEEDED), Some(0)), "{r}\n{}", c.stderr());
+    let fb = feedback(&v);
+    assert!(fb.len() >= 20, "feedback: {}", fb.len());
+    let (t0, t1) = (f(fb[0], "t"), f(fb[fb.len() - 1], "t"));
+    let rate = (fb.len() - 1) as f64 / (t1 - t0);
+    let (d0, d1) = (f(fb[0], "distance_to_goal"), f(fb[fb.len() - 1], "distance_to_goal"));
+    let vmax = fb.iter().map(|j| f(j, "speed")).fold(0.0, f64::max);
+    eprintln!("feedback: {} at {rate:.2} Hz, distance {d0:.3} -> {d1:.3} m, speed up to {vmax:.3} m/s", fb.len());
+    assert!((8.0..=12.0).contains(&rate), "feedback at {rate:.2} Hz, promised 10 Hz");
+    assert!(d0 > 1.8 && d1 < 0.1, "distance to goal along the path: {d0} -> {d1}");
+    assert!(vmax > 0.1, "the speed in the feedback: {vmax}");
+    let statuses: Vec<i64> = v.iter().filter_map(|j| j.get("status").and_then(Value::as_i64)).collect();
+    assert_eq!(statuses.last(), Some(&SUCCEEDED), "the status array: {statuses:?}");
+    let log = Csv::read(&plant_log);
+    let (x, y, psi) = (log.f64s("x"), log.f64s("y"), log.f64s("psi"));
+    let k = log.rows.len() - 1;
+    let a = offset_a();
+    let miss = (x[k] - a * psi[k].cos() - end[0]).hypot(y[k] - a * psi[k].sin() - end[1]);
+    eprintln!("the axle ends {miss:.4} m from the goal");
+    assert!(miss <= 0.02, "{miss} m from the goal");
+
+    // a cancel mid-path: answered at once, CANCELED when the robot has come to rest
+    let (o, _, _) = lines(listen(None, domain, &format!("rt/{ns}/odom"), "Odometry", 1, 30));
+    let (points, _) = planner_l(f(&o[0], "x"), f(&o[0], "y"), f(&o[0], "yaw"), 3.0, 0.0);
+    let v = goal(domain, &ns, "odom", &points, 0.0, &["--cancel-after", "2.5", "--timeout", "60"]);
+    let cr = v.iter().find_map(|j| j.get("cancel_response")).expect("a cancel response");
+    assert_eq!(cr["return_code"].as_i64(), Some(0), "{cr}");
+    assert_eq!(cr["goals"].as_array().map(|g| g.len()), Some(1), "{cr}");
+    let r = result_of(&v);
+    assert_eq!(r["status"].as_i64(), Some(CANCELED), "{r}");
+    let fb = feedback(&v);
+    let moving = fb.iter().map(|j| f(j, "speed")).fold(0.0, f64::max);
+    assert!(moving > 0.1, "the robot was moving when cancelled: {moving}");
+    let (o, _, _) = lines(listen(None, domain, &format!("rt/{ns}/odom"), "Odometry", 3, 30));
+    let u = o.iter().map(|j| f(j, "u").abs()).fold(0.0, f64::max);
+    assert!(u < 0.01, "the robot is at rest after CANCELED: u = {u}");
+
+    // a cancel for a goal no one sent: ERROR_UNKNOWN_GOAL_ID; a request that does not decode
+    // is counted, the gateway goes on
+    let (v, ok, err) = lines(peer(None, &["cancel-unknown", "--domain", domain, "--ns", &ns]));
+    assert!(ok, "{err}");
+    assert_eq!(v[0]["cancel_response"]["return_code"].as_i64(), Some(2), "{v:?}");
+    let (v, ok, err) = lines(peer(None, &["send-garbage", "--domain", domain, "--ns", &ns, "--repeat", "3"]));
+    assert!(ok, "{v:?} {err}");
+    g.wait_for("a follow_path send_goal request did not decode", Duration::from_secs(10));
+    let (d, ok, err) = lines(listen(None, domain, &format!("rt/{ns}/diagnostics"), "DiagnosticArray", 2, 20));
+    assert!(ok, "{err}");
+    let st = d.last().unwrap()["status"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"].as_str().unwrap().ends_with("ros2 gateway"))
+        .unwrap()
+        .clone();
+    assert_eq!(st["values"]["action_malformed"].as_str(), Some("3"), "{st}");
+    assert_eq!(st["values"]["goals_invalid"].as_str(), Some("3"), "{st}");
+    assert_eq!(st["values"]["goals_taken"].as_str(), Some("2"), "{st}");
+
+    // the gateway killed -9 mid-goal: the mission is the controller's and ends on its own
+    let (o, _, _) = lines(listen(None, domain, &format!("rt/{ns}/odom"), "Odometry", 1, 30));
+    let (points, _) = planner_l(f(&o[0], "x"), f(&o[0], "y"), f(&o[0], "yaw"), 1.0, 0.0);
+    let _ = goal(domain, &ns, "odom", &points, 0.0, &["--timeout", "1.5"]);
+    g.kill9();
+    let log = g.stderr();
+    let taken = log.lines().rfind(|l| l.contains("follow_path goal taken as a mission")).expect("the goal taken");
+    let id = taken.split("mission=").nth(1).and_then(|t| t.split_whitespace().next()).expect("its mission id");
+    c.wait_for(&format!("mission {id} succeeded"), Duration::from_secs(60));
+    stop(&mut c);
+    stop(&mut p);
+}
