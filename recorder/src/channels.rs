@@ -17,6 +17,7 @@
 //!   `/ranges/echoes` (`foxglove.PosesInFrame`, frame `world`): where the echoes are, each on
 //!   its disc's axis, placed with the robot's last pose (the 3D panel draws them about it).
 
+pub use ros2_msgs::odometry::TimeMap;
 use serde::Serialize;
 
 use crate::fields;
@@ -28,7 +29,10 @@ struct Stamp {
     nsec: u64,
 }
 
-fn stamp(ns: u64) -> Stamp {
+/// A Foxglove `time` from a monotonic time [ns] on the Unix clock through `clock` (Foxglove
+/// shows a stamp as a date: a monotonic one would be in 1970).
+fn stamp(clock: &TimeMap, mono_ns: u64) -> Stamp {
+    let ns = clock.unix_ns_u64(mono_ns);
     Stamp { sec: ns / 1_000_000_000, nsec: ns % 1_000_000_000 }
 }
 
@@ -280,13 +284,17 @@ pub struct Converter {
     compute: Pairing,
     /// The last state's axle pose (x, y, psi): where the echoes are drawn from.
     robot: Option<(f64, f64, f64)>,
+    /// The messages' stamps on the Unix clock.
+    clock: TimeMap,
 }
 
 impl Converter {
     /// `a` places the point of interest ahead of the axle (the pose channel shows h, as the
     /// reference does).
-    pub fn new(a: f64) -> Self {
-        Self { a, state_at: Pairing::new(), cmd_at: Pairing::new(), compute: Pairing::new(), robot: None }
+    /// The messages' `timestamp`s are the records' monotonic times mapped through `clock` onto
+    /// the Unix clock (the recording's clock record, or the live view's clocks at start).
+    pub fn new(a: f64, clock: TimeMap) -> Self {
+        Self { a, state_at: Pairing::new(), cmd_at: Pairing::new(), compute: Pairing::new(), robot: None, clock }
     }
 
     fn latency(&mut self, seq: u64, log_time: u64, out: &mut Messages) {
@@ -310,7 +318,7 @@ impl Converter {
                 self.state_at.insert(m.seq, m.timestamp_ns);
                 self.robot = Some((m.x, m.y, m.psi));
                 let (hx, hy) = (m.x + self.a * m.psi.cos(), m.y + self.a * m.psi.sin());
-                let p = PoseInFrame { timestamp: stamp(m.timestamp_ns), frame_id: "world", pose: pose(hx, hy, m.psi) };
+                let p = PoseInFrame { timestamp: stamp(&self.clock, m.timestamp_ns), frame_id: "world", pose: pose(hx, hy, m.psi) };
                 out.push("/robot/pose", *rx_ns, m.timestamp_ns, &p);
                 out.push("/state", *rx_ns, m.timestamp_ns, &fields::Json(&fields::state(m)));
             }
@@ -323,7 +331,7 @@ impl Converter {
             }
             Record::Telemetry { rx_ns, msg: m } => {
                 let p = PoseInFrame {
-                    timestamp: stamp(m.timestamp_ns),
+                    timestamp: stamp(&self.clock, m.timestamp_ns),
                     frame_id: "world",
                     pose: pose(m.h_d[0], m.h_d[1], 0.0),
                 };
@@ -340,7 +348,7 @@ impl Converter {
                 fields::ranges_by_disc(m, &mut by_disc);
                 out.push("/ranges", *rx_ns, m.timestamp_ns, &fields::Json(&fields::ranges(m, &by_disc)));
                 if let Some(robot) = self.robot {
-                    let e = Echoes { timestamp: stamp(m.timestamp_ns), robot, readings: m.used() };
+                    let e = Echoes { timestamp: stamp(&self.clock, m.timestamp_ns), robot, readings: m.used() };
                     out.push("/ranges/echoes", *rx_ns, m.timestamp_ns, &e);
                 }
             }
@@ -350,9 +358,9 @@ impl Converter {
 }
 
 /// Appends the reference path as one `foxglove.PosesInFrame` from the steps' h_d (at most 2000
-/// poses), stamped `at` [ns].
-pub fn reference_path(h_d: &[[f64; 2]], at: u64, out: &mut Messages) {
-    out.push("/reference/path", at, at, &PosesInFrame { timestamp: stamp(at), h_d });
+/// poses), logged at the monotonic time `at` [ns], stamped with it on the Unix clock.
+pub fn reference_path(h_d: &[[f64; 2]], at: u64, clock: &TimeMap, out: &mut Messages) {
+    out.push("/reference/path", at, at, &PosesInFrame { timestamp: stamp(clock, at), h_d });
 }
 
 /// The reference path so far in a fixed room: when it fills, every other point is dropped and
@@ -418,7 +426,7 @@ mod tests {
 
     #[test]
     fn every_message_is_json_of_its_channel_and_latency_pairs_state_command_and_step() {
-        let mut c = Converter::new(0.15);
+        let mut c = Converter::new(0.15, TimeMap::new(0, 0));
         let mut m = Messages::default();
         for r in records(5) {
             c.convert(&r, &mut m);
@@ -443,7 +451,7 @@ mod tests {
 
     #[test]
     fn a_command_for_a_state_older_than_the_pairing_window_gives_no_latency() {
-        let mut c = Converter::new(0.0);
+        let mut c = Converter::new(0.0, TimeMap::new(0, 0));
         let mut m = Messages::default();
         let rs = records(PAIRING as u64 + 10);
         // every state first, then the first state's command and step: its slot holds a newer seq
@@ -474,7 +482,7 @@ mod tests {
         assert!(d.iter().all(|s| *s == d[0]), "even spacing: {xs:?}");
         assert!(*xs.last().unwrap() > 80.0, "recent points are taken: {xs:?}");
         let mut m = Messages::default();
-        reference_path(p.points(), 5, &mut m);
+        reference_path(p.points(), 5, &TimeMap::new(0, 0), &mut m);
         let v: serde_json::Value = serde_json::from_slice(m.iter().next().unwrap().3).unwrap();
         assert_eq!(v["poses"].as_array().unwrap().len(), p.points().len());
         assert_eq!(v["timestamp"]["nsec"], 5);

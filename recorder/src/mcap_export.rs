@@ -126,10 +126,10 @@ pub fn write<W: Write + Seek>(w: W, records: &[Record], info: &ExportInfo) -> Re
         .collect();
     let first = records.iter().find_map(|r| if let Record::Telemetry { rx_ns, .. } = r { Some(*rx_ns) } else { None });
     if let Some(first) = first {
-        reference_path(&h_d, first, &mut msgs);
+        reference_path(&h_d, first, &time, &mut msgs);
         put(&msgs, &mut out)?;
     }
-    let mut conv = Converter::new(info.a);
+    let mut conv = Converter::new(info.a, time);
     for r in records {
         msgs.clear();
         conv.convert(r, &mut msgs);

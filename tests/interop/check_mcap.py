@@ -98,7 +98,12 @@ def main() -> int:
                 if counts[t] == 1:
                     print(f"{t} ({schema.name}): {theirs}"[:400])
             else:
-                json.loads(message.data)
+                body = json.loads(message.data)
+                # a Foxglove message's own stamp is on the Unix clock, as its log time is
+                if isinstance(body, dict) and isinstance(body.get("timestamp"), dict):
+                    st = body["timestamp"]["sec"] * 10**9 + body["timestamp"]["nsec"]
+                    if abs(st - message.publish_time) > 10**9:
+                        problems.append(f"{t}: timestamp {st} is not the publish time {message.publish_time}")
             for what, v in (("log", message.log_time), ("publish", message.publish_time)):
                 if not now - DAY_NS < v < now + 3_600 * 10**9:
                     problems.append(f"{t}: {what} time {v} is not a Unix time of the last day")

@@ -58,6 +58,9 @@ async def main(port: int, subprotocol: str, min_hz: float) -> int:
             if topic.endswith("pose"):
                 p = body["pose"]["position"]
                 assert body["frame_id"] == "world" and all(k in p for k in "xyz"), body
+                # stamps on the Unix clock (Foxglove shows them as dates), within a minute of now
+                stamp = body["timestamp"]["sec"] + body["timestamp"]["nsec"] * 1e-9
+                assert abs(stamp - time.time()) < 60, f"{topic} stamped {stamp}, now is {time.time()}"
             if topic == "/telemetry":
                 assert len(body["theta_hat"]) == 6, body
             if topic == "/latency":

@@ -185,7 +185,7 @@ fn the_live_views_messages_allocate_nothing_once_warm() {
     use recorder::record::Record;
     use shared_types::{Diagnostics, RobotState, Telemetry, VelocityCommand};
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let mut conv = Converter::new(0.15);
+    let mut conv = Converter::new(0.15, ros2_msgs::odometry::TimeMap::new(0, 0));
     let mut msgs = Messages::with_capacity(64, 16 * 1024);
     let mut path = PathTrace::new(4096);
     let mut path_msg = Messages::with_capacity(1, 256 * 1024);
@@ -220,7 +220,7 @@ fn the_live_views_messages_allocate_nothing_once_warm() {
         }
         if k.is_multiple_of(10) {
             path_msg.clear();
-            reference_path(path.points(), t, &mut path_msg);
+            reference_path(path.points(), t, &ros2_msgs::odometry::TimeMap::new(0, 0), &mut path_msg);
             std::hint::black_box(path_msg.iter().count());
         }
         msgs.len()

@@ -79,7 +79,9 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     );
     // the per-message path allocates nothing once its buffers have grown to a cycle's size
     // (tests/tests/alloc.rs): records are converted as the tap hands them over, into one buffer
-    let mut conv = Converter::new(loaded.run.controller.a);
+    // stamps on the Unix clock (Foxglove shows them as dates), mapped once at start
+    let clock = recorder::channels::TimeMap::now(monotonic_ns());
+    let mut conv = Converter::new(loaded.run.controller.a, clock);
     let mut msgs = Messages::with_capacity(64, 16 * 1024);
     let mut path = PathTrace::new(4096);
     let mut path_msg = Messages::with_capacity(1, 256 * 1024);
@@ -106,7 +108,7 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         }
         if path_every.due(now) && !path.points().is_empty() {
             path_msg.clear();
-            reference_path(path.points(), now, &mut path_msg);
+            reference_path(path.points(), now, &clock, &mut path_msg);
             for (topic, _, _, bytes) in path_msg.iter() {
                 if let Some(ch) = channel(topic) {
                     ch.log(bytes);
