@@ -318,7 +318,11 @@ impl Converter {
                 self.state_at.insert(m.seq, m.timestamp_ns);
                 self.robot = Some((m.x, m.y, m.psi));
                 let (hx, hy) = (m.x + self.a * m.psi.cos(), m.y + self.a * m.psi.sin());
-                let p = PoseInFrame { timestamp: stamp(&self.clock, m.timestamp_ns), frame_id: "world", pose: pose(hx, hy, m.psi) };
+                let p = PoseInFrame {
+                    timestamp: stamp(&self.clock, m.timestamp_ns),
+                    frame_id: "world",
+                    pose: pose(hx, hy, m.psi),
+                };
                 out.push("/robot/pose", *rx_ns, m.timestamp_ns, &p);
                 out.push("/state", *rx_ns, m.timestamp_ns, &fields::Json(&fields::state(m)));
             }

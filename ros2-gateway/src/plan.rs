@@ -14,13 +14,16 @@
 //! it: h reaches it as the axle reaches the planner's pose, the robot turns in place there
 //! about its axle, and at the end the axle stands on the goal, turned to the goal's heading.
 //!
+//! A path that starts near the robot (a replanned one) is sent as an update of the mission in
+//! force, which continues the motion along it without a stop ([`op_for`]).
+//!
 //! Refused: an empty path, more than [`MAX_POSES`] poses, a frame other than the odometry
 //! frame (there is no map here: `map` would need a localisation this robot does not run), a
 //! pose whose frame differs from the path's, any number that is not finite or beyond 10 km, an
 //! orientation that is not a unit quaternion, and a path that simplifies to nothing (all of it
 //! within `min_spacing_m` of the robot).
 
-use shared_types::mission::{MissionFrame, MissionSpec, PathSpec};
+use shared_types::mission::{op, MissionFrame, MissionSpec, PathSpec};
 
 use crate::msgs::Path;
 use crate::odometry::Frames;
@@ -161,6 +164,17 @@ pub fn mission(
         path: Some(PathSpec { waypoints }),
         ..MissionSpec::default()
     })
+}
+
+/// How a path is sent: as an update of the mission in force ([`op::UPDATE`]: the controller
+/// continues the motion along it where it can, and sends it as a new mission where not) when
+/// its first pose is within `max_offset_m` of the axle (a planner's replanned path starts at
+/// the robot), else as a new mission ([`op::SEND`]: the robot comes to rest first).
+pub fn op_for(path: &Path, axle: [f64; 3], max_offset_m: f64) -> u32 {
+    match path.poses.first() {
+        Some(p) if (p.pose.position.x - axle[0]).hypot(p.pose.position.y - axle[1]) <= max_offset_m => op::UPDATE,
+        _ => op::SEND,
+    }
 }
 
 /// Ramer-Douglas-Peucker: the poses that keep the polyline within `tol` of every pose (first

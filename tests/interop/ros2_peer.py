@@ -17,6 +17,8 @@ message types written out in IDL as rosidl generates them (`<pkg>::msg::dds_::<T
   cancel-unknown --ns pioneer   a cancel for a goal id no one sent: the cancel response
   send-garbage --ns pioneer     a send_goal request whose bytes are not a goal
   probe-action --ns pioneer --timeout S   whether a follow_path server matches the goal writer
+  replan --ns pioneer --goals N --rate HZ --dx DX --dy DY   Nav2's replanning: N goals, each a
+           path from the robot's axle to the same goal; the feedback of all, the last result
 
 Used by tests/tests/ros2_gateway.rs. Prints JSON lines on stdout; exits 1 when fewer than
 --count messages came within --timeout.
@@ -557,6 +559,79 @@ def follow_path(args):
     return 1
 
 
+def replan(args):
+    """Nav2's replanning: every 1/--rate s a new goal, a dense path (5 cm) from the robot's axle
+    (the newest odometry) along its heading, bending to the same goal (--dx, --dy ahead and to
+    the left of where the robot was at the first goal); then the last goal's result."""
+    import os
+    c = ActionClient(args.domain, args.ns, args.timeout)
+    if not c.matched:
+        print(json.dumps({"matched": False}), flush=True)
+        return 1
+    odom = DataReader(c.dp, Topic(c.dp, f"rt/{args.ns}/odom", Odometry),
+                      qos=Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(5)))
+    def pose():
+        until = time.monotonic() + 5
+        last = None
+        while last is None and time.monotonic() < until:
+            for m in odom.take(N=10):
+                last = m
+            time.sleep(0.01)
+        p = last.pose.pose
+        return p.position.x, p.position.y, yaw(p.orientation)
+    x0, y0, p0 = pose()
+    gx = x0 + args.dx * math.cos(p0) - args.dy * math.sin(p0)
+    gy = y0 + args.dx * math.sin(p0) + args.dy * math.cos(p0)
+    print(json.dumps({"goal": [gx, gy]}), flush=True)
+    goal_id, rseq = None, None
+    t_first = time.monotonic()
+    for k in range(args.goals):
+        x, y, p = pose()
+        # a quadratic Bezier from the axle along the heading to the goal, a pose every 5 cm
+        lead = min(1.0, 0.5 * math.hypot(gx - x, gy - y))
+        c1 = (x + lead * math.cos(p), y + lead * math.sin(p))
+        n = max(2, int(math.hypot(gx - x, gy - y) / 0.05))
+        pts = []
+        for i in range(n + 1):
+            s_ = i / n
+            bx = (1 - s_) ** 2 * x + 2 * (1 - s_) * s_ * c1[0] + s_ * s_ * gx
+            by = (1 - s_) ** 2 * y + 2 * (1 - s_) * s_ * c1[1] + s_ * s_ * gy
+            pts.append((bx, by))
+        now = time.time()
+        hdr = Header(Time(int(now), int((now % 1) * 1e9)), "odom")
+        q = Quaternion(0.0, 0.0, 0.0, 1.0)
+        path = Path(hdr, [PoseStamped(hdr, Pose(Point(px, py, 0.0), q)) for (px, py) in pts])
+        goal_id = UUID(list(os.urandom(16)))
+        seq = c.next_seq()
+        c.goal_w.write(SendGoalRequest(c.client, seq, goal_id, FollowPathGoal(path, "FollowPath", "", "")))
+        r = c.reply(c.goal_r, seq, 5.0)
+        print(json.dumps({"goal_response": None if r is None else {"k": k, "accepted": bool(r.accepted),
+                                                                   "t": time.monotonic()}}), flush=True)
+        rseq = c.next_seq()
+        c.result_w.write(GetResultRequest(c.client, rseq, goal_id))
+        until = t_first + (k + 1) / args.rate
+        while time.monotonic() < until:
+            for fb in c.feedback.take(N=100):
+                print(json.dumps({"feedback": {"t": time.monotonic(), "speed": fb.feedback.speed,
+                                               "distance_to_goal": fb.feedback.distance_to_goal}}), flush=True)
+            time.sleep(0.01)
+    print(json.dumps({"last_goal_sent": time.monotonic()}), flush=True)
+    until = time.monotonic() + args.timeout
+    while time.monotonic() < until:
+        for fb in c.feedback.take(N=100):
+            if bytes(fb.goal_id.uuid) == bytes(goal_id.uuid):
+                print(json.dumps({"feedback": {"t": time.monotonic(), "speed": fb.feedback.speed,
+                                               "distance_to_goal": fb.feedback.distance_to_goal}}), flush=True)
+        res = c.reply(c.result_r, rseq, 0.0)
+        if res is not None:
+            print(json.dumps({"result": {"status": res.status, "error_code": res.result.error_code,
+                                         "error_msg": res.result.error_msg, "t": time.monotonic()}}), flush=True)
+            return 0
+        time.sleep(0.01)
+    print(json.dumps({"result": None}), flush=True)
+    return 1
+
+
 def cancel_unknown(args):
     import os
     c = ActionClient(args.domain, args.ns, args.timeout)
@@ -602,11 +677,14 @@ def probe_action(args):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("mode", choices=["listen", "send-path", "send-twist", "follow-path", "cancel-unknown",
-                                     "send-garbage", "probe-action"])
+                                     "send-garbage", "probe-action", "replan"])
     ap.add_argument("--domain", type=int, default=0)
     ap.add_argument("--topic", default="")
     ap.add_argument("--ns", default="")
     ap.add_argument("--cancel-after", type=float, default=0.0)
+    ap.add_argument("--goals", type=int, default=15)
+    ap.add_argument("--dx", type=float, default=4.0)
+    ap.add_argument("--dy", type=float, default=1.5)
     ap.add_argument("--type", default="Odometry", choices=sorted(TYPES))
     ap.add_argument("--count", type=int, default=1)
     ap.add_argument("--timeout", type=float, default=20.0)
@@ -621,7 +699,7 @@ def main():
     ap.add_argument("--until", default="", help="listen: stop at a status whose values have KEY=VALUE")
     args = ap.parse_args()
     modes = {"listen": listen, "send-path": send_path, "send-twist": send_twist, "follow-path": follow_path,
-             "cancel-unknown": cancel_unknown, "send-garbage": send_garbage, "probe-action": probe_action}
+             "replan": replan, "cancel-unknown": cancel_unknown, "send-garbage": send_garbage, "probe-action": probe_action}
     sys.exit(modes[args.mode](args))
 
 

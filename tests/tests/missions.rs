@@ -308,6 +308,85 @@ fn queued_missions_run_in_order_and_a_flood_is_bounded() {
     assert_eq!(MissionState::from_code(sim.status().state), MissionState::Cancelled);
 }
 
+/// A replanning planner (Nav2's, about once a second): each new path starts near the robot and
+/// heads to the same goal; sent as updates, they continue the motion: the mission keeps its id
+/// and counts them, the robot never comes to rest before the goal, the reference never jumps,
+/// and a restarted controller takes the updated mission up where it was. A path behind the
+/// robot gets a stop (a new mission, preempting).
+#[test]
+fn replanned_paths_continue_the_motion_without_a_stop() {
+    let s = scenario(true);
+    let mut sim = Sim::new(&s, true);
+    sim.run(1.0);
+    let goal = [6.0, 1.0];
+    let first = MissionSpec {
+        path: Some(PathSpec { waypoints: vec![vec![3.0, 0.0], vec![6.0, 0.0], goal.to_vec()] }),
+        ..Default::default()
+    };
+    let id = sim.send(&first).mission_id;
+    sim.run(4.0);
+    let from = sim.rows.len();
+    let mut updates = 0;
+    for k in 0..8 {
+        // a new plan from just ahead of the robot's h to the goal, bending a little differently
+        let h = sim.rows.last().unwrap().h;
+        let mid = [(h[0] + 6.0) / 2.0, 0.05 * (k % 3) as f64];
+        let waypoints = vec![vec![h[0] + 0.4, h[1]], mid.to_vec(), vec![6.0, 0.0], goal.to_vec()];
+        let spec = MissionSpec { path: Some(PathSpec { waypoints }), ..Default::default() };
+        let r = sim.ctl.handle_request(
+            &MissionRequest::send(10 + k, &spec)
+                .map(|mut q| {
+                    q.op = op::UPDATE;
+                    q
+                })
+                .unwrap(),
+        );
+        assert_eq!((r.accepted, r.mission_id), (1, id), "update {k}: {r:?}");
+        assert!(r.reason.as_str().contains("goes on along the new path"), "{r:?}");
+        updates += 1;
+        sim.run(1.0);
+    }
+    let st = sim.status();
+    assert_eq!((st.mission_id, st.updates), (id, updates), "{st:?}");
+    let to = sim.rows.len();
+    let slowest = sim.rows[from..to].iter().map(|r| r.u).fold(f64::INFINITY, f64::min);
+    let jump = sim.rows[from..to].windows(2).map(|w| dist(w[0].h_d, w[1].h_d)).fold(0.0, f64::max);
+    let du = sim.rows[from..to].windows(2).map(|w| (w[1].cmd.u_ref - w[0].cmd.u_ref).abs()).fold(0.0, f64::max);
+    eprintln!(
+        "{updates} updates: slowest u {slowest:.3} m/s, largest h_d step {jump:.4} m, largest u_ref step {du:.4} m/s"
+    );
+    assert!(slowest > 0.05, "the robot came to rest between the updates: u = {slowest}");
+    assert!(jump < 0.1 * s.plant.limits.u_max + 1e-3, "the reference jumped {jump} m in a period");
+    within_limits(&sim.rows[from..], &sim.limits);
+    // the robot side keeps the updated mission: a restarted controller rebuilds it exactly
+    let record = (0..3).filter_map(|k| sim.ctl.take_mission_record(k)).last().expect("a record");
+    let before = sim.status();
+    let mut restarted =
+        Controller::new(&s.controller, &TrajectoryConfig::default(), Path::new(".")).unwrap().without_mission();
+    restarted.restore_mission(record);
+    sim.ctl = restarted;
+    sim.step();
+    let after = sim.status();
+    assert_eq!((after.mission_id, MissionState::from_code(after.state)), (id, MissionState::Active), "{after:?}");
+    assert!((after.time_left_s - (before.time_left_s - 0.1)).abs() < 0.15, "{before:?} -> {after:?}");
+    let end = sim.until_over(id, 60.0);
+    assert_eq!(MissionState::from_code(end.state), MissionState::Succeeded, "{end:?}");
+    eprintln!("the mission's mean distance error over the run: {:.4} m", end.mean_dist_error_m);
+    // a robot moving straight ahead given a path behind it: a stop first, as a new mission
+    let mut sim = Sim::new(&s, true);
+    sim.run(1.0);
+    let ahead = MissionSpec { path: Some(PathSpec { waypoints: vec![vec![3.0, 0.0]] }), ..Default::default() };
+    let id2 = sim.send(&ahead).mission_id;
+    sim.run(3.0);
+    let h = sim.rows.last().unwrap().h;
+    let back = MissionSpec { path: Some(PathSpec { waypoints: vec![vec![h[0] - 1.5, h[1]]] }), ..Default::default() };
+    let mut q = MissionRequest::send(30, &back).unwrap();
+    q.op = op::UPDATE;
+    let r = sim.ctl.handle_request(&q);
+    assert!(r.accepted == 1 && r.mission_id != id2, "{r:?}");
+    assert!(r.reason.as_str().contains("a stop first"), "{r:?}");
+}
+
 #[test]
 fn a_restarted_controller_takes_the_mission_up_from_the_kept_record() {
     let s = scenario(true);

@@ -104,6 +104,33 @@ pub struct MissionReference {
     peak_speed: f64,
 }
 
+/// The bounds a mission's paths are timed within: the robot's limits scaled by the mission's
+/// fractions.
+fn path_limits(limits: &Limits, cfg: &MissionConfig) -> PathLimits {
+    let (f, af) = (cfg.speed_fraction, cfg.accel_fraction);
+    PathLimits {
+        v_max: f * limits.u_max,
+        a_max: af * limits.du_max,
+        w_max: f * limits.w_max,
+        dw_max: af * limits.dw_max,
+        lat_max: cfg.lateral_accel_mps2,
+        tolerance: cfg.path_tolerance_m,
+        turn_in_place_above: cfg.turn_in_place_above_deg.to_radians(),
+    }
+}
+
+/// The mission's frame into the controller's, and its rotation (for headings).
+fn frame_of(spec: &MissionSpec, start: &Start) -> (Transform, f64) {
+    match spec.frame {
+        MissionFrame::Relative => (Transform::new(start.psi, start.h()), start.psi),
+        MissionFrame::Absolute if start.frame == Frame::IDENTITY => (Transform::IDENTITY, start.frame.rotation()),
+        MissionFrame::Absolute => {
+            let (x, y) = start.frame.point(0.0, 0.0);
+            (Transform::new(start.frame.rotation(), Vec2::new(x, y)), start.frame.rotation())
+        }
+    }
+}
+
 /// Over how long an endless trajectory is checked [s].
 const HORIZON_S: f64 = 600.0;
 /// Its check's step [s].
@@ -135,29 +162,8 @@ impl MissionReference {
         cfg: &MissionConfig,
     ) -> Result<MissionReference, String> {
         let h0 = start.h();
-        let (f, af) = (cfg.speed_fraction, cfg.accel_fraction);
-        let lim = PathLimits {
-            v_max: f * limits.u_max,
-            a_max: af * limits.du_max,
-            w_max: f * limits.w_max,
-            dw_max: af * limits.dw_max,
-            lat_max: cfg.lateral_accel_mps2,
-            tolerance: cfg.path_tolerance_m,
-            turn_in_place_above: cfg.turn_in_place_above_deg.to_radians(),
-        };
-        // the mission's frame into the controller's
-        let transform = match spec.frame {
-            MissionFrame::Relative => Transform::new(start.psi, h0),
-            MissionFrame::Absolute if start.frame == Frame::IDENTITY => Transform::IDENTITY,
-            MissionFrame::Absolute => {
-                let (x, y) = start.frame.point(0.0, 0.0);
-                Transform::new(start.frame.rotation(), Vec2::new(x, y))
-            }
-        };
-        let rot = match spec.frame {
-            MissionFrame::Relative => start.psi,
-            MissionFrame::Absolute => start.frame.rotation(),
-        };
+        let lim = path_limits(limits, cfg);
+        let (transform, rot) = frame_of(spec, start);
         let within = |what: &str, p: Vec2| -> Result<(), String> {
             let d = (p - h0).norm();
             if d > cfg.max_radius_m {
@@ -225,6 +231,46 @@ impl MissionReference {
             }
         }
         Ok(r)
+    }
+
+    /// A path mission taking over from the motion of the reference in force, at `at` (h_d and
+    /// its velocity now), without a stop (`TimedPath::plan_continuing`); `Err` says why it
+    /// cannot (then it starts from rest, after a stop).
+    pub fn continuing(
+        spec: &MissionSpec,
+        at: &RefPoint,
+        start: &Start,
+        limits: &Limits,
+        cfg: &MissionConfig,
+    ) -> Result<MissionReference, String> {
+        let Some(p) = &spec.path else { return Err("only a path continues the motion".into()) };
+        let lim = path_limits(limits, cfg);
+        let (transform, rot) = frame_of(spec, start);
+        let h0 = start.h();
+        let mut points = Vec::with_capacity(p.waypoints.len());
+        for (i, w) in p.waypoints.iter().enumerate() {
+            let q = transform.point(Vec2::new(w[0], w[1]));
+            let d = (q - h0).norm();
+            if d > cfg.max_radius_m {
+                return Err(format!(
+                    "waypoint {} is {d:.2} m from the robot, beyond max_radius_m = {} m",
+                    i + 1,
+                    cfg.max_radius_m
+                ));
+            }
+            points.push((q, w.get(2).map(|h| h + rot)));
+        }
+        let path = TimedPath::plan_continuing(at, start.psi, start.a, &points, &lim).map_err(|e| e.to_string())?;
+        let d = path.duration();
+        Ok(MissionReference {
+            approach: None,
+            approach_s: 0.0,
+            main: Main::Path(path),
+            transform: Transform::IDENTITY,
+            soft_s: 0.0,
+            main_s: Some(d),
+            peak_speed: lim.v_max.max(start.a * lim.w_max),
+        })
     }
 
     /// The main part at its own time `sigma` (through the transform).

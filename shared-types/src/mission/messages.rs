@@ -132,6 +132,10 @@ pub mod op {
     /// Publish a controller snapshot after the next step (`<robot>/snapshot`: a recorder that
     /// just started asks for one).
     pub const SNAPSHOT: u32 = 6;
+    /// A new path for the mission in force (a replanned path): it continues the motion without
+    /// a stop where it can, the mission keeping its id; where it cannot (nothing moving, a turn
+    /// in place at its start) it preempts as [`SEND`] does.
+    pub const UPDATE: u32 = 7;
 }
 
 /// A request to the controller's mission service (`<robot>/mission`).
@@ -210,8 +214,8 @@ pub struct MissionStatus {
     pub kind: u32,
     /// Missions waiting behind it.
     pub queued: u32,
-    /// Explicit padding.
-    pub _pad: u32,
+    /// New paths the mission took without a stop ([`op::UPDATE`]).
+    pub updates: u32,
     /// Share of the mission done, in [0, 1] (NaN for an endless trajectory).
     pub fraction: f64,
     /// Distance error now [m].

@@ -90,6 +90,11 @@ pub struct MissionSpec {
     /// Hold still.
     #[serde(default)]
     pub hold: Option<HoldSpec>,
+    /// Set by the controller when a path took over from a motion ([`super::op::UPDATE`]): the
+    /// reference h_d and its velocity then `[x, y, vx, vy]`, in the controller's frame, so
+    /// that a restarted controller rebuilds the same reference from the kept record.
+    #[serde(default)]
+    pub continue_from: Option<[f64; 4]>,
 }
 
 /// Why a mission cannot be taken (before any geometry is looked at).
@@ -166,6 +171,11 @@ impl MissionSpec {
             return Err(MissionError::Kinds(n));
         }
         const POS: f64 = 1e4;
+        if let Some(c) = &self.continue_from {
+            if self.path.is_none() || !c.iter().all(|v| v.is_finite() && v.abs() <= POS) {
+                return Err(invalid("continue_from", format!("{c:?}"), "finite numbers, with a path"));
+            }
+        }
         if let Some(t) = &self.trajectory {
             if matches!(t, TrajectoryConfig::Csv { .. }) {
                 return Err(invalid(

@@ -151,3 +151,69 @@ fn nav2s_follow_path_action_is_served_as_the_controller_server_serves_it() {
     stop(&mut c);
     stop(&mut p);
 }
+
+/// Nav2 replanning at 1 Hz: 15 goals, each a dense path from the robot's axle to the same
+/// goal, preempting the one before; each continues the motion (one mission, 14 updates), the
+/// robot never comes to rest before the goal, and the last goal succeeds there.
+#[test]
+fn replanned_goals_at_1_hz_continue_the_motion_to_the_goal() {
+    let _g = serial();
+    let dir = TempDir::new("ros2-replan");
+    let robot = robot_id("ros2replan");
+    let ns = ns_of(&robot);
+    let domain = "46";
+    let plant_log = dir.path().join("plant.csv");
+    let mut p = Proc::spawn(
+        "plant",
+        &bin("plant-sim"),
+        &["run", "--robot", &robot, "--deploy", "--log", s(&plant_log)],
+        dir.path(),
+    );
+    p.wait_for("plant-sim running", Duration::from_secs(30));
+    let mut c = controller(&robot, dir.path(), &["--deploy"]);
+    c.wait_for("first state", Duration::from_secs(30));
+    let mut g = gateway("gateway", &robot, domain, dir.path(), &["--accept-paths"]);
+    let args = ["replan", "--domain", domain, "--ns", &ns, "--goals", "15", "--rate", "1", "--dx", "8", "--dy", "2"];
+    let (v, _, err) = lines(peer(None, &[&args[..], &["--timeout", "60"]].concat()));
+    let goal = v.iter().find_map(|j| j.get("goal")).unwrap_or_else(|| panic!("{v:?} {err}")).clone();
+    let responses: Vec<&Value> = v.iter().filter_map(|j| j.get("goal_response")).collect();
+    assert_eq!(responses.len(), 15, "{responses:?} {err}");
+    assert!(responses.iter().all(|r| r["accepted"] == true), "{responses:?}");
+    let last_sent = v.iter().find_map(|j| j.get("last_goal_sent")).and_then(Value::as_f64).expect("the last goal");
+    let first_fb = v.iter().find_map(|j| j.get("feedback")).map(|f| f["t"].as_f64().unwrap()).expect("feedback");
+    // from the first goal's motion (after its start) to the last goal sent
+    let speeds: Vec<f64> = v
+        .iter()
+        .filter_map(|j| j.get("feedback"))
+        .filter(|f| f["t"].as_f64().unwrap() > first_fb + 2.0 && f["t"].as_f64().unwrap() <= last_sent)
+        .map(|f| f["speed"].as_f64().unwrap())
+        .collect();
+    let slowest = speeds.iter().cloned().fold(f64::INFINITY, f64::min);
+    let r = result_of(&v);
+    assert_eq!((r["status"].as_i64(), r["error_code"].as_i64()), (Some(SUCCEEDED), Some(0)), "{r}\n{}", c.stderr());
+    let log = g.stderr();
+    let updates = log.matches("the motion goes on along the new path").count();
+    let stops = log.matches("a stop first").count();
+    let (st, ok, err) = lines(listen(None, domain, &format!("rt/{ns}/mission_status"), "DiagnosticStatus", 1, 20));
+    assert!(ok, "{err}");
+    let mean: f64 = st[0]["values"]["mean_dist_error_m"].as_str().unwrap().parse().unwrap();
+    eprintln!(
+        "15 goals at 1 Hz: {updates} continued the motion, {stops} stopped first; slowest {slowest:.3} m/s over {} \
+         feedbacks between the first and the last goal; mean distance error over the run {mean:.4} m",
+        speeds.len()
+    );
+    assert_eq!(updates, 14, "{log}");
+    assert!(speeds.len() > 100, "{}", speeds.len());
+    assert!(slowest > 0.1, "the robot slowed to {slowest} m/s between the goals");
+    assert!(mean < 0.05, "mean distance error {mean}");
+    let plog = Csv::read(&plant_log);
+    let (x, y, psi) = (plog.f64s("x"), plog.f64s("y"), plog.f64s("psi"));
+    let k = plog.rows.len() - 1;
+    let a = offset_a();
+    let (gx, gy) = (goal[0].as_f64().unwrap(), goal[1].as_f64().unwrap());
+    let miss = (x[k] - a * psi[k].cos() - gx).hypot(y[k] - a * psi[k].sin() - gy);
+    assert!(miss <= 0.02, "the axle ends {miss} m from the goal");
+    stop(&mut g);
+    stop(&mut c);
+    stop(&mut p);
+}

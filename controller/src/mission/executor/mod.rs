@@ -80,6 +80,9 @@ struct Current {
     /// Blocked by the collision guard: since when, the way clear since when, and why.
     #[serde(default)]
     blocked: Option<Blocked>,
+    /// New paths taken without a stop.
+    #[serde(default)]
+    updates: u32,
 }
 
 impl Current {
@@ -116,6 +119,7 @@ impl Current {
             end_since: None,
             goal: (f64::NAN, f64::NAN),
             blocked: None,
+            updates: 0,
         }
     }
 }

@@ -64,7 +64,7 @@ impl Missions {
             heading_tolerance_rad: self.cfg.heading_tolerance_rad,
             name: Text::new(&c.spec.name),
             reason,
-            ..Default::default()
+            updates: c.updates,
         }
     }
 
@@ -113,7 +113,15 @@ impl Missions {
             }
             let frame = crate::session::Frame::IDENTITY;
             let start = Start { axle: Vec2::new(rec.anchor[0], rec.anchor[1]), psi: rec.anchor[2], a: self.a, frame };
-            let reference = MissionReference::build(&spec, &start, &self.limits, &self.cfg).ok()?;
+            let reference = match spec.continue_from {
+                // a path that took over from a motion: rebuilt from where it did
+                Some(f) => {
+                    let at =
+                        crate::RefPoint { pos: Vec2::new(f[0], f[1]), vel: Vec2::new(f[2], f[3]), acc: Vec2::zeros() };
+                    MissionReference::continuing(&spec, &at, &start, &self.limits, &self.cfg).ok()?
+                }
+                None => MissionReference::build(&spec, &start, &self.limits, &self.cfg).ok()?,
+            };
             let bytes = rec.bytes[..(rec.len as usize).min(MISSION_BYTES)].to_vec();
             Some(Current::new(rec.mission_id, Some((spec, bytes)), reference, time, start, state))
         })();

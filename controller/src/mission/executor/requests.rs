@@ -9,6 +9,7 @@ impl Missions {
         let state = |m: &Missions| m.current.as_ref().map_or(MissionState::Idle, |c| c.state);
         match req.op {
             op::SEND => self.send(req),
+            op::UPDATE => self.update(req),
             op::PAUSE | op::RESUME | op::CANCEL => {
                 let Some(c) = &self.current else {
                     if req.op == op::CANCEL && !self.queue.is_empty() {
@@ -54,6 +55,66 @@ impl Missions {
             }
             other => reply(id, 0, false, state(self), &format!("unknown operation {other}")),
         }
+    }
+
+    /// A new path for the mission in force: taken over from the reference's motion now, the
+    /// mission keeping its id (its error statistics go on; its goal, stall and settle clocks
+    /// start afresh); or, where that needs a stop, sent as a preempting mission.
+    fn update(&mut self, req: &MissionRequest) -> MissionReply {
+        let id = req.request_id;
+        let spec = match MissionSpec::decode(req.mission_bytes()) {
+            Ok(s) => s,
+            Err(e) => return reply(id, 0, false, MissionState::Idle, &format!("refused: {e}")),
+        };
+        let why = match (&self.current, self.last_start) {
+            (_, None) => "no state from the robot yet".to_string(),
+            (None, _) => "no mission is in force".into(),
+            (Some(c), _) if c.scenario => "the scenario's trajectory is in force".into(),
+            (Some(c), _) if c.stopping.is_some() || c.state != MissionState::Active => {
+                format!(
+                    "the mission in force is {}",
+                    if c.stopping.is_some() { "coming to rest" } else { c.state.name() }
+                )
+            }
+            (Some(c), Some(start)) => {
+                let at = MissionView { reference: &c.reference, time: c.time }.sample(self.last_t);
+                // kept with where it took over, so that a restarted controller rebuilds it
+                let kept =
+                    MissionSpec { continue_from: Some([at.pos.x, at.pos.y, at.vel.x, at.vel.y]), ..spec.clone() };
+                let bytes = MissionRequest::send(id, &kept).map(|r| r.mission_bytes().to_vec());
+                match (MissionReference::continuing(&spec, &at, &start, &self.limits, &self.cfg), bytes) {
+                    (Err(why), _) => why,
+                    (_, Err(e)) => e.to_string(),
+                    (Ok(reference), Ok(bytes)) => {
+                        let t = self.last_t;
+                        let c = self.current.as_mut().expect("checked");
+                        c.reference = reference;
+                        c.time = TimeMap::running_from(t);
+                        c.kind = kept.kind();
+                        c.bytes = bytes;
+                        c.spec = kept;
+                        c.start = start;
+                        c.updates += 1;
+                        (c.high_since, c.stall_since, c.end_since, c.goal) = (None, None, None, (f64::NAN, f64::NAN));
+                        self.record_due = true;
+                        let n = c.updates;
+                        return reply(
+                            id,
+                            c.id,
+                            true,
+                            MissionState::Active,
+                            &format!("update {n}: the motion goes on along the new path"),
+                        );
+                    }
+                }
+            }
+        };
+        let moving = self.current.as_ref().is_some_and(|c| c.stopping.is_none());
+        let mut r = self.send(req);
+        if r.accepted != 0 && moving {
+            r.reason = Text::new(&format!("a stop first ({why}): starts when the robot has come to rest"));
+        }
+        r
     }
 
     fn send(&mut self, req: &MissionRequest) -> MissionReply {

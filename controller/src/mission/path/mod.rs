@@ -68,6 +68,9 @@ pub enum PathError {
     /// A value that is not finite.
     #[error("segment {0}: a waypoint is not a finite number")]
     NonFinite(usize),
+    /// The new path cannot take over from the motion without a stop.
+    #[error("the new path cannot continue the motion: {0}")]
+    CannotContinue(&'static str),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -117,6 +120,8 @@ struct Builder {
     axle: Vec2,
     psi: f64,
     stops: u32,
+    /// The speed the first run starts at (a path taking over from a motion; 0: from rest).
+    v_start: f64,
 }
 
 impl Builder {
@@ -150,6 +155,9 @@ impl Builder {
                 continue;
             }
             if wrap(heading(p - h) - self.psi).abs() > self.lim.turn_in_place_above {
+                if self.v_start > 0.0 {
+                    return Err(PathError::CannotContinue("it starts with a turn in place"));
+                }
                 let distance = (p - self.axle).norm();
                 if distance < self.a - 1e-6 {
                     return Err(PathError::TooClose { segment: k + 1, distance, a: self.a });
@@ -170,16 +178,17 @@ impl Builder {
                 }
             }
             let run: Vec<Vec2> = kept[..=ends].iter().map(|&j| poly[j]).collect();
-            self.run(&run);
+            self.run(&run)?;
             pts = &pts[kept[ends]..];
         }
         Ok(())
     }
 
-    /// One run through `poly` (h first) from rest to rest, its corners rounded.
-    fn run(&mut self, poly: &[Vec2]) {
+    /// One run through `poly` (h first) from rest (or the first run from `v_start`) to rest,
+    /// its corners rounded.
+    fn run(&mut self, poly: &[Vec2]) -> Result<(), PathError> {
         let pieces = geometry::rounded(poly, 0.5 * self.lim.tolerance);
-        let Some(first) = pieces.first() else { return };
+        let Some(first) = pieces.first() else { return Ok(()) };
         let lim = self.lim;
         let mut e = wrap(heading(first.shape.at(0.0).1) - self.psi);
         let mut caps = Vec::with_capacity(pieces.len());
@@ -196,7 +205,14 @@ impl Builder {
             e = e_end;
         }
         let lens: Vec<f64> = pieces.iter().map(|p| p.len).collect();
-        let v = profile::boundary_speeds(&lens, &caps, lim.a_max);
+        let v_start = std::mem::take(&mut self.v_start);
+        if v_start > caps[0] + 1e-9 {
+            return Err(PathError::CannotContinue("its first piece is slower than the motion"));
+        }
+        let v = profile::boundary_speeds(&lens, &caps, lim.a_max, v_start);
+        if v[0] < v_start - 1e-9 {
+            return Err(PathError::CannotContinue("it is too short to come to rest from the motion"));
+        }
         for (i, p) in pieces.iter().enumerate() {
             self.push(Motion::Along(p.shape), Timing::Ramp(Ramp::new(p.len, v[i], v[i + 1], caps[i], lim.a_max)));
         }
@@ -205,6 +221,35 @@ impl Builder {
         self.psi = heading(tangent) - e;
         self.axle = end - dir(self.psi) * self.a;
         self.stops += 1;
+        Ok(())
+    }
+
+    /// The waypoints in legs between the headings, each heading turned to in place; the path.
+    fn finish(mut self, waypoints: &[(Vec2, Option<f64>)], skip: usize) -> Result<TimedPath, PathError> {
+        let mut leg: Vec<(usize, Vec2)> = Vec::with_capacity(waypoints.len());
+        for (k, &(p, head)) in waypoints.iter().enumerate() {
+            if !(p.x.is_finite() && p.y.is_finite() && head.is_none_or(f64::is_finite)) {
+                return Err(PathError::NonFinite((k + 1).saturating_sub(skip).max(1)));
+            }
+            leg.push((k.saturating_sub(skip), p));
+            if let Some(h) = head {
+                self.leg(&leg)?;
+                leg.clear();
+                self.turn(h);
+            }
+        }
+        self.leg(&leg)?;
+        let end_heading = waypoints.last().is_some_and(|w| w.1.is_some());
+        Ok(TimedPath {
+            end: self.h(),
+            end_axle: self.axle,
+            end_psi: self.psi,
+            end_heading,
+            duration: self.t,
+            stops: self.stops.saturating_sub(1),
+            segments: self.segments,
+            a: self.a,
+        })
     }
 }
 
@@ -248,31 +293,44 @@ impl TimedPath {
         waypoints: &[(Vec2, Option<f64>)],
         lim: &PathLimits,
     ) -> Result<TimedPath, PathError> {
-        let mut b = Builder { segments: Vec::new(), t: 0.0, lim: *lim, a, axle, psi, stops: 0 };
-        let mut leg: Vec<(usize, Vec2)> = Vec::with_capacity(waypoints.len());
-        for (k, &(p, head)) in waypoints.iter().enumerate() {
-            if !(p.x.is_finite() && p.y.is_finite() && head.is_none_or(f64::is_finite)) {
-                return Err(PathError::NonFinite(k + 1));
-            }
-            leg.push((k, p));
-            if let Some(h) = head {
-                b.leg(&leg)?;
-                leg.clear();
-                b.turn(h);
+        let b = Builder { segments: Vec::new(), t: 0.0, lim: *lim, a, axle, psi, stops: 0, v_start: 0.0 };
+        b.finish(waypoints, 0)
+    }
+
+    /// The path through `waypoints` taking over from a motion without a stop: h starts at the
+    /// reference point `at` (h_d, moving at `at.vel`) with the robot heading `psi`, goes on
+    /// along the motion's direction for the distance it needs to brake to rest (at least the
+    /// tolerance), so that the velocity is continuous, and then through the waypoints, its
+    /// corners rounded as in [`TimedPath::plan`]. `Err(CannotContinue)` when that needs a stop
+    /// (a turn in place at the start, a first piece slower than the motion, a path too short
+    /// to come to rest on); then the path is planned from rest instead, after a stop.
+    pub fn plan_continuing(
+        at: &RefPoint,
+        psi: f64,
+        a: f64,
+        waypoints: &[(Vec2, Option<f64>)],
+        lim: &PathLimits,
+    ) -> Result<TimedPath, PathError> {
+        let v0 = at.vel.norm();
+        if !(v0.is_finite() && v0 > 1e-3 && at.pos.x.is_finite() && at.pos.y.is_finite()) {
+            return Err(PathError::CannotContinue("the reference is at rest"));
+        }
+        let d0 = at.vel / v0;
+        let ahead = (v0 * v0 / (2.0 * lim.a_max)).max(lim.tolerance);
+        let q = at.pos + d0 * ahead;
+        // the first waypoint beyond the braking distance: turning onto it from the motion's
+        // direction must not need a turn in place (a path behind the robot needs a stop)
+        if let Some(&(w, _)) = waypoints.iter().find(|(w, _)| (w - q).norm() > 1e-6) {
+            if geometry::turn(d0, (w - q).normalize()).abs() > lim.turn_in_place_above {
+                return Err(PathError::CannotContinue("it turns the robot around"));
             }
         }
-        b.leg(&leg)?;
-        let end_heading = waypoints.last().is_some_and(|w| w.1.is_some());
-        Ok(TimedPath {
-            end: b.h(),
-            end_axle: b.axle,
-            end_psi: b.psi,
-            end_heading,
-            duration: b.t,
-            stops: b.stops.saturating_sub(1),
-            segments: b.segments,
-            a,
-        })
+        let mut pts = Vec::with_capacity(waypoints.len() + 1);
+        pts.push((q, None));
+        pts.extend_from_slice(waypoints);
+        let axle = at.pos - dir(psi) * a;
+        let b = Builder { segments: Vec::new(), t: 0.0, lim: *lim, a, axle, psi, stops: 0, v_start: v0.min(lim.v_max) };
+        b.finish(&pts, 1)
     }
 
     /// Moves the whole path by `d`.
@@ -411,6 +469,46 @@ mod tests {
         assert!((path.end() - Vec2::new(1.8 + A * 1.5f64.cos(), A * 1.5f64.sin())).norm() < 1e-9);
         let (axle, psi, with_heading) = path.goal();
         assert!((axle - Vec2::new(1.8, 0.0)).norm() < 1e-9 && (psi - 1.5).abs() < 1e-9 && with_heading);
+    }
+
+    /// A path that takes over from a motion (a replanned path): it starts where the reference
+    /// is, with its velocity, turns onto the new waypoints without a stop, stays within the
+    /// limits and ends at rest on the last one; one that turns the robot around needs a stop.
+    #[test]
+    fn a_new_path_continues_the_motion_without_a_jump_or_a_stop() {
+        let old = TimedPath::plan(Vec2::new(-A, 0.0), 0.0, A, &wp(&[(3.0, 0.0)]), &LIM).unwrap();
+        let t = old.duration() * 0.4;
+        let at = old.sample(t);
+        assert!(at.vel.norm() > 0.3, "moving: {at:?}");
+        // a replanned path 10 cm to the left, to a goal up and ahead
+        let new = wp(&[(at.pos.x + 0.8, 0.1), (at.pos.x + 1.6, 0.6), (at.pos.x + 1.6, 1.2)]);
+        let p = TimedPath::plan_continuing(&at, 0.0, A, &new, &LIM).unwrap();
+        let s0 = p.sample(0.0);
+        assert!((s0.pos - at.pos).norm() < 1e-9 && (s0.vel - at.vel).norm() < 1e-9, "{s0:?} vs {at:?}");
+        let n = 20_000;
+        let dt = p.duration() / n as f64;
+        let mut last = s0;
+        let mut slowest = f64::INFINITY;
+        for k in 1..=n {
+            let r = p.sample(dt * k as f64);
+            let speed = r.vel.norm();
+            assert!(speed <= LIM.v_max + 1e-9, "{speed} at {}", dt * k as f64);
+            // continuous velocity: what the acceleration bound lets change in one sample
+            let dv = (r.vel - last.vel).norm();
+            assert!(dv <= (LIM.a_max + LIM.lat_max + 1.0) * dt + 1e-6, "a jump of {dv} at {}", dt * k as f64);
+            if k < n * 9 / 10 {
+                slowest = slowest.min(speed);
+            }
+            last = r;
+        }
+        assert!(slowest > 0.02, "it came to rest on the way: {slowest}");
+        assert!((p.end() - Vec2::new(at.pos.x + 1.6, 1.2)).norm() < 1e-6);
+        // behind the robot: a turn in place first, so not without a stop
+        let back = wp(&[(at.pos.x - 1.0, 0.0)]);
+        assert!(matches!(TimedPath::plan_continuing(&at, 0.0, A, &back, &LIM), Err(PathError::CannotContinue(_))));
+        // from rest there is nothing to continue
+        let rest = RefPoint { pos: at.pos, vel: Vec2::zeros(), acc: Vec2::zeros() };
+        assert!(TimedPath::plan_continuing(&rest, 0.0, A, &new, &LIM).is_err());
     }
 
     /// A quarter circle of 1 m radius as 16 waypoints: one run, at the top speed.

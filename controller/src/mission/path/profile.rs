@@ -56,11 +56,13 @@ impl Ramp {
     }
 }
 
-/// The speeds at the boundaries of pieces of `len[i]` with caps `cap[i]`: at rest at both ends,
-/// at each boundary within both neighbours' caps, and reachable from each side at `acc`.
-pub fn boundary_speeds(len: &[f64], cap: &[f64], acc: f64) -> Vec<f64> {
+/// The speeds at the boundaries of pieces of `len[i]` with caps `cap[i]`: `v_start` at the
+/// start (0: at rest; the backward pass may lower it, which the caller checks), at rest at the
+/// end, at each boundary within both neighbours' caps, and reachable from each side at `acc`.
+pub fn boundary_speeds(len: &[f64], cap: &[f64], acc: f64, v_start: f64) -> Vec<f64> {
     let n = len.len();
     let mut v = vec![0.0; n + 1];
+    v[0] = v_start;
     for i in 1..n {
         v[i] = cap[i - 1].min(cap[i]);
     }
@@ -103,7 +105,7 @@ mod tests {
 
     #[test]
     fn boundary_speeds_rest_at_the_ends_and_respect_caps_and_reach() {
-        let v = boundary_speeds(&[1.0, 0.1, 1.0], &[0.5, 0.1, 0.5], 0.2);
+        let v = boundary_speeds(&[1.0, 0.1, 1.0], &[0.5, 0.1, 0.5], 0.2, 0.0);
         assert_eq!((v[0], v[3]), (0.0, 0.0));
         assert!(v[1] <= 0.1 && v[2] <= 0.1);
         for i in 0..3 {

@@ -50,6 +50,8 @@ pub struct Robot<'a> {
     pub a: f64,
     pub thin: &'a plan::Thinning,
     pub now_ns: u64,
+    /// A path whose first pose is within this of the axle takes over from the motion [m].
+    pub replan_max_offset_m: f64,
 }
 
 impl FollowPath {
@@ -183,9 +185,11 @@ impl FollowPath {
         })?;
         spec.validate().map_err(|e| (code::INVALID_PATH, e.to_string()))?;
         *request_id += 1;
-        let req = MissionRequest::send(*request_id, &spec).map_err(|e| (code::INVALID_PATH, e.to_string()))?;
+        let mut req = MissionRequest::send(*request_id, &spec).map_err(|e| (code::INVALID_PATH, e.to_string()))?;
+        req.op = plan::op_for(&goal.path, axle, r.replan_max_offset_m);
         match r.client.request(&req, Duration::from_millis(500)) {
             Ok(Some(reply)) if reply.accepted != 0 => {
+                info!(robot = r.name, mission = reply.mission_id, "{}", reply.reason.as_str());
                 let pts = goal.path.poses.iter().map(|p| [p.pose.position.x, p.pose.position.y]).collect();
                 Ok((reply.mission_id, pts))
             }

@@ -16,6 +16,7 @@
 //! reaches the control loop but a mission request, which the controller answers between steps.
 
 mod action;
+mod plan_topic;
 
 use std::process::ExitCode;
 use std::time::Duration;
@@ -34,7 +35,6 @@ use runtime::bus::{
 };
 use runtime::clock::monotonic_ns;
 use runtime::monitor::Every;
-use shared_types::mission::MissionRequest;
 use tracing::{info, warn};
 
 const BIN: &str = "ros2-gateway";
@@ -73,6 +73,11 @@ struct Args {
     /// Poses within this of the simplified path are dropped [m].
     #[arg(long, default_value_t = plan::Thinning::default().tolerance_m)]
     path_tolerance_m: f64,
+    /// A path (or follow_path goal) whose first pose is within this of the robot's axle
+    /// replaces the rest of the mission in force without a stop (a replanned path); one that
+    /// starts farther away is a new mission, started from rest [m].
+    #[arg(long, default_value_t = 0.5)]
+    replan_max_offset_m: f64,
     /// Kept waypoints are at least this far apart [m].
     #[arg(long, default_value_t = plan::Thinning::default().min_spacing_m)]
     path_min_spacing_m: f64,
@@ -223,6 +228,7 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         ("--path-min-spacing-m", args.path_min_spacing_m),
         ("--position-stddev-m", args.position_stddev_m),
         ("--heading-stddev-rad", args.heading_stddev_rad),
+        ("--replan-max-offset-m", args.replan_max_offset_m),
     ] {
         if !(v.is_finite() && v >= 0.0) {
             return Err(format!("{flag} {v}: must be a finite number >= 0").into());
@@ -318,7 +324,13 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
             }
             if let Some(p) = newest {
                 request_id += 1;
-                take_path(&p, &frames, last_axle, a, &thin, client, request_id, &mut health, &robot);
+                let ctx = plan_topic::PathCtx {
+                    frames: &frames,
+                    a,
+                    thin: &thin,
+                    replan_max_offset_m: args.replan_max_offset_m,
+                };
+                plan_topic::take_path(&p, &ctx, last_axle, client, request_id, &mut health, &robot);
             }
         }
         if let (Some(f), Some(client)) = (&mut ros.follow, &io.client) {
@@ -332,6 +344,7 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
                 a,
                 thin: &thin,
                 now_ns: monotonic_ns(),
+                replan_max_offset_m: args.replan_max_offset_m,
             };
             f.poll(&r, &mut request_id);
             health.counts.action = f.counts;
@@ -397,51 +410,5 @@ fn note<M>(health: &mut Health, robot: &str, r: Result<(), ros2_client::WriteErr
             };
             warn!(robot, count = n, "could not publish on ROS 2: {what}");
         }
-    }
-}
-
-/// A path from ROS 2 as a mission: refused here (with the reason) or sent to the controller,
-/// whose answer is logged and counted.
-#[allow(clippy::too_many_arguments)]
-fn take_path(
-    p: &Path,
-    frames: &Frames,
-    axle: Option<[f64; 3]>,
-    a: f64,
-    thin: &plan::Thinning,
-    client: &MissionClient,
-    request_id: u64,
-    health: &mut Health,
-    robot: &str,
-) {
-    let mut refuse = |why: String| {
-        warn!(robot, reason = %why, "path refused");
-        health.counts.paths_refused += 1;
-        health.last_refusal = why;
-    };
-    let Some(axle) = axle else {
-        return refuse("no state from the robot yet: a path is anchored where the robot is".into());
-    };
-    let spec = match plan::mission(p, frames, axle, a, thin, "ros2 plan") {
-        Ok(s) => s,
-        Err(e) => return refuse(e.to_string()),
-    };
-    if let Err(e) = spec.validate() {
-        return refuse(e.to_string());
-    }
-    let req = match MissionRequest::send(request_id, &spec) {
-        Ok(r) => r,
-        Err(e) => return refuse(e.to_string()),
-    };
-    match client.request(&req, Duration::from_millis(500)) {
-        Ok(Some(reply)) if reply.accepted != 0 => {
-            let n = spec.path.as_ref().map_or(0, |w| w.waypoints.len());
-            info!(robot, mission = reply.mission_id, poses = p.poses.len(), waypoints = n, "path taken as a mission");
-            health.counts.paths_accepted += 1;
-            health.last_refusal.clear();
-        }
-        Ok(Some(reply)) => refuse(format!("the controller refused it: {}", reply.reason.as_str())),
-        Ok(None) => refuse("the controller did not answer within 500 ms".into()),
-        Err(e) => refuse(format!("the mission service: {e}")),
     }
 }
