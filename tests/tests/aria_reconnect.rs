@@ -88,20 +88,36 @@ fn emulator(name: &str, extra: &[&str]) -> Emu {
 /// decelerates from 300 mm/s; 20 starts on the pty.
 #[test]
 fn an_aria_client_started_while_the_halted_robot_decelerates_connects() {
-    let e = emulator("aria-decel", &["--pulse-watchdog-ms", "2000"]);
-    let tty = e.tty.clone();
-    let open = move || open_pty(&tty);
+    // four emulators, each with its own pty, take five starts each at once (the rounds are
+    // mostly waiting: the 20 starts in a quarter of the time)
+    let lanes: Vec<_> = (0..4u32)
+        .map(|lane| {
+            std::thread::spawn(move || {
+                let e = emulator(&format!("aria-decel-{lane}"), &["--pulse-watchdog-ms", "2000"]);
+                let tty = e.tty.clone();
+                let open = move || open_pty(&tty);
+                let mut report = vec![];
+                for k in (lane * 5)..(lane * 5 + 5) {
+                    let delay = Duration::from_millis(2000 + 300 * k as u64 / 19);
+                    let (made, seen) = round(&open, delay);
+                    report.push(format!(
+                        "{:?}: {} attempt(s), {:?}",
+                        delay,
+                        made.len(),
+                        made.iter().map(|a| a.read.clone()).collect::<Vec<_>>()
+                    ));
+                    check(&format!("start {k} after {delay:?}\n{}", e.proc.stderr()), &made, &seen);
+                }
+                report
+            })
+        })
+        .collect();
     let mut report = vec![];
-    for k in 0..20u32 {
-        let delay = Duration::from_millis(2000 + 300 * k as u64 / 19);
-        let (made, seen) = round(&open, delay);
-        report.push(format!(
-            "{:?}: {} attempt(s), {:?}",
-            delay,
-            made.len(),
-            made.iter().map(|a| a.read.clone()).collect::<Vec<_>>()
-        ));
-        check(&format!("start {k} after {delay:?}\n{}", e.proc.stderr()), &made, &seen);
+    for l in lanes {
+        match l.join() {
+            Ok(r) => report.extend(r),
+            Err(panic) => std::panic::resume_unwind(panic),
+        }
     }
     println!("{}", report.join("\n"));
 }

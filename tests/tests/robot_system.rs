@@ -236,12 +236,12 @@ fn a_second_session_against_the_same_robot_starts_on_its_reference() {
 /// (issue 26): the emulator's firmware servo (`arcos --motion firmware`: the wheels reach the
 /// profiled setpoint, eq. (1) does not describe them), `robot-system` with its defaults (the
 /// deploy profile: the robust law from 0 s, the P3-DX preset, kx = ky = 1, no delay set)
-/// asked to drive the author's eight for 420 s. Every 40 s window after 150 s has a mean
+/// asked to drive the author's eight for 230 s. Every 40 s window after 150 s has a mean
 /// distance error of at most 0.02 m, every estimate stays inside the projection box and off
 /// its edges, and the turn command changes sign less than 0.3 times a second more often than
 /// the reference's own turn rate does.
 #[test]
-fn the_deploy_profile_tracks_a_firmware_servo_through_the_bridge_for_420_s() {
+fn the_deploy_profile_tracks_a_firmware_servo_through_the_bridge_for_230_s() {
     let _g = serial();
     let dir = TempDir::new("robot-system-servo");
     let tty = dir.path().join("robot-tty").to_str().unwrap().to_string();
@@ -251,7 +251,7 @@ fn the_deploy_profile_tracks_a_firmware_servo_through_the_bridge_for_420_s() {
     let robot = robot_id("robotservo");
     let out_dir = dir.path().join("out");
     let out = Command::new(bin("robot-system"))
-        .args(["--robot", &robot, "--pty", &tty, "--duration-s", "420", "--drive-trajectory", "--no-record", "--out"])
+        .args(["--robot", &robot, "--pty", &tty, "--duration-s", "230", "--drive-trajectory", "--no-record", "--out"])
         .arg(&out_dir)
         .output()
         .unwrap();

@@ -173,8 +173,10 @@ fn replanned_goals_at_1_hz_continue_the_motion_to_the_goal() {
     let mut c = controller(&robot, dir.path(), &["--deploy"]);
     c.wait_for("first state", Duration::from_secs(30));
     let mut g = gateway("gateway", &robot, domain, dir.path(), &["--accept-paths"]);
+    let t0 = std::time::Instant::now();
     let args = ["replan", "--domain", domain, "--ns", &ns, "--goals", "15", "--rate", "1", "--dx", "8", "--dy", "2"];
     let (v, _, err) = lines(peer(None, &[&args[..], &["--timeout", "60"]].concat()));
+    eprintln!("the peer's run took {:.1} s", t0.elapsed().as_secs_f64());
     let goal = v.iter().find_map(|j| j.get("goal")).unwrap_or_else(|| panic!("{v:?} {err}")).clone();
     let responses: Vec<&Value> = v.iter().filter_map(|j| j.get("goal_response")).collect();
     assert_eq!(responses.len(), 15, "{responses:?} {err}");
