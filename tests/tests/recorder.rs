@@ -456,7 +456,9 @@ fn a_recorder_started_late_misses_nothing_from_its_start() {
     let out = dir.path().join("recording");
     let mut r = Proc::spawn("recorder", &bin("recorder"), &["--robot", &robot, "--out", s(&out)], dir.path());
     r.wait_for("recording", 20 * S);
-    std::thread::sleep(3 * S);
+    // 4 s at 1 kHz: the counts below ask for 2.5 s of them (a controller that skipped states
+    // in a VM stall, as one did in a full run, answers fewer; what is sent is all recorded)
+    std::thread::sleep(4 * S);
     stop(&mut ctl);
     stop(&mut plant);
     std::thread::sleep(S / 2);
