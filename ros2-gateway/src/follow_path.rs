@@ -126,6 +126,9 @@ pub struct ActionCounts {
     pub cancels: u64,
     /// Responses that could not be sent.
     pub send_errors: u64,
+    /// Goals in another frame re-anchored after that frame moved against `odom` (a
+    /// localisation's correction), without a stop.
+    pub reanchors: u64,
 }
 
 /// The result code and message for a mission that ended in `state` with `reason`, the goal not
@@ -183,6 +186,11 @@ impl Progress {
             rest[i] = rest[i + 1] + (pts[i + 1][0] - pts[i][0]).hypot(pts[i + 1][1] - pts[i][1]);
         }
         Progress { pts, rest, at: 0 }
+    }
+
+    /// The index of the pose the robot was last nearest.
+    pub fn reached(&self) -> usize {
+        self.at
     }
 
     /// The distance left with the robot's axle at `p` [m].

@@ -33,6 +33,9 @@ pub struct GatewayCounts {
     pub teleop_dropped: u64,
     /// The follow_path action's.
     pub action: crate::follow_path::ActionCounts,
+    /// Transforms of `/tf` and `/tf_static` not kept (not finite, a frame to itself, too many
+    /// frames).
+    pub tf_refused: u64,
 }
 
 /// The accumulated figures.
@@ -232,6 +235,8 @@ impl Health {
                 kv("action_malformed", c.action.malformed),
                 kv("cancels", c.action.cancels),
                 kv("action_send_errors", c.action.send_errors),
+                kv("reanchors", c.action.reanchors),
+                kv("tf_refused", c.tf_refused),
             ],
         }
     }

@@ -9,6 +9,7 @@
 //! - [`follow_path`]: Nav2's `follow_path` action: its types, the goals' lifecycle, the result
 //!   codes for a mission's end, the distance left along the path;
 //! - [`teleop`]: `cmd_vel` as teleoperation, with the gateway's own timeout;
+//! - [`tf`]: a short planar tf buffer, to take a path planned in `map` into `odom`;
 //!
 //! The gateway is a bystander: it only subscribes to the robot's streams (their publishers
 //! discard what a slow subscriber does not take), so the control loop's timing and commands are
@@ -19,5 +20,6 @@ pub mod health;
 pub mod plan;
 pub mod qos;
 pub mod teleop;
+pub mod tf;
 
 pub use ros2_msgs::{msgs, odometry};

@@ -59,6 +59,14 @@ pub fn inbound() -> QosProfile {
         .history(History::KeepLast { depth: 4 })
 }
 
+/// tf2's listeners: `/tf` reliable, volatile, keep last 100; `/tf_static` transient local.
+pub fn tf_listener(latched: bool) -> QosProfile {
+    QosProfile::subscription_default()
+        .reliability_reliable(WhenFull::Fail)
+        .durability(if latched { Durability::TransientLocal } else { Durability::Volatile })
+        .history(History::KeepLast { depth: 100 })
+}
+
 /// `rmw_qos_profile_services_default`: what rcl's action server uses for its goal, cancel and
 /// result services.
 pub fn services() -> QosProfile {

@@ -17,6 +17,8 @@ message types written out in IDL as rosidl generates them (`<pkg>::msg::dds_::<T
   cancel-unknown --ns pioneer   a cancel for a goal id no one sent: the cancel response
   send-garbage --ns pioneer     a send_goal request whose bytes are not a goal
   probe-action --ns pioneer --timeout S   whether a follow_path server matches the goal writer
+  send-tf --parent map --child odom --x X --y Y --yaw Q --rate HZ --seconds S [--change-at T --dx --dy --dyaw]
+           a localisation's transform on rt/tf, corrected at T
   replan --ns pioneer --goals N --rate HZ --dx DX --dy DY   Nav2's replanning: N goals, each a
            path from the robot's axle to the same goal; the feedback of all, the last result
 
@@ -632,6 +634,42 @@ def replan(args):
     return 1
 
 
+def send_tf(args):
+    """A localisation's map -> odom on rt/tf at --rate Hz for --seconds: (--x, --y, --yaw), and
+    from --change-at s on that plus (--dx, --dy, --dyaw) (a correction of the odometry's drift)."""
+    dp = DomainParticipant(args.domain)
+    w = DataWriter(dp, Topic(dp, "rt/tf", TFMessage), qos=Qos(Policy.Reliability.Reliable(1_000_000_000),
+                                                               Policy.History.KeepLast(100)))
+    until = time.monotonic() + args.timeout
+    while not w.get_matched_subscriptions() and time.monotonic() < until:
+        time.sleep(0.05)
+    if not w.get_matched_subscriptions():
+        print(json.dumps({"matched": False}), flush=True)
+        return 1
+    time.sleep(0.5)
+    print(json.dumps({"matched": True, "t": time.monotonic()}), flush=True)
+    start = time.monotonic()
+    changed = False
+    k = 0
+    while time.monotonic() - start < args.seconds:
+        el = time.monotonic() - start
+        x, y, yw = args.x, args.y, args.yaw
+        if args.change_at > 0 and el >= args.change_at:
+            x, y, yw = x + args.dx, y + args.dy, yw + args.dyaw
+            if not changed:
+                changed = True
+                print(json.dumps({"changed": True, "t": time.monotonic()}), flush=True)
+        now = time.time()
+        hdr = Header(Time(int(now), int((now % 1) * 1e9)), args.parent)
+        t = TransformStamped(hdr, args.child, Transform(Vector3(x, y, 0.0),
+                                                         Quaternion(0.0, 0.0, math.sin(yw / 2), math.cos(yw / 2))))
+        w.write(TFMessage([t]))
+        k += 1
+        time.sleep(max(0.0, start + k / args.rate - time.monotonic()))
+    print(json.dumps({"sent": k}), flush=True)
+    return 0
+
+
 def cancel_unknown(args):
     import os
     c = ActionClient(args.domain, args.ns, args.timeout)
@@ -655,6 +693,9 @@ def send_garbage(args):
     if not w.get_matched_subscriptions():
         print(json.dumps({"matched": False}), flush=True)
         return 1
+    # matched here does not mean the gateway has discovered this writer yet (RustDDS drops
+    # data from writers it does not know): give discovery a second
+    time.sleep(1.0)
     for k in range(args.repeat):
         hdr = Header(Time(0, 0), "odom")
         bad = GoalBadText(Path(hdr, []), [0xFF, 0xFE, 0x00], "", "")
@@ -677,12 +718,18 @@ def probe_action(args):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("mode", choices=["listen", "send-path", "send-twist", "follow-path", "cancel-unknown",
-                                     "send-garbage", "probe-action", "replan"])
+                                     "send-garbage", "probe-action", "replan", "send-tf"])
     ap.add_argument("--domain", type=int, default=0)
     ap.add_argument("--topic", default="")
     ap.add_argument("--ns", default="")
     ap.add_argument("--cancel-after", type=float, default=0.0)
     ap.add_argument("--goals", type=int, default=15)
+    ap.add_argument("--parent", default="map")
+    ap.add_argument("--child", default="odom")
+    ap.add_argument("--x", type=float, default=0.0)
+    ap.add_argument("--y", type=float, default=0.0)
+    ap.add_argument("--dyaw", type=float, default=0.0)
+    ap.add_argument("--change-at", type=float, default=0.0)
     ap.add_argument("--dx", type=float, default=4.0)
     ap.add_argument("--dy", type=float, default=1.5)
     ap.add_argument("--type", default="Odometry", choices=sorted(TYPES))
@@ -699,7 +746,7 @@ def main():
     ap.add_argument("--until", default="", help="listen: stop at a status whose values have KEY=VALUE")
     args = ap.parse_args()
     modes = {"listen": listen, "send-path": send_path, "send-twist": send_twist, "follow-path": follow_path,
-             "replan": replan, "cancel-unknown": cancel_unknown, "send-garbage": send_garbage, "probe-action": probe_action}
+             "replan": replan, "send-tf": send_tf, "cancel-unknown": cancel_unknown, "send-garbage": send_garbage, "probe-action": probe_action}
     sys.exit(modes[args.mode](args))
 
 

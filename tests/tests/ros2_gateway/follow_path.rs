@@ -94,11 +94,10 @@ fn nav2s_follow_path_action_is_served_as_the_controller_server_serves_it() {
     assert!(vmax > 0.1, "the speed in the feedback: {vmax}");
     let statuses: Vec<i64> = v.iter().filter_map(|j| j.get("status").and_then(Value::as_i64)).collect();
     assert_eq!(statuses.last(), Some(&SUCCEEDED), "the status array: {statuses:?}");
-    let log = Csv::read(&plant_log);
-    let (x, y, psi) = (log.f64s("x"), log.f64s("y"), log.f64s("psi"));
-    let k = log.rows.len() - 1;
-    let a = offset_a();
-    let miss = (x[k] - a * psi[k].cos() - end[0]).hypot(y[k] - a * psi[k].sin() - end[1]);
+    // where the axle (base_link) is now: the odometry the peer reads (the plant's log is still
+    // being written)
+    let (o, _, _) = lines(listen(None, domain, &format!("rt/{ns}/odom"), "Odometry", 1, 30));
+    let miss = (f(&o[0], "x") - end[0]).hypot(f(&o[0], "y") - end[1]);
     eprintln!("the axle ends {miss:.4} m from the goal");
     assert!(miss <= 0.02, "{miss} m from the goal");
 
@@ -208,6 +207,10 @@ fn replanned_goals_at_1_hz_continue_the_motion_to_the_goal() {
     assert!(speeds.len() > 100, "{}", speeds.len());
     assert!(slowest > 0.1, "the robot slowed to {slowest} m/s between the goals");
     assert!(mean < 0.05, "mean distance error {mean}");
+    stop(&mut g);
+    stop(&mut c);
+    stop(&mut p);
+    // the plant's log, complete once it stopped
     let plog = Csv::read(&plant_log);
     let (x, y, psi) = (plog.f64s("x"), plog.f64s("y"), plog.f64s("psi"));
     let k = plog.rows.len() - 1;
@@ -215,7 +218,113 @@ fn replanned_goals_at_1_hz_continue_the_motion_to_the_goal() {
     let (gx, gy) = (goal[0].as_f64().unwrap(), goal[1].as_f64().unwrap());
     let miss = (x[k] - a * psi[k].cos() - gx).hypot(y[k] - a * psi[k].sin() - gy);
     assert!(miss <= 0.02, "the axle ends {miss} m from the goal");
+}
+
+/// A path planned in `map`, with the peer as the localisation publishing `map -> odom` on
+/// `/tf` and correcting it by 0.2 m and 5 degrees mid-path: the robot ends on the goal in the
+/// map (through the corrected transform) within 0.03 m, the reference never jumps (the rest of
+/// the path re-anchored as an update), and the goal succeeds.
+#[test]
+fn a_path_in_map_is_followed_through_tf_and_a_localisation_correction_mid_path() {
+    let _g = serial();
+    let dir = TempDir::new("ros2-map");
+    let robot = robot_id("ros2map");
+    let ns = ns_of(&robot);
+    let domain = "47";
+    let plant_log = dir.path().join("plant.csv");
+    let mut p = Proc::spawn(
+        "plant",
+        &bin("plant-sim"),
+        &["run", "--robot", &robot, "--deploy", "--log", s(&plant_log)],
+        dir.path(),
+    );
+    p.wait_for("plant-sim running", Duration::from_secs(30));
+    let clog = dir.path().join("controller.csv");
+    let mut c = Proc::spawn(
+        "controller",
+        &bin("controller"),
+        &["run", "--robot", &robot, "--deploy", "--log", s(&clog)],
+        dir.path(),
+    );
+    c.wait_for("first state", Duration::from_secs(30));
+    let mut g = gateway("gateway", &robot, domain, dir.path(), &["--accept-paths"]);
+    let (o, ok, err) = lines(listen(None, domain, &format!("rt/{ns}/odom"), "Odometry", 1, 30));
+    assert!(ok, "odometry: {err}");
+    let (x0, y0, psi0) = (f(&o[0], "x"), f(&o[0], "y"), f(&o[0], "yaw"));
+    // the localisation: odom sits at (1.0, -0.5), turned 10 degrees, in the map
+    let (mx, my, myaw) = (1.0, -0.5, 10f64.to_radians());
+    let to_map =
+        |x: f64, y: f64, t: (f64, f64, f64)| (t.0 + t.2.cos() * x - t.2.sin() * y, t.1 + t.2.sin() * x + t.2.cos() * y);
+    // a path without a transform: TF_ERROR
+    let v = goal(domain, &ns, "map", &format!("{},{}", x0 + 1.0, y0), 0.0, &[]);
+    assert_eq!(result_of(&v)["error_code"].as_i64(), Some(102), "{v:?}");
+    let (dx, dy, dyaw) = (0.2, 0.0, 5f64.to_radians());
+    let tf_args = [
+        "send-tf",
+        "--domain",
+        domain,
+        "--parent",
+        "map",
+        "--child",
+        "odom",
+        "--x",
+        "1.0",
+        "--y",
+        "-0.5",
+        "--yaw",
+        &myaw.to_string(),
+        "--rate",
+        "20",
+        "--seconds",
+        "70",
+        "--change-at",
+        "12",
+        "--dx",
+        &dx.to_string(),
+        "--dy",
+        &dy.to_string(),
+        "--dyaw",
+        &dyaw.to_string(),
+    ];
+    let tf = peer(None, &tf_args);
+    std::thread::sleep(Duration::from_secs(3));
+    // 3 m ahead of the robot, then 1 m to the left, planned in map
+    let (points_odom, end_odom) = planner_l(x0, y0, psi0, 3.0, 1.0);
+    let points: Vec<String> = points_odom
+        .split(';')
+        .map(|q| {
+            let v: Vec<f64> = q.split(',').map(|x| x.parse().unwrap()).collect();
+            let (a, b) = to_map(v[0], v[1], (mx, my, myaw));
+            format!("{a},{b}")
+        })
+        .collect();
+    let goal_map = to_map(end_odom[0], end_odom[1], (mx, my, myaw));
+    let v =
+        goal(domain, &ns, "map", &points.join(";"), psi0 + myaw + std::f64::consts::FRAC_PI_2, &["--timeout", "90"]);
+    let r = result_of(&v);
+    assert_eq!((r["status"].as_i64(), r["error_code"].as_i64()), (Some(SUCCEEDED), Some(0)), "{r}\n{}", g.stderr());
+    assert!(g.stderr().contains("the rest of its path re-anchored"), "{}", g.stderr());
     stop(&mut g);
     stop(&mut c);
     stop(&mut p);
+    let _ = tf.wait_with_output();
+    // where the robot ends, in the map through the corrected transform
+    let log = Csv::read(&plant_log);
+    let (x, y, psi) = (log.f64s("x"), log.f64s("y"), log.f64s("psi"));
+    let k = log.rows.len() - 1;
+    let a = offset_a();
+    let axle = (x[k] - a * psi[k].cos(), y[k] - a * psi[k].sin());
+    let fin = to_map(axle.0, axle.1, (mx + dx, my + dy, myaw + dyaw));
+    let miss = (fin.0 - goal_map.0).hypot(fin.1 - goal_map.1);
+    // the reference (h_d) never jumps: at most what u_max moves it in a period
+    let ctl = Csv::read(&clog);
+    let (xd, yd) = (ctl.f64s("x_d"), ctl.f64s("y_d"));
+    let steps: Vec<f64> = xd.windows(2).zip(yd.windows(2)).map(|(a, b)| (a[1] - a[0]).hypot(b[1] - b[0])).collect();
+    // from the mission's first motion on (before it the robot was idle)
+    let moving = steps.iter().position(|d| *d > 1e-6).expect("the reference moved");
+    let step = steps[moving + 1..].iter().cloned().filter(|d| d.is_finite()).fold(0.0, f64::max);
+    let u_max = shared_types::config::Scenario::deploy().plant.limits.u_max;
+    eprintln!("map goal: the axle ends {miss:.4} m from it in the corrected map; the largest h_d step {step:.4} m");
+    assert!(miss <= 0.03, "{miss} m from the goal in the map");
+    assert!(step <= 1.05 * u_max * 0.1, "the reference jumped {step} m in a period");
 }

@@ -120,7 +120,7 @@ fn follow_a_path_from_the_peer(label: &str, domain: &str, robot_ns: Option<&str>
     // refused, with the reason named: another frame, no poses
     let (v, ok) = send_path(peer_ns, domain, &topic, "map", &format!("{},{}", x0 + 1.0, y0), 0.0);
     assert!(ok, "send: {v:?}");
-    g.wait_for("only \"odom\" (the odometry frame) is taken", Duration::from_secs(10));
+    g.wait_for("no transform from \"map\" to \"odom\"", Duration::from_secs(10));
     let (v, ok) = send_path(peer_ns, domain, &topic, "odom", "", 0.0);
     assert!(ok, "send: {v:?}");
     g.wait_for("the path has no poses", Duration::from_secs(10));

@@ -14,7 +14,9 @@ use ros2_client::{ActionServer, ActionTypeName, Name, Node, ReadError, RmwReques
 use ros2_gateway::follow_path::{
     code, ros_time, ActionCounts, ActionResult, CancelRequest, Feedback, Goal, Goals, Progress,
 };
+use ros2_gateway::msgs::Path;
 use ros2_gateway::odometry::{Frames, TimeMap};
+use ros2_gateway::tf::{self, path_into, Tf2, TfBuffer};
 use ros2_gateway::{plan, qos};
 use runtime::bus::MissionClient;
 use runtime::monitor::Every;
@@ -27,6 +29,10 @@ pub const FEEDBACK_PERIOD_NS: u64 = 100_000_000;
 /// A goal that cannot be followed: its `FollowPath_Result` error code and message.
 type Failure = (u16, String);
 
+/// A goal taken: its mission, the path's points in `odom`, and for a path in another frame
+/// that frame and the transform it was taken through.
+type Taken = (u64, Vec<[f64; 2]>, Option<(String, Tf2)>);
+
 /// The server and the goals.
 pub struct FollowPath {
     server: ActionServer<Goal, ActionResult, Feedback>,
@@ -36,6 +42,7 @@ pub struct FollowPath {
     pub counts: ActionCounts,
     /// The last goal that could not be followed, and why.
     pub last_refusal: String,
+    anchor: Option<Anchor>,
 }
 
 /// What a poll needs from the gateway's loop.
@@ -52,7 +59,27 @@ pub struct Robot<'a> {
     pub now_ns: u64,
     /// A path whose first pose is within this of the axle takes over from the motion [m].
     pub replan_max_offset_m: f64,
+    /// The transforms of `/tf` and `/tf_static`, and how much older than a path's stamp the
+    /// newest may be [ns].
+    pub tf: &'a TfBuffer,
+    pub tf_max_age_ns: i128,
 }
+
+/// A goal planned in another frame than `odom` (map): its path there and the transform it was
+/// taken through; when that frame moves against `odom` (a localisation's correction), the rest
+/// of the path is sent again through the new one, as an update that continues the motion.
+struct Anchor {
+    goal: GoalId,
+    frame: String,
+    path: Path,
+    used: Tf2,
+    checked_ns: u64,
+}
+
+/// How often the frame of a goal in another frame is looked at [ns].
+const REANCHOR_CHECK_NS: u64 = 200_000_000;
+/// A move of the frame below this is not sent (a localisation's jitter) [m], [rad].
+const REANCHOR_MIN: (f64, f64) = (0.01, 0.005);
 
 impl FollowPath {
     /// Serves `<ns_abs>/follow_path` with the request/reply `mapping`.
@@ -74,6 +101,7 @@ impl FollowPath {
             feedback: Every::new(now_ns, FEEDBACK_PERIOD_NS),
             counts: ActionCounts::default(),
             last_refusal: String::new(),
+            anchor: None,
         })
     }
 
@@ -103,6 +131,7 @@ impl FollowPath {
         for ans in self.goals.ready_results() {
             self.send_result(ans);
         }
+        self.reanchor(r, request_id);
         if self.feedback.due(r.now_ns) {
             if let (Some(a), Some(axle)) = (&mut self.goals.active, r.axle) {
                 let fb = Feedback {
@@ -147,7 +176,14 @@ impl FollowPath {
         let Some((rid, goal_id, goal)) = newest else { return };
         let info = GoalInfo { goal_id, stamp: ros_time(r.time.unix_ns(r.now_ns)) };
         match self.mission_for(&goal, r, request_id) {
-            Ok((mission_id, pts)) => {
+            Ok((mission_id, pts, anchor)) => {
+                self.anchor = anchor.map(|(frame, used)| Anchor {
+                    goal: goal_id,
+                    frame,
+                    path: goal.path.clone(),
+                    used,
+                    checked_ns: r.now_ns,
+                });
                 info!(
                     robot = r.name, goal = ?goal_id, mission = mission_id, poses = goal.path.poses.len(),
                     controller_id = %goal.controller_id, "follow_path goal taken as a mission"
@@ -171,12 +207,33 @@ impl FollowPath {
 
     /// The goal's path as a mission sent to the controller: its id and the path's points, or
     /// the result code and why.
-    fn mission_for(&self, goal: &Goal, r: &Robot, request_id: &mut u64) -> Result<(u64, Vec<[f64; 2]>), Failure> {
+    fn mission_for(&self, goal: &Goal, r: &Robot, request_id: &mut u64) -> Result<Taken, Failure> {
+        let frame = goal.path.header.frame_id.trim_start_matches('/');
+        if frame.is_empty() || frame == r.frames.odom {
+            let (id, pts) = self.send_path(&goal.path, r, request_id, None)?;
+            return Ok((id, pts, None));
+        }
+        // planned in another frame (map): into odom through the transform at the path's stamp
+        let (path, used) = path_into(&goal.path, &r.frames.odom, r.tf, r.tf_max_age_ns)
+            .map_err(|e| (code::TF_ERROR, e.to_string()))?;
+        let (id, pts) = self.send_path(&path, r, request_id, None)?;
+        Ok((id, pts, Some((frame.to_string(), used))))
+    }
+
+    /// `path` (in `odom`) as a mission: a new one or an update (`op`: by where it starts, or
+    /// forced); its id and the path's points.
+    fn send_path(
+        &self,
+        path: &Path,
+        r: &Robot,
+        request_id: &mut u64,
+        op: Option<u32>,
+    ) -> Result<(u64, Vec<[f64; 2]>), Failure> {
         let axle = r.axle.ok_or((
             code::NO_VALID_CONTROL,
             "no state from the robot yet: a path is anchored where the robot is".into(),
         ))?;
-        let spec = plan::mission(&goal.path, r.frames, axle, r.a, r.thin, "nav2 follow_path").map_err(|e| match e {
+        let spec = plan::mission(path, r.frames, axle, r.a, r.thin, "nav2 follow_path").map_err(|e| match e {
             plan::PlanError::Frame { got, expected } => (
                 code::TF_ERROR,
                 format!("no transform from {got:?} to {expected:?}: paths are taken in the odometry frame"),
@@ -186,11 +243,11 @@ impl FollowPath {
         spec.validate().map_err(|e| (code::INVALID_PATH, e.to_string()))?;
         *request_id += 1;
         let mut req = MissionRequest::send(*request_id, &spec).map_err(|e| (code::INVALID_PATH, e.to_string()))?;
-        req.op = plan::op_for(&goal.path, axle, r.replan_max_offset_m);
+        req.op = op.unwrap_or_else(|| plan::op_for(path, axle, r.replan_max_offset_m));
         match r.client.request(&req, Duration::from_millis(500)) {
             Ok(Some(reply)) if reply.accepted != 0 => {
                 info!(robot = r.name, mission = reply.mission_id, "{}", reply.reason.as_str());
-                let pts = goal.path.poses.iter().map(|p| [p.pose.position.x, p.pose.position.y]).collect();
+                let pts = path.poses.iter().map(|p| [p.pose.position.x, p.pose.position.y]).collect();
                 Ok((reply.mission_id, pts))
             }
             Ok(Some(reply)) => {
@@ -198,6 +255,50 @@ impl FollowPath {
             }
             Ok(None) => Err((code::NO_VALID_CONTROL, "the controller did not answer within 500 ms".into())),
             Err(e) => Err((code::NO_VALID_CONTROL, format!("the mission service: {e}"))),
+        }
+    }
+
+    /// The goal's frame moved against `odom` (a localisation corrected the odometry's drift):
+    /// the rest of its path, from the pose the robot last passed, goes again through the new
+    /// transform as an update, so the robot follows the path where it is in the map and the
+    /// correction is absorbed along a path timed within the limits, without a jump or a stop.
+    fn reanchor(&mut self, r: &Robot, request_id: &mut u64) {
+        let Some(an) = &mut self.anchor else { return };
+        let active =
+            self.goals.active.as_ref().filter(|a| a.info.goal_id == an.goal && a.status == GoalStatusEnum::Executing);
+        let Some(active) = active else {
+            self.anchor = None;
+            return;
+        };
+        if r.now_ns.saturating_sub(an.checked_ns) < REANCHOR_CHECK_NS {
+            return;
+        }
+        an.checked_ns = r.now_ns;
+        let Ok(now) = r.tf.lookup(&r.frames.odom, &an.frame, None, 0) else { return };
+        let (d, yaw) = now.distance(&an.used);
+        if d < REANCHOR_MIN.0 && yaw < REANCHOR_MIN.1 {
+            return;
+        }
+        let from = active.progress.reached().min(an.path.poses.len().saturating_sub(1));
+        let mut rest = an.path.clone();
+        rest.poses.drain(..from);
+        let moved = tf::moved(&rest, &r.frames.odom, &now);
+        an.used = now;
+        let (frame, goal) = (an.frame.clone(), an.goal);
+        match self.send_path(&moved, r, request_id, Some(op::UPDATE)) {
+            Ok((mission_id, pts)) => {
+                info!(robot = r.name, goal = ?goal, frame = %frame, moved_m = d, turned_rad = yaw, "the goal's frame moved: the rest of its path re-anchored");
+                self.counts.reanchors += 1;
+                if let Some(a) = &mut self.goals.active {
+                    if a.mission_id != mission_id {
+                        (a.mission_id, a.seen) = (mission_id, false);
+                    }
+                    a.progress = Progress::new(pts);
+                }
+            }
+            Err((c, why)) => {
+                warn!(robot = r.name, error_code = c, reason = %why, "the goal's frame moved: could not re-anchor its path")
+            }
         }
     }
 

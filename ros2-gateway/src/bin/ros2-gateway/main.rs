@@ -78,6 +78,10 @@ struct Args {
     /// starts farther away is a new mission, started from rest [m].
     #[arg(long, default_value_t = 0.5)]
     replan_max_offset_m: f64,
+    /// A path in another frame than `odom` is taken through the transform at its stamp, or the
+    /// newest one when the stamp is at most this much newer [ms].
+    #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u64).range(0..=60_000))]
+    tf_max_age_ms: u64,
     /// Kept waypoints are at least this far apart [m].
     #[arg(long, default_value_t = plan::Thinning::default().min_spacing_m)]
     path_min_spacing_m: f64,
@@ -131,6 +135,8 @@ struct Ros {
     cmd_vel: Option<Subscription<Twist>>,
     /// Nav2's `follow_path` action.
     follow: Option<action::FollowPath>,
+    /// `/tf` and `/tf_static`, read (with `--accept-paths`) for paths in other frames.
+    tf_in: Option<(Subscription<TfMessage>, Subscription<TfMessage>)>,
 }
 
 fn ros(args: &Args, ns: &str) -> Result<Ros, String> {
@@ -205,7 +211,19 @@ fn ros(args: &Args, ns: &str) -> Result<Ros, String> {
     } else {
         None
     };
-    Ok(Ros { node, odom, tf, cmd, diag, mission, ranges, tf_static, plan, cmd_vel, follow })
+    let tf_in = if args.accept_paths {
+        let mut subs = vec![];
+        for (base, latched) in [("tf", false), ("tf_static", true)] {
+            let q = qos::tf_listener(latched);
+            let t = topic(&node, Name::new("/", base).map_err(|e| format!("{e:?}"))?, "tf2_msgs", "TFMessage", &q)?;
+            subs.push(node.create_subscription(&t, Some(q)).map_err(|e| format!("subscribe to /{base}: {e:?}"))?);
+        }
+        let stat = subs.pop().expect("two");
+        Some((subs.pop().expect("two"), stat))
+    } else {
+        None
+    };
+    Ok(Ros { node, odom, tf, cmd, diag, mission, ranges, tf_static, plan, cmd_vel, follow, tf_in })
 }
 
 struct Streams {
@@ -270,6 +288,8 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     let mut published = 0u64;
     let mut request_id = 0u64;
     let mut teleop = ros2_gateway::teleop::Teleop::new(args.teleop_timeout_ms * 1_000_000);
+    let mut tfbuf = ros2_gateway::tf::TfBuffer::default();
+    let tf_max_age_ns = args.tf_max_age_ms as i128 * 1_000_000;
     while !stop.requested() {
         while let Some(s) = io.states.receive()? {
             note(&mut health, &robot, ros.odom.publish(odometry::odometry(&s, &time, &frames, &unc)));
@@ -302,6 +322,19 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
                 note(&mut health, &robot, ros.mission.publish(st));
             }
         }
+        if let Some((dynamic, stat)) = &ros.tf_in {
+            // a bounded drain: a flood of transforms is left in the readers' history, not here
+            for (sub, is_static) in [(dynamic, false), (stat, true)] {
+                for _ in 0..1000 {
+                    match sub.take() {
+                        Ok(Some((m, _))) => m.transforms.iter().for_each(|t| tfbuf.insert(t, is_static)),
+                        Ok(None) => break,
+                        Err(_) => tfbuf.refused += 1,
+                    }
+                }
+            }
+            health.counts.tf_refused = tfbuf.refused;
+        }
         if let (Some(sub), Some(client)) = (&ros.plan, &io.client) {
             // the newest path only; older ones waiting behind it are dropped and counted
             let mut newest = None;
@@ -329,6 +362,8 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
                     a,
                     thin: &thin,
                     replan_max_offset_m: args.replan_max_offset_m,
+                    tf: &tfbuf,
+                    tf_max_age_ns,
                 };
                 plan_topic::take_path(&p, &ctx, last_axle, client, request_id, &mut health, &robot);
             }
@@ -345,6 +380,8 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
                 thin: &thin,
                 now_ns: monotonic_ns(),
                 replan_max_offset_m: args.replan_max_offset_m,
+                tf: &tfbuf,
+                tf_max_age_ns,
             };
             f.poll(&r, &mut request_id);
             health.counts.action = f.counts;

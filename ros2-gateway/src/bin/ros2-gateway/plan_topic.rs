@@ -17,6 +17,8 @@ pub struct PathCtx<'a> {
     pub a: f64,
     pub thin: &'a plan::Thinning,
     pub replan_max_offset_m: f64,
+    pub tf: &'a ros2_gateway::tf::TfBuffer,
+    pub tf_max_age_ns: i128,
 }
 
 /// A path from ROS 2 as a mission: refused here (with the reason) or sent to the controller,
@@ -37,6 +39,19 @@ pub fn take_path(
     };
     let Some(axle) = axle else {
         return refuse("no state from the robot yet: a path is anchored where the robot is".into());
+    };
+    // a path in another frame (map): into odom through the transform at its stamp
+    let in_odom;
+    let p = if p.header.frame_id.trim_start_matches('/') == ctx.frames.odom || p.header.frame_id.is_empty() {
+        p
+    } else {
+        match ros2_gateway::tf::path_into(p, &ctx.frames.odom, ctx.tf, ctx.tf_max_age_ns) {
+            Ok((q, _)) => {
+                in_odom = q;
+                &in_odom
+            }
+            Err(e) => return refuse(e.to_string()),
+        }
     };
     let spec = match plan::mission(p, ctx.frames, axle, ctx.a, ctx.thin, "ros2 plan") {
         Ok(s) => s,
