@@ -4,7 +4,7 @@ use std::process::Command;
 use std::time::Duration;
 
 use serde_json::Value;
-use system_tests::{bin, robot_id, Csv, Proc, TempDir};
+use system_tests::{bin, robot_id, Proc, TempDir};
 
 use crate::peer::*;
 
@@ -160,24 +160,31 @@ fn follow_a_path_from_the_peer(label: &str, domain: &str, robot_ns: Option<&str>
     let now: f64 = last["values"]["dist_error_m"].as_str().unwrap().parse().unwrap();
     assert!(now.is_finite(), "{last}");
     assert!(mean < 0.05, "mean distance error {mean} m over the path");
+    // the planner planned for the axle (base_link), which ends on the goal, turned to its
+    // heading: the odometry the peer reads now (the robot at rest on the goal)
+    let (o, ok, err) = lines(listen(peer_ns, domain, &format!("rt/{ns}/odom"), "Odometry", 1, 30));
+    assert!(ok, "odometry: {err}");
+    let (x1, y1, psi1) = (f(&o[0], "x"), f(&o[0], "y"), f(&o[0], "yaw"));
+    let miss = (x1 - end[0]).hypot(y1 - end[1]);
+    let turn = unwrap_angle(psi1 - goal_yaw);
+    eprintln!("{label}: the axle ends {miss:.4} m from the goal, {turn:.4} rad off its heading");
+    // succeeded is reported only within the goal's tolerances (0.02 m, 0.05 rad)
+    assert!(miss <= 0.02, "the axle ends at ({x1}, {y1}), the goal is {end:?} ({miss:.3} m)");
+    assert!(turn.abs() < 0.05, "heading {psi1} vs the goal's {goal_yaw}");
+    // Nav2's follow_path action across the same link: a goal 1 m on from where the L ended
+    let (points, _) = planner_l(x1, y1, psi1, 1.0, 0.0);
+    let goal = peer(
+        peer_ns,
+        &["follow-path", "--domain", domain, "--ns", &ns, "--frame", "odom", "--points", &points, "--timeout", "60"],
+    );
+    let (v, _, err) = lines(goal);
+    let r = v.iter().find_map(|j| j.get("result").filter(|r| !r.is_null())).unwrap_or_else(|| panic!("{v:?} {err}"));
+    assert_eq!((r["status"].as_i64(), r["error_code"].as_i64()), (Some(4), Some(0)), "follow_path: {r}");
+    eprintln!("{label}: follow_path goal succeeded: {r}");
     std::thread::sleep(Duration::from_secs(1));
     stop(&mut g);
     stop(&mut c);
     stop(&mut p);
-
-    // the plant's log has h; the planner planned for the axle (base_link), which ends on the
-    // goal, turned to its heading
-    let log = Csv::read(&plant_log);
-    let (x, y, psi) = (log.f64s("x"), log.f64s("y"), log.f64s("psi"));
-    let k = log.rows.len() - 1;
-    let a = offset_a();
-    let axle = [x[k] - a * psi[k].cos(), y[k] - a * psi[k].sin()];
-    let miss = (axle[0] - end[0]).hypot(axle[1] - end[1]);
-    let turn = unwrap_angle(psi[k] - goal_yaw);
-    eprintln!("{label}: the axle ends {miss:.4} m from the goal, {turn:.4} rad off its heading");
-    // succeeded is reported only within the goal's tolerances (0.02 m, 0.05 rad)
-    assert!(miss <= 0.02, "the axle ends at {axle:?}, the goal is {end:?} ({miss:.3} m)");
-    assert!(turn.abs() < 0.05, "heading {} vs the goal's {goal_yaw}", psi[k]);
 }
 
 #[test]
