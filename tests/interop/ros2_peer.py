@@ -19,6 +19,7 @@ message types written out in IDL as rosidl generates them (`<pkg>::msg::dds_::<T
   probe-action --ns pioneer --timeout S   whether a follow_path server matches the goal writer
   send-tf --parent map --child odom --x X --y Y --yaw Q --rate HZ --seconds S [--change-at T --dx --dy --dyaw]
            a localisation's transform on rt/tf, corrected at T
+  flood --ns pioneer --goals N --rate HZ --dx DX   a flood of goals: the responses, the last one's result
   replan --ns pioneer --goals N --rate HZ --dx DX --dy DY   Nav2's replanning: N goals, each a
            path from the robot's axle to the same goal; the feedback of all, the last result
 
@@ -670,6 +671,57 @@ def send_tf(args):
     return 0
 
 
+def flood(args):
+    """--goals goals at --rate Hz, each a new goal id, a straight --dx m ahead of the robot's
+    axle at the start: every response, then the result of the last one accepted."""
+    import os
+    c = ActionClient(args.domain, args.ns, args.timeout)
+    if not c.matched:
+        print(json.dumps({"matched": False}), flush=True)
+        return 1
+    odom = DataReader(c.dp, Topic(c.dp, f"rt/{args.ns}/odom", Odometry),
+                      qos=Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(5)))
+    last = None
+    until = time.monotonic() + 5
+    while last is None and time.monotonic() < until:
+        for m in odom.take(N=10):
+            last = m
+        time.sleep(0.01)
+    p = last.pose.pose
+    x, y, yw = p.position.x, p.position.y, yaw(p.orientation)
+    now = time.time()
+    hdr = Header(Time(int(now), int((now % 1) * 1e9)), "odom")
+    q = Quaternion(0.0, 0.0, math.sin(yw / 2), math.cos(yw / 2))
+    n = int(args.dx / 0.05)
+    path = Path(hdr, [PoseStamped(hdr, Pose(Point(x + i * 0.05 * math.cos(yw), y + i * 0.05 * math.sin(yw), 0.0), q))
+                      for i in range(n + 1)])
+    sent = []
+    start = time.monotonic()
+    for k in range(args.goals):
+        gid = UUID(list(os.urandom(16)))
+        seq = c.next_seq()
+        c.goal_w.write(SendGoalRequest(c.client, seq, gid, FollowPathGoal(path, "", "", "")))
+        sent.append((seq, gid))
+        time.sleep(max(0.0, start + (k + 1) / args.rate - time.monotonic()))
+    got = {}
+    until = time.monotonic() + 10
+    while len(got) < len(sent) and time.monotonic() < until:
+        for m in c.goal_r.take(N=100):
+            if m.client == c.client:
+                got[m.seq] = bool(m.accepted)
+        time.sleep(0.01)
+    accepted = [gid for seq, gid in sent if got.get(seq)]
+    print(json.dumps({"sent": len(sent), "answered": len(got), "accepted": len(accepted)}), flush=True)
+    if not accepted:
+        return 1
+    rseq = c.next_seq()
+    c.result_w.write(GetResultRequest(c.client, rseq, accepted[-1]))
+    res = c.reply(c.result_r, rseq, args.timeout)
+    print(json.dumps({"result": None if res is None else {"status": res.status, "error_code": res.result.error_code,
+                                                          "error_msg": res.result.error_msg}}), flush=True)
+    return 0
+
+
 def cancel_unknown(args):
     import os
     c = ActionClient(args.domain, args.ns, args.timeout)
@@ -718,7 +770,7 @@ def probe_action(args):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("mode", choices=["listen", "send-path", "send-twist", "follow-path", "cancel-unknown",
-                                     "send-garbage", "probe-action", "replan", "send-tf"])
+                                     "send-garbage", "probe-action", "replan", "send-tf", "flood"])
     ap.add_argument("--domain", type=int, default=0)
     ap.add_argument("--topic", default="")
     ap.add_argument("--ns", default="")
@@ -746,7 +798,7 @@ def main():
     ap.add_argument("--until", default="", help="listen: stop at a status whose values have KEY=VALUE")
     args = ap.parse_args()
     modes = {"listen": listen, "send-path": send_path, "send-twist": send_twist, "follow-path": follow_path,
-             "replan": replan, "send-tf": send_tf, "cancel-unknown": cancel_unknown, "send-garbage": send_garbage, "probe-action": probe_action}
+             "replan": replan, "send-tf": send_tf, "flood": flood, "cancel-unknown": cancel_unknown, "send-garbage": send_garbage, "probe-action": probe_action}
     sys.exit(modes[args.mode](args))
 
 

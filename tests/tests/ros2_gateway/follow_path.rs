@@ -138,10 +138,55 @@ fn nav2s_follow_path_action_is_served_as_the_controller_server_serves_it() {
     assert_eq!(st["values"]["goals_invalid"].as_str(), Some("3"), "{st}");
     assert_eq!(st["values"]["goals_taken"].as_str(), Some("2"), "{st}");
 
+    // a flood: 100 goals at 100 Hz; each is answered (accepted, or rejected behind a newer one
+    // within a poll), the robot follows the last, which succeeds
+    let (v, ok, err) = lines(peer(
+        None,
+        &[
+            "flood",
+            "--domain",
+            domain,
+            "--ns",
+            &ns,
+            "--goals",
+            "100",
+            "--rate",
+            "100",
+            "--dx",
+            "0.8",
+            "--timeout",
+            "60",
+        ],
+    ));
+    assert!(ok, "{v:?} {err}");
+    assert_eq!((v[0]["sent"].as_i64(), v[0]["answered"].as_i64()), (Some(100), Some(100)), "{v:?}");
+    let r = result_of(&v);
+    assert_eq!((r["status"].as_i64(), r["error_code"].as_i64()), (Some(SUCCEEDED), Some(0)), "the last goal: {r}");
+    let (d, ok, err) = lines(listen(None, domain, &format!("rt/{ns}/diagnostics"), "DiagnosticArray", 2, 20));
+    assert!(ok, "{err}");
+    let st = d.last().unwrap()["status"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"].as_str().unwrap().ends_with("ros2 gateway"))
+        .unwrap()
+        .clone();
+    let n = |k: &str| st["values"][k].as_str().unwrap().parse::<i64>().unwrap();
+    eprintln!(
+        "flood: {} accepted; taken {}, superseded {}",
+        v[0]["accepted"],
+        n("goals_taken") - 2,
+        n("goals_superseded")
+    );
+    assert_eq!(n("goals_taken") - 2 + n("goals_superseded"), 100, "{st}");
+    assert_eq!(n("goals_taken") - 2, v[0]["accepted"].as_i64().unwrap(), "{st}");
+    assert!(g.alive(), "the gateway went on");
+
     // the gateway killed -9 mid-goal: the mission is the controller's and ends on its own
     let (o, _, _) = lines(listen(None, domain, &format!("rt/{ns}/odom"), "Odometry", 1, 30));
     let (points, _) = planner_l(f(&o[0], "x"), f(&o[0], "y"), f(&o[0], "yaw"), 1.0, 0.0);
     let _ = goal(domain, &ns, "odom", &points, 0.0, &["--timeout", "1.5"]);
+    assert!(g.alive(), "the gateway went on");
     g.kill9();
     let log = g.stderr();
     let taken = log.lines().rfind(|l| l.contains("follow_path goal taken as a mission")).expect("the goal taken");
