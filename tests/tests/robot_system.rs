@@ -343,7 +343,11 @@ fn robot_system_starts_still_and_tracks_the_readme_square_on_the_emulator() {
             .output()
             .unwrap();
         assert_eq!(o.status.code(), Some(0), "{motion}: {}", String::from_utf8_lossy(&o.stdout));
-        let _ = rs.wait();
+        // the square is done: stop robot-system as an operator does (Ctrl-C), not at its 60 s
+        std::thread::sleep(S);
+        let _ = Command::new("kill").args(["-INT", &rs.id().to_string()]).status();
+        let st = rs.wait().unwrap();
+        assert!(st.success(), "{motion}: robot-system stopped on SIGINT with {st}");
         e.interrupt();
         e.wait_exit(10 * S);
         let log = Csv::read(&csv);
