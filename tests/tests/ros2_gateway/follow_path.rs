@@ -266,7 +266,8 @@ fn replanned_goals_at_1_hz_continue_the_motion_to_the_goal() {
 }
 
 /// A path planned in `map`, with the peer as the localisation publishing `map -> odom` on
-/// `/tf` and correcting it by 0.2 m and 5 degrees mid-path: the robot ends on the goal in the
+/// `/tf` and correcting it by 0.2 m and 5 degrees mid-path (on its first straight, about 5 s
+/// in): the robot ends on the goal in the
 /// map (through the corrected transform) within 0.03 m, the reference never jumps (the rest of
 /// the path re-anchored as an update), and the goal succeeds.
 #[test]
@@ -323,7 +324,7 @@ fn a_path_in_map_is_followed_through_tf_and_a_localisation_correction_mid_path()
         "--seconds",
         "70",
         "--change-at",
-        "12",
+        "9",
         "--dx",
         &dx.to_string(),
         "--dy",
@@ -348,7 +349,13 @@ fn a_path_in_map_is_followed_through_tf_and_a_localisation_correction_mid_path()
         goal(domain, &ns, "map", &points.join(";"), psi0 + myaw + std::f64::consts::FRAC_PI_2, &["--timeout", "90"]);
     let r = result_of(&v);
     assert_eq!((r["status"].as_i64(), r["error_code"].as_i64()), (Some(SUCCEEDED), Some(0)), "{r}\n{}", g.stderr());
-    assert!(g.stderr().contains("the rest of its path re-anchored"), "{}", g.stderr());
+    let glog = g.stderr();
+    for l in glog.lines().filter(|l| l.contains("follow_path") || l.contains("anchor") || l.contains("mission=")) {
+        eprintln!("gateway: {l}");
+    }
+    assert!(glog.contains("the rest of its path re-anchored"), "{glog}");
+    // on the path's first straight the update continues the motion (no stop)
+    assert!(!glog.contains("a stop first"), "{glog}");
     stop(&mut g);
     stop(&mut c);
     stop(&mut p);
