@@ -22,7 +22,8 @@ pub struct Tap {
     ranges: RangesSubscriber,
     /// The controller's snapshots (the recorder's tap only: the service takes few subscribers).
     snap: Option<SnapshotSubscriber>,
-    wake: WakeupListener,
+    /// The wake-up on new states (taken out by a process that waits on many taps at once).
+    wake: Option<WakeupListener>,
 }
 
 impl Tap {
@@ -35,7 +36,7 @@ impl Tap {
             diag: bus.diagnostics_subscriber(TAP_BUFFER)?,
             ranges: bus.ranges_subscriber(RANGES_BUFFER)?,
             snap: None,
-            wake: bus.state_ready_listener()?,
+            wake: Some(bus.state_ready_listener()?),
         })
     }
 
@@ -44,9 +45,18 @@ impl Tap {
         Ok(Tap { snap: Some(bus.snapshot_subscriber()?), ..Tap::open(bus)? })
     }
 
-    /// Waits for a new state, at most `timeout`.
+    /// Waits for a new state, at most `timeout` (at once when the wake-up was taken).
     pub fn wait(&self, timeout: Duration) -> Result<(), BusError> {
-        self.wake.wait(timeout).map(|_| ())
+        match &self.wake {
+            Some(w) => w.wait(timeout).map(|_| ()),
+            None => Ok(()),
+        }
+    }
+
+    /// Takes the wake-up on new states out, to wait on it with others (a
+    /// [`runtime::bus::WakeSet`]); [`Tap::wait`] returns at once afterwards.
+    pub fn take_wake(&mut self) -> Option<WakeupListener> {
+        self.wake.take()
     }
 
     /// Hands every buffered message to `f`, stamped by `now` (the monotonic time [ns] at which
@@ -67,14 +77,18 @@ impl Tap {
         while let Some(msg) = self.ranges.receive()? {
             f(Record::Ranges { rx_ns: now(), msg });
         }
-        while let Some(m) = self.snap.as_ref().map(|s| s.receive()).transpose()?.flatten() {
-            f(Record::Snapshot {
+        // a snapshot is read where it lies (256 KiB: moving even an empty Option of one copies
+        // them all, on every drain), only its used bytes copied out
+        if let Some(snap) = &self.snap {
+            while let Some(r) = snap.receive_with(|m| Record::Snapshot {
                 rx_ns: now(),
                 state_seq: m.state_seq,
                 command_seq: m.command_seq,
                 format: m.format,
                 bytes: m.used().to_vec(),
-            });
+            })? {
+                f(r);
+            }
         }
         Ok(())
     }

@@ -3,7 +3,8 @@
 //! - the controller publishes a zero command when states stop (safety layer 1);
 //! - a late controller gets the current state at once (state history 1);
 //! - a restarted plant never acts on an old command (command history 0);
-//! - a wait for an event returns within its timeout, however short.
+//! - a wait for an event returns within its timeout, however short;
+//! - a wait over many robots' wake-ups names the ones that woke it.
 
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
@@ -243,4 +244,47 @@ fn absurd_or_misstamped_commands_from_a_stray_publisher_stop_the_robot() {
     let d = d.expect("the plant publishes its diagnostics");
     assert!(d.implausible_commands >= 20 && d.misstamped_commands >= 15, "{d:?}");
     assert!(p.stderr().contains("implausible command"), "{}", p.stderr());
+}
+
+/// The recorder's wait over many robots (`runtime::bus::WakeSet`): it says which robot's state
+/// woke it, drains that wake-up (the next wait blocks again), and times out when none came.
+#[test]
+fn a_wake_set_names_the_robots_whose_states_woke_it() {
+    let _g = serial();
+    let robots: Vec<String> = (0..3).map(|i| robot_id(&format!("wakeset{i}"))).collect();
+    let buses: Vec<Bus> = robots.iter().map(|r| Bus::open(r, "harness").unwrap()).collect();
+    let notifiers: Vec<_> = buses.iter().map(|b| b.state_ready_notifier().unwrap()).collect();
+    let listeners: Vec<_> = buses.iter().map(|b| b.state_ready_listener().unwrap()).collect();
+    let set = runtime::bus::WakeSet::new().unwrap();
+    let attached = set.attach(&listeners).unwrap();
+    assert_eq!(attached.len(), 3);
+    let woke = |timeout_ms: u64| {
+        let mut v = vec![];
+        let t = Instant::now();
+        let n = attached.wait(Duration::from_millis(timeout_ms), |i| v.push(i)).unwrap();
+        assert_eq!(n, v.len());
+        v.sort();
+        (v, t.elapsed())
+    };
+    // nothing notified: the wait ends at its timeout, naming no one
+    let (v, took) = woke(50);
+    assert!(v.is_empty() && took >= Duration::from_millis(45), "{v:?} after {took:?}");
+    // robot 1 notified (three times): robot 1, once; its notifications drained
+    for _ in 0..3 {
+        notifiers[1].notify().unwrap();
+    }
+    let (v, took) = woke(1000);
+    assert_eq!(v, vec![1], "robot 1 woke it");
+    assert!(took < Duration::from_millis(500), "at once, not at the timeout: {took:?}");
+    let (v, _) = woke(50);
+    assert!(v.is_empty(), "drained: the next wait blocks ({v:?})");
+    // robots 0 and 2: both named (in one wait or two)
+    notifiers[0].notify().unwrap();
+    notifiers[2].notify().unwrap();
+    let (mut v, _) = woke(1000);
+    if v.len() < 2 {
+        v.extend(woke(1000).0);
+        v.sort();
+    }
+    assert_eq!(v, vec![0, 2]);
 }

@@ -417,16 +417,18 @@ fn a_recorder_paused_too_long_leaves_a_gap_that_replay_names() {
     r.wait_for("recording", 20 * S);
     let (mut plant, mut ctl) = system(&robot, dir.path(), "1");
     std::thread::sleep(S);
+    // paused 4 s: at the 850-1000 Hz this VM's plant keeps at 1 ms, 1300-2000 states more than
+    // the 2048-deep buffers hold; then 2 s for replay to take up after the snapshot
     r.signal(libc::SIGSTOP);
-    std::thread::sleep(3 * S);
+    std::thread::sleep(4 * S);
     r.signal(libc::SIGCONT);
-    std::thread::sleep(S);
+    std::thread::sleep(2 * S);
     stop(&mut ctl);
     stop(&mut plant);
     std::thread::sleep(S / 2);
     stop(&mut r);
     let (_, states_missed, _, cmds_missed) = recorded(&r);
-    assert!(states_missed > 500 && cmds_missed > 500, "3 s at 1 kHz overflow 2048-deep buffers: {}", r.stderr());
+    assert!(states_missed > 500 && cmds_missed > 500, "4 s at 1 kHz overflow 2048-deep buffers: {}", r.stderr());
     let o = Command::new(bin("replay")).arg(&out).output().unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert_eq!(o.status.code(), Some(5), "{stdout}");
@@ -445,6 +447,22 @@ fn a_recorder_paused_too_long_leaves_a_gap_that_replay_names() {
     assert!(n > 1500, "{n} commands replayed: {stdout}");
 }
 
+/// The nice value of each thread of process `pid` (field 19 of /proc/PID/task/TID/stat).
+fn nice_values(pid: u32) -> Vec<i64> {
+    let mut v = vec![];
+    for t in std::fs::read_dir(format!("/proc/{pid}/task")).unwrap().flatten() {
+        let stat = std::fs::read_to_string(t.path().join("stat")).unwrap_or_default();
+        // after the command's closing parenthesis: state is field 3, nice field 19
+        if let Some(rest) = stat.rsplit_once(") ").map(|(_, r)| r) {
+            if let Some(n) = rest.split_whitespace().nth(16).and_then(|f| f.parse().ok()) {
+                v.push(n);
+            }
+        }
+    }
+    assert!(!v.is_empty(), "no threads read for pid {pid}");
+    v
+}
+
 /// A recorder started after the others records everything from its start at 1 kHz.
 #[test]
 fn a_recorder_started_late_misses_nothing_from_its_start() {
@@ -456,6 +474,9 @@ fn a_recorder_started_late_misses_nothing_from_its_start() {
     let out = dir.path().join("recording");
     let mut r = Proc::spawn("recorder", &bin("recorder"), &["--robot", &robot, "--out", s(&out)], dir.path());
     r.wait_for("recording", 20 * S);
+    // a bystander: nice 10 (its default `--nice`), every thread of it, so the loops run first
+    let nice = nice_values(r.pid());
+    assert!(nice.iter().all(|&n| n == 10), "the recorder's threads' nice values: {nice:?}");
     // 4 s at 1 kHz: the counts below ask for 2.5 s of them (a controller that skipped states
     // in a VM stall, as one did in a full run, answers fewer; what is sent is all recorded)
     std::thread::sleep(4 * S);

@@ -3,13 +3,15 @@
 //!
 //! It is a subscriber only: the services overflow safely, so a slow disk or a stalled recorder
 //! never blocks a publisher; what it could not take in time shows as gaps in the sequence
-//! numbers, counted in its summary. It wakes on every new state (and at least every 1 ms).
-//! kill -9 loses at most the frame being written.
+//! numbers, counted in its summary. It sleeps in one iceoryx2 WaitSet over every robot's
+//! state wake-up; 5 ms after a wake-up it drains the robots that woke it (a robot silent for
+//! 1 s is drained then, for the streams that do not wake it), at nice 10 (`--nice`) so that
+//! the loops on its core run first. kill -9 loses at most the frame being written.
 //!
 //! `--robots N` records the fleet `<robot>-0` .. `<robot>-<N-1>` (as `sim-system --robots N`
 //! names it) in one process: each robot its own recording, `<out>/<id>`, with its own header,
-//! replayable alone; the drains then follow robot 0's states and run at least every 5 ms (the
-//! buffers hold 2048 messages of each stream).
+//! replayable alone; each robot's drain follows its own states (the buffers hold 2048
+//! messages of each stream).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -21,6 +23,14 @@ use recorder::writer::{Rotation, Writer};
 use runtime::clock::monotonic_ns;
 use runtime::monitor::{Every, RateLimit};
 use tracing::{info, warn};
+
+/// The longest wait for a wake-up (the stop flag is looked at in between; a signal ends a
+/// wait early).
+const WAIT: Duration = Duration::from_millis(250);
+/// How long after a wake-up the drain waits for the rest of that period's messages.
+const SETTLE: Duration = Duration::from_millis(5);
+/// A robot none of whose states woke the recorder for this long is drained anyway [ns].
+const SWEEP_NS: u64 = 1_000_000_000;
 
 /// The flight recorder of one robot, or of a fleet.
 #[derive(Parser, Debug)]
@@ -43,6 +53,10 @@ struct Args {
     /// Record the fleet `<robot>-0` .. `<robot>-<N-1>`, each robot into `<out>/<robot>-<i>`.
     #[arg(long, value_name = "N")]
     robots: Option<u32>,
+    /// Run at this nice value (1-19; 0: unchanged), so that on a shared core the control
+    /// loops run before the recorder's drains.
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(i32).range(0..=19))]
+    nice: i32,
 }
 
 fn positive(s: &str) -> Result<f64, String> {
@@ -214,6 +228,10 @@ impl Robot {
 }
 
 fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
+    // before any thread starts (the signal handler's, iceoryx2's): they inherit it
+    if let Err(w) = runtime::realtime::yield_to_loops(args.nice) {
+        warn!("{w}");
+    }
     let loaded = args.common.load()?;
     // the scenario as the processes run it: with --set overrides, the resolved scenario
     let scenario_toml = match &args.common.config {
@@ -258,22 +276,36 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
         let header = Header { robot: id.clone(), ..header.clone() };
         robots.push(Robot::open(bus, &out, header, rotation, started)?);
     }
-    // one robot: woken by its states; a fleet: by robot 0's, and at least every 5 ms
-    let wait = Duration::from_millis(if robots.len() == 1 { 1 } else { 5 });
+    // every robot's state wake-up in one WaitSet: the recorder sleeps until one of them has a
+    // new state and drains that one; a robot that woke nothing for SWEEP_NS (its states
+    // stopped, its diagnostics go on) is drained then
+    let wakes: Vec<runtime::bus::WakeupListener> = robots.iter_mut().filter_map(|r| r.tap.take_wake()).collect();
+    let set = runtime::bus::WakeSet::new()?;
+    let attached = set.attach(&wakes)?;
+    let mut last_drain = vec![started; robots.len()];
+    let mut ready = vec![false; robots.len()];
 
     let mut sink = Sink { errors: 0, warn: RateLimit::new(5_000_000_000) };
     let mut batch: Vec<Record> = Vec::with_capacity(4 * runtime::bus::TAP_BUFFER);
     let mut summary = Every::new(started, 5_000_000_000);
     loop {
         let stopping = stop.requested();
-        if !stopping {
-            robots[0].tap.wait(wait)?;
+        // a wake-up is followed by SETTLE: that robot's command and telemetry come in the same
+        // drain, and the robots whose states came meanwhile are drained with it (at 100 robots
+        // at 10 Hz, a wake per 5 ms rather than per state)
+        if !stopping && attached.wait(WAIT, |i| ready[i] = true)? > 0 {
+            std::thread::sleep(SETTLE);
+            attached.wait(Duration::from_micros(1), |i| ready[i] = true)?;
         }
-        // drain everything buffered, stopping or not: a clean stop loses nothing; the drain is
+        // drain what woke (everything when stopping: a clean stop loses nothing); a drain is
         // written as one batch (one system call), so a burst costs what it holds, not a call
         // per message
-        for r in robots.iter_mut() {
-            r.drain(&mut sink, &mut batch)?;
+        let now = monotonic_ns();
+        for (i, r) in robots.iter_mut().enumerate() {
+            if stopping || ready[i] || now.saturating_sub(last_drain[i]) >= SWEEP_NS {
+                r.drain(&mut sink, &mut batch)?;
+                (ready[i], last_drain[i]) = (false, now);
+            }
         }
         if summary.due(monotonic_ns()) {
             if robots.len() == 1 {

@@ -40,6 +40,7 @@ mod janitor;
 mod mission;
 mod nodes;
 mod root;
+mod wakeset;
 
 pub use janitor::Janitor;
 pub use mission::{
@@ -50,6 +51,7 @@ pub use nodes::{Peer, Role};
 pub use ports::*;
 use root::config_for;
 pub use root::{root_dir, ROOT_ENV};
+pub use wakeset::{Attached, WakeSet};
 
 type Svc = ipc::Service;
 

@@ -45,6 +45,13 @@ macro_rules! subscriber_port {
                 Ok(self.0.receive().map_err(iox(concat!("receive ", stringify!($t))))?.map(|s| *s))
             }
 
+            /// The next buffered message, if any, handed to `f` where it lies in shared memory
+            /// (no copy: for large messages, whose move would copy all of them, even `None`).
+            #[allow(dead_code)] // generated for every subscriber; used where a message is large
+            pub fn receive_with<R>(&self, f: impl FnOnce(&$t) -> R) -> Result<Option<R>, BusError> {
+                Ok(self.0.receive().map_err(iox(concat!("receive ", stringify!($t))))?.map(|s| f(&*s)))
+            }
+
             /// Drains the buffer and returns the newest message and how many were drained.
             pub fn latest(&self) -> Result<(Option<$t>, u32), BusError> {
                 let mut last = None;
