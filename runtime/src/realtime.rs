@@ -153,6 +153,25 @@ impl RtArgs {
     }
 }
 
+/// Lowers the calling thread's CPU priority to nice value `nice` (1-19), for a bystander such
+/// as the recorder: when it and a control loop are runnable on the same core, the loop runs
+/// first. Threads started afterwards inherit it, so call it before any (0: nothing changes).
+/// Raising one's own nice value needs no privilege; a refusal is returned as a warning.
+pub fn yield_to_loops(nice: i32) -> Result<(), String> {
+    if nice == 0 {
+        return Ok(());
+    }
+    if !(1..=19).contains(&nice) {
+        return Err(format!("--nice {nice}: a bystander's nice value is 1-19 (0: unchanged)"));
+    }
+    // SAFETY: setpriority has no memory-safety preconditions; who = 0 is the calling thread.
+    if unsafe { libc::setpriority(libc::PRIO_PROCESS, 0, nice) } == 0 {
+        Ok(())
+    } else {
+        Err(format!("--nice {nice}: setpriority refused ({}): running at the default priority", errno()))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -170,24 +189,5 @@ mod tests {
         assert!(RtArgs::default().to_args().is_empty());
         let r = RtArgs { rt_priority: Some(10), cpu: Some(1), mlock: true };
         assert_eq!(r.to_args(), ["--rt-priority", "10", "--cpu", "1", "--mlock"]);
-    }
-}
-
-/// Lowers the calling thread's CPU priority to nice value `nice` (1-19), for a bystander such
-/// as the recorder: when it and a control loop are runnable on the same core, the loop runs
-/// first. Threads started afterwards inherit it, so call it before any (0: nothing changes).
-/// Raising one's own nice value needs no privilege; a refusal is returned as a warning.
-pub fn yield_to_loops(nice: i32) -> Result<(), String> {
-    if nice == 0 {
-        return Ok(());
-    }
-    if !(1..=19).contains(&nice) {
-        return Err(format!("--nice {nice}: a bystander's nice value is 1-19 (0: unchanged)"));
-    }
-    // SAFETY: setpriority has no memory-safety preconditions; who = 0 is the calling thread.
-    if unsafe { libc::setpriority(libc::PRIO_PROCESS, 0, nice) } == 0 {
-        Ok(())
-    } else {
-        Err(format!("--nice {nice}: setpriority refused ({}): running at the default priority", errno()))
     }
 }

@@ -412,8 +412,7 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
                     info!(robot, "cmd_vel went silent: sent the robot a stop");
                 }
             }
-            health.counts.teleop_refused = teleop.refused;
-            health.counts.teleop_sent = teleop.sent;
+            (health.counts.teleop_refused, health.counts.teleop_sent) = (teleop.refused, teleop.sent);
         }
         if every_s.due(monotonic_ns()) {
             let a = health.array(time.stamp(monotonic_ns()));
