@@ -43,13 +43,7 @@ fn nav2s_follow_path_action_is_served_as_the_controller_server_serves_it() {
     let robot = robot_id("ros2follow");
     let ns = ns_of(&robot);
     let domain = "45";
-    let plant_log = dir.path().join("plant.csv");
-    let mut p = Proc::spawn(
-        "plant",
-        &bin("plant-sim"),
-        &["run", "--robot", &robot, "--deploy", "--log", s(&plant_log), "--time-scale", "3"],
-        dir.path(),
-    );
+    let mut p = plant(&robot, dir.path(), &["--deploy", "--time-scale", "3"]);
     p.wait_for("plant-sim running", Duration::from_secs(30));
     let mut c = controller(&robot, dir.path(), &["--deploy"]);
     c.wait_for("first state", Duration::from_secs(30));
@@ -207,12 +201,7 @@ fn replanned_goals_at_1_hz_continue_the_motion_to_the_goal() {
     let ns = ns_of(&robot);
     let domain = "46";
     let plant_log = dir.path().join("plant.csv");
-    let mut p = Proc::spawn(
-        "plant",
-        &bin("plant-sim"),
-        &["run", "--robot", &robot, "--deploy", "--log", s(&plant_log)],
-        dir.path(),
-    );
+    let mut p = plant(&robot, dir.path(), &["--deploy"]);
     p.wait_for("plant-sim running", Duration::from_secs(30));
     let mut c = controller(&robot, dir.path(), &["--deploy"]);
     c.wait_for("first state", Duration::from_secs(30));
@@ -278,12 +267,7 @@ fn a_path_in_map_is_followed_through_tf_and_a_localisation_correction_mid_path()
     let ns = ns_of(&robot);
     let domain = "47";
     let plant_log = dir.path().join("plant.csv");
-    let mut p = Proc::spawn(
-        "plant",
-        &bin("plant-sim"),
-        &["run", "--robot", &robot, "--deploy", "--log", s(&plant_log)],
-        dir.path(),
-    );
+    let mut p = plant(&robot, dir.path(), &["--deploy"]);
     p.wait_for("plant-sim running", Duration::from_secs(30));
     let clog = dir.path().join("controller.csv");
     let mut c = Proc::spawn(
