@@ -380,6 +380,16 @@ fn on_a_terminal(line: &str, dir: &std::path::Path) -> (std::process::ExitStatus
     (st, on_screen(&std::fs::read(&typescript).unwrap()))
 }
 
+/// `sim-system`'s exit: 0, or 5 when the headline names the periods a time-scaled run acted on a
+/// late or stale command (the README's exit table); anything else fails.
+fn assert_done_or_disturbed(code: Option<i32>, all: &str) {
+    match code {
+        Some(0) => {}
+        Some(5) => assert!(all.contains("periods disturbed"), "exit 5 without the disturbed periods named:\n{all}"),
+        other => panic!("exit {other:?}:\n{all}"),
+    }
+}
+
 #[test]
 fn a_long_run_on_a_terminal_shows_a_progress_bar_with_the_logs_above_it_whole() {
     let _g = serial();
@@ -394,7 +404,8 @@ fn a_long_run_on_a_terminal_shows_a_progress_bar_with_the_logs_above_it_whole() 
         format!("{} --robot {robot} --duration-s 40 --no-record --out {}", bin("sim-system").display(), out.display());
     let (st, screen) = on_a_terminal(&line, dir.path());
     let all = screen.join("\n");
-    assert_eq!(st.code(), Some(0), "{all}");
+    // a time-scaled run on a loaded host may act on a late command: exit 5, said in the headline
+    assert_done_or_disturbed(st.code(), &all);
     assert!(screen.iter().any(|l| l.contains("/40 s simulated")), "a bar on the terminal:\n{all}");
     // the children's logs pass through the launcher whole, above the bar, none lost
     for whole in [
@@ -408,7 +419,7 @@ fn a_long_run_on_a_terminal_shows_a_progress_bar_with_the_logs_above_it_whole() 
     // not on a terminal: no bar
     let o =
         output("sim-system", &["--robot", &robot, "--duration-s", "40", "--no-record", "--out", out.to_str().unwrap()]);
-    assert_eq!(o.status.code(), Some(0));
+    assert_done_or_disturbed(o.status.code(), &format!("{}{}", text(&o.stdout), text(&o.stderr)));
     assert!(!text(&o.stderr).contains("s simulated"), "{}", text(&o.stderr));
     assert!(text(&o.stderr).contains("controller ready"), "the children's logs as before");
 }
@@ -464,7 +475,8 @@ fn mission_send_wait_on_a_terminal_shows_one_progress_bar() {
     let line = format!("{} --robot {robot} send --path 1.5,0 --name bar --wait", bin("mission").display());
     let (st, screen) = on_a_terminal(&line, dir.path());
     let all = screen.join("\n");
-    assert_eq!(st.code(), Some(0), "{all}");
+    // a time-scaled run on a loaded host may act on a late command: exit 5, said in the headline
+    assert_done_or_disturbed(st.code(), &all);
     // the bar: its message names the mission and the time left; it was redrawn as it moved
     let bars = screen.iter().filter(|l| l.contains("% mission ") && l.contains("s left")).count();
     assert!(bars >= 2, "a bar on the terminal:\n{all}");
