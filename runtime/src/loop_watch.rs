@@ -70,7 +70,11 @@ impl LoopWatch {
         let s = shared.clone();
         let thread = std::thread::Builder::new()
             .name(format!("{process}-loop-watch"))
-            .spawn(move || watch(process, stages, limits, &stop, &s))
+            .spawn(move || {
+                // beside the loop, not on its core: a loop that spins there does not starve it
+                crate::realtime::off_the_loop();
+                watch(process, stages, limits, &stop, &s)
+            })
             .ok();
         if thread.is_none() {
             tracing::warn!(process, "could not start the loop watch thread: the loop runs unwatched");

@@ -78,6 +78,16 @@ impl RtArgs {
     /// fails: each option it cannot apply is a warning naming what is missing.
     pub fn apply(&self, process: &str) -> Applied {
         let mut a = Applied::default();
+        if self.cpu.is_some() {
+            // the CPUs the process had, for its helper threads ([`off_the_loop`])
+            // SAFETY: sched_getaffinity writes the set we pass, of the size we pass.
+            unsafe {
+                let mut set: libc::cpu_set_t = std::mem::zeroed();
+                if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) == 0 {
+                    let _ = ORIGINAL_CPUS.set(CpuSet(set));
+                }
+            }
+        }
         if let Some(cpu) = self.cpu {
             let n = std::thread::available_parallelism().map_or(1, |n| n.get());
             // SAFETY: a zeroed cpu_set_t is the empty set; CPU_SET writes within it for
@@ -150,6 +160,35 @@ impl RtArgs {
             v.push("--mlock".into());
         }
         v
+    }
+}
+
+/// The affinity a process had before `--cpu` pinned it.
+struct CpuSet(libc::cpu_set_t);
+
+// SAFETY: a cpu_set_t is a plain bit array.
+unsafe impl Sync for CpuSet {}
+unsafe impl Send for CpuSet {}
+
+static ORIGINAL_CPUS: std::sync::OnceLock<CpuSet> = std::sync::OnceLock::new();
+
+/// For a helper thread of a real-time process (the janitor, the loop's watch), called first
+/// in the thread: it leaves what it inherited from the loop's thread, SCHED_FIFO and the pinned
+/// CPU, for SCHED_OTHER on the CPUs the process had before `--cpu`. Its work (removing a dead
+/// peer's files, logging) then never preempts the loop on the loop's core, and a loop that
+/// spins on its core does not starve the watch that would name it. Nothing to do (and
+/// nothing done) when the process applied no real-time option.
+pub fn off_the_loop() {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: sched_getscheduler and sched_setscheduler on the calling thread (0), with a
+    // valid sched_param; sched_setaffinity with a set of the size we pass.
+    unsafe {
+        if libc::sched_getscheduler(0) == libc::SCHED_FIFO {
+            libc::sched_setscheduler(0, libc::SCHED_OTHER, &param);
+        }
+        if let Some(set) = ORIGINAL_CPUS.get() {
+            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set.0);
+        }
     }
 }
 

@@ -143,6 +143,46 @@ fn real_time_options_without_their_privilege_warn_and_run_on() {
     assert!(stderr.contains("plant-sim running in real time") && stderr.contains("robot at rest"), "ran on:\n{stderr}");
 }
 
+/// A real-time process's helper threads (the janitor that removes dead peers' files, the loop's
+/// watch) leave the loop's SCHED_FIFO priority and pinned core: a storm of tools killed with -9
+/// gives the janitor work, and it must not preempt the loop on its core (issue 28).
+#[test]
+fn the_helper_threads_of_a_real_time_process_run_off_the_loops_core() {
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 || std::thread::available_parallelism().map_or(1, |n| n.get()) < 2 {
+        eprintln!("skipped: SCHED_FIFO and a second CPU need root and two cores");
+        return;
+    }
+    let dir = TempDir::new("rt-threads");
+    let robot = robot_id("rtthreads");
+    let mut plant = Proc::spawn(
+        "plant-sim",
+        &bin("plant-sim"),
+        &["run", "--robot", &robot, "--duration-s", "3", "--rt-priority", "60", "--cpu", "1"],
+        dir.path(),
+    );
+    plant.wait_for("plant-sim running in real time", Duration::from_secs(10));
+    std::thread::sleep(Duration::from_millis(300));
+    let mut threads = vec![];
+    for t in std::fs::read_dir(format!("/proc/{}/task", plant.pid())).unwrap().flatten() {
+        let comm = std::fs::read_to_string(t.path().join("comm")).unwrap_or_default().trim().to_string();
+        let status = std::fs::read_to_string(t.path().join("status")).unwrap_or_default();
+        let cpus = status.lines().find_map(|l| l.strip_prefix("Cpus_allowed_list:")).unwrap_or("").trim().to_string();
+        // sched: the policy is field 41 of stat (after the comm in parentheses: index 38)
+        let stat = std::fs::read_to_string(t.path().join("stat")).unwrap_or_default();
+        let policy: u32 = stat.rsplit(')').next().and_then(|r| r.split_whitespace().nth(38)?.parse().ok()).unwrap_or(99);
+        threads.push((comm, cpus, policy));
+    }
+    let _ = plant.wait_exit(Duration::from_secs(10));
+    let loop_thread = threads.iter().find(|t| t.0 == "plant-sim").unwrap_or_else(|| panic!("{threads:?}"));
+    assert_eq!((loop_thread.1.as_str(), loop_thread.2), ("1", 1), "the loop: SCHED_FIFO (1) on CPU 1: {threads:?}");
+    for helper in ["janit", "loop-"] {
+        let t = threads.iter().find(|t| t.0.contains(helper)).unwrap_or_else(|| panic!("no {helper} thread: {threads:?}"));
+        assert_eq!(t.2, 0, "{} under SCHED_OTHER (0): {threads:?}", t.0);
+        assert_ne!(t.1, "1", "{} not pinned to the loop's CPU: {threads:?}", t.0);
+    }
+}
+
 #[test]
 fn the_systemd_units_verify_and_bind_the_controller_to_the_bridge() {
     let deploy = workspace_root().join("deploy");

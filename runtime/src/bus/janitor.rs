@@ -24,6 +24,8 @@ impl Janitor {
         let thread = std::thread::Builder::new()
             .name(role.clone())
             .spawn(move || {
+                // not at the loop's priority, not on its core
+                crate::realtime::off_the_loop();
                 let Ok(bus) = Bus::open(&robot, &role) else { return };
                 let mut next = std::time::Instant::now() + every;
                 while !st.load(Ordering::Relaxed) {

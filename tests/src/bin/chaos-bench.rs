@@ -1,0 +1,450 @@
+//! `chaos-bench`: whether what other processes do on a robot's bus can stall its loops (issue
+//! 28). One robot runs in real time (`sim-system --time-scale 1`: `plant-sim` and `controller`
+//! at the built-in scenario's 10 Hz, no recorder of its own) and, in interleaved phases of equal
+//! length, nothing else happens (quiet) or a storm of bystanders does:
+//!
+//! - `mission status` every 50 ms;
+//! - a `recorder` and a `viewer` started and stopped (SIGINT) every second;
+//! - a Foxglove client connecting to a standing viewer and leaving at 20 Hz;
+//! - a `mission status` SIGSTOPped 1-20 ms after it started (in the middle of connecting) every
+//!   second, left stopped 2 s, then killed;
+//! - a `mission status` killed with -9 2-40 ms after it started (mid-request) every 200 ms;
+//! - a `mission status` of another user (`nobody`, through `setpriv`; root only) every second:
+//!   refused at start;
+//! - 1000 mission requests per second from one client.
+//!
+//! For each phase it reports, from the plant's log (every period it published a state): the
+//! periods, those not answered within their period, and the state-to-command latency's p50 /
+//! p99 / max; for the storms, the ratio of their p99 to the quiet phases' p99 in the same run.
+//! Target (issue 28): no unanswered period, the storms' p99 within 1.5x of the quiet phases'.
+//!
+//! `cargo build --release && target/release/chaos-bench` (3 rounds of 10 s quiet + 10 s storm);
+//! `--json` prints one JSON object (the test's short version reads it).
+
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use clap::Parser;
+use system_tests::{bin, robot_id, Csv, Proc, TempDir};
+
+#[derive(Parser, Debug)]
+#[command(name = "chaos-bench", version, about = "A robot's loops in quiet phases and in storms of bystanders on its bus")]
+struct Cli {
+    /// Seconds per phase.
+    #[arg(long, default_value_t = 10.0)]
+    phase_s: f64,
+    /// Rounds of one quiet phase and one storm.
+    #[arg(long, default_value_t = 3)]
+    rounds: u32,
+    /// The plant's period [ms] (the controller answers each state): 10 ms gives a phase of 10 s
+    /// a thousand periods, enough for a p99 that is not one period's luck.
+    #[arg(long, default_value_t = 10.0)]
+    period_ms: f64,
+    /// Seconds before the first phase (the processes starting).
+    #[arg(long, default_value_t = 4.0)]
+    warmup_s: f64,
+    /// Run the robot's processes at normal priority, unpinned (default: SCHED_FIFO on CPU 1,
+    /// memory locked, as `deploy/pioneer.env.example` has it).
+    #[arg(long)]
+    no_rt: bool,
+    /// Which bystanders storm (default: all): status, recorder-viewer, client, sigstop, kill,
+    /// outsider, flood; one at a time finds which of them a tail comes from.
+    #[arg(long, value_delimiter = ',', default_value = "status,recorder-viewer,client,sigstop,kill,outsider,flood")]
+    bystanders: Vec<String>,
+    /// One JSON object instead of the markdown table.
+    #[arg(long)]
+    json: bool,
+    /// Where the binaries are (default: next to this one, or built by cargo under cargo).
+    #[arg(long)]
+    bin_dir: Option<PathBuf>,
+}
+
+/// What the bystanders did in the storms, summed.
+#[derive(Default)]
+struct Counts {
+    status_runs: AtomicU64,
+    status_ok: AtomicU64,
+    recorders: AtomicU64,
+    viewers: AtomicU64,
+    clients: AtomicU64,
+    clients_upgraded: AtomicU64,
+    stopped: AtomicU64,
+    killed: AtomicU64,
+    outsider_runs: AtomicU64,
+    outsider_refused: AtomicU64,
+    flood_sent: AtomicU64,
+    flood_failed: AtomicU64,
+}
+
+fn add(c: &AtomicU64) {
+    c.fetch_add(1, Relaxed);
+}
+
+/// A small jitter source (no need for a good one).
+struct Jitter(u64);
+
+impl Jitter {
+    fn ms(&mut self, lo: u64, hi: u64) -> Duration {
+        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        Duration::from_millis(lo + (self.0 >> 33) % (hi - lo + 1))
+    }
+}
+
+fn quiet(cmd: &mut Command) -> &mut Command {
+    cmd.stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::null())
+}
+
+fn status(robot: &str) -> Command {
+    let mut c = Command::new(bin("mission"));
+    c.args(["--robot", robot, "--timeout-s", "1", "status"]);
+    quiet(&mut c);
+    c
+}
+
+fn signal(child: &Child, sig: i32) {
+    // SAFETY: kill(2) on a child we have not reaped yet.
+    unsafe { libc::kill(child.id() as i32, sig) };
+}
+
+/// Reaps the children that ended; `ok` counts those that exited 0.
+fn reap(children: &mut Vec<Child>, ok: &AtomicU64) {
+    children.retain_mut(|c| match c.try_wait() {
+        Ok(Some(st)) => {
+            if st.success() {
+                add(ok);
+            }
+            false
+        }
+        Ok(None) => true,
+        Err(_) => false,
+    });
+}
+
+/// Stops a child with SIGINT, or SIGKILL after 3 s.
+fn stop(mut c: Child) {
+    signal(&c, libc::SIGINT);
+    let until = Instant::now() + Duration::from_secs(3);
+    while Instant::now() < until {
+        if let Ok(Some(_)) = c.try_wait() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let _ = c.kill();
+    let _ = c.wait();
+}
+
+/// A viewer on a free port, and that port once it says it serves.
+fn viewer(robot: &str, dir: &Path, n: u64) -> Option<(Child, u16)> {
+    let log = dir.join(format!("viewer-{n}.stderr"));
+    let child = Command::new(bin("viewer"))
+        .args(["--robot", robot, "--port", "0"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(&log).ok()?)
+        .spawn()
+        .ok()?;
+    let until = Instant::now() + Duration::from_secs(5);
+    while Instant::now() < until {
+        let text = std::fs::read_to_string(&log).unwrap_or_default();
+        if let Some(port) = text.split("ws://127.0.0.1:").nth(1).and_then(|s| s.split(' ').next()?.parse().ok()) {
+            return Some((child, port));
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    stop(child);
+    None
+}
+
+/// A Foxglove client's opening handshake; whether the viewer upgraded the connection.
+fn client(port: u16) -> bool {
+    let Ok(mut s) = std::net::TcpStream::connect(("127.0.0.1", port)) else { return false };
+    let _ = s.set_read_timeout(Some(Duration::from_millis(500)));
+    let req = format!(
+        "GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n\
+         Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\
+         Sec-WebSocket-Protocol: foxglove.websocket.v1\r\n\r\n"
+    );
+    if s.write_all(req.as_bytes()).is_err() {
+        return false;
+    }
+    let mut buf = [0u8; 512];
+    let n = s.read(&mut buf).unwrap_or(0);
+    String::from_utf8_lossy(&buf[..n]).starts_with("HTTP/1.1 101")
+}
+
+/// One storm until `end`: every bystander in a thread of its own.
+fn storm(robot: &str, dir: &Path, end: Instant, counts: &Arc<Counts>, round: u32, only: &[String]) {
+    // SAFETY: geteuid has no preconditions.
+    let root = unsafe { libc::geteuid() } == 0 && Command::new("setpriv").arg("--version").output().is_ok();
+    let on = |k: &str| only.iter().any(|o| o == k);
+    std::thread::scope(|s| {
+        on("status").then(|| s.spawn(|| {
+            let mut running = vec![];
+            while Instant::now() < end {
+                if let Ok(c) = status(robot).spawn() {
+                    running.push(c);
+                    add(&counts.status_runs);
+                }
+                reap(&mut running, &counts.status_ok);
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            running.into_iter().for_each(stop);
+        }));
+        on("recorder-viewer").then(|| s.spawn(|| {
+            let mut n = 0;
+            while Instant::now() < end {
+                let out = dir.join(format!("rec-{round}-{n}"));
+                let rec = quiet(Command::new(bin("recorder")).args(["--robot", robot, "--out"]).arg(&out)).spawn();
+                let view = viewer(robot, dir, round as u64 * 1000 + n);
+                add(&counts.recorders);
+                add(&counts.viewers);
+                std::thread::sleep(Duration::from_secs(1));
+                rec.into_iter().for_each(stop);
+                view.into_iter().for_each(|(c, _)| stop(c));
+                n += 1;
+            }
+        }));
+        on("client").then(|| s.spawn(|| {
+            let Some((standing, port)) = viewer(robot, dir, round as u64 * 1000 + 999) else { return };
+            while Instant::now() < end {
+                add(&counts.clients);
+                if client(port) {
+                    add(&counts.clients_upgraded);
+                }
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            stop(standing);
+        }));
+        on("sigstop").then(|| s.spawn(|| {
+            let mut j = Jitter(round as u64 + 7);
+            let mut held: Vec<(Instant, Child)> = vec![];
+            while Instant::now() < end {
+                if let Ok(c) = status(robot).spawn() {
+                    std::thread::sleep(j.ms(1, 20));
+                    signal(&c, libc::SIGSTOP);
+                    add(&counts.stopped);
+                    held.push((Instant::now(), c));
+                }
+                std::thread::sleep(Duration::from_secs(1));
+                held.retain_mut(|(at, c)| {
+                    let keep = at.elapsed() < Duration::from_secs(2);
+                    if !keep {
+                        let _ = c.kill();
+                        let _ = c.wait();
+                    }
+                    keep
+                });
+            }
+            for (_, mut c) in held {
+                let _ = c.kill();
+                let _ = c.wait();
+            }
+        }));
+        on("kill").then(|| s.spawn(|| {
+            let mut j = Jitter(round as u64 + 11);
+            while Instant::now() < end {
+                if let Ok(mut c) = status(robot).spawn() {
+                    std::thread::sleep(j.ms(2, 40));
+                    let _ = c.kill();
+                    let _ = c.wait();
+                    add(&counts.killed);
+                }
+                std::thread::sleep(Duration::from_millis(200));
+            }
+        }));
+        if root && on("outsider") {
+            s.spawn(|| {
+                while Instant::now() < end {
+                    let o = Command::new("setpriv")
+                        .args(["--reuid=65534", "--regid=65534", "--clear-groups", "--"])
+                        .arg(bin("mission"))
+                        .args(["--robot", robot, "--timeout-s", "1", "status"])
+                        .stdin(Stdio::null())
+                        .output();
+                    add(&counts.outsider_runs);
+                    // refused at start, naming the user it runs as (the root it cannot write, or
+                    // the robot's node directory of another user)
+                    if o.is_ok_and(|o| !o.status.success() && String::from_utf8_lossy(&o.stderr).contains("uid 65534")) {
+                        add(&counts.outsider_refused);
+                    }
+                    std::thread::sleep(Duration::from_secs(1));
+                }
+            });
+        }
+        on("flood").then(|| s.spawn(|| {
+            let Ok(bus) = runtime::Bus::open(robot, &format!("chaos-flood-{round}")) else { return };
+            let Ok(client) = bus.mission_client() else { return };
+            let mut next = Instant::now();
+            let mut id = 0u64;
+            while Instant::now() < end {
+                id += 1;
+                let req = shared_types::mission::MissionRequest::simple(id, shared_types::mission::op::STATUS);
+                match client.ask(&req) {
+                    Ok(()) => add(&counts.flood_sent),
+                    Err(_) => add(&counts.flood_failed),
+                }
+                next += Duration::from_millis(1);
+                std::thread::sleep(next.saturating_duration_since(Instant::now()));
+            }
+        }));
+    });
+}
+
+/// One phase's figures.
+#[derive(Debug, Clone, Default)]
+struct Phase {
+    storm: bool,
+    from_ns: u64,
+    to_ns: u64,
+    periods: u64,
+    unanswered: u64,
+    lat: Vec<f64>,
+}
+
+impl Phase {
+    fn q(&self, q: f64) -> f64 {
+        let mut l = self.lat.clone();
+        l.sort_by(f64::total_cmp);
+        l.get(((l.len() as f64 * q) as usize).min(l.len().saturating_sub(1))).copied().unwrap_or(f64::NAN)
+    }
+    fn max(&self) -> f64 {
+        self.lat.iter().copied().fold(f64::NAN, f64::max)
+    }
+    fn merged(phases: &[Phase], storm: bool) -> Phase {
+        let mut m = Phase { storm, ..Phase::default() };
+        for p in phases.iter().filter(|p| p.storm == storm) {
+            (m.periods, m.unanswered) = (m.periods + p.periods, m.unanswered + p.unanswered);
+            m.lat.extend(&p.lat);
+        }
+        m
+    }
+}
+
+/// Every period of the plant's log that falls in a phase.
+fn read_phases(log: &Csv, phases: &mut [Phase]) {
+    let (l, at, seq) = (log.col("latency_us"), log.col("mono_ns"), log.col("state_seq"));
+    let mut last_seq = None;
+    for r in &log.rows {
+        // a stretch's second row (its command went stale) repeats the state's seq
+        let first = last_seq != Some(&r[seq]);
+        last_seq = Some(&r[seq]);
+        let Ok(t) = r[at].parse::<u64>() else { continue };
+        let Some(p) = phases.iter_mut().find(|p| (p.from_ns..p.to_ns).contains(&t)) else { continue };
+        if !first {
+            continue;
+        }
+        p.periods += 1;
+        match r[l].parse::<f64>() {
+            Ok(v) => p.lat.push(v),
+            Err(_) => p.unanswered += 1,
+        }
+    }
+}
+
+fn main() {
+    let cli = Cli::parse();
+    if let Some(d) = &cli.bin_dir {
+        system_tests::set_bin_dir(d.clone());
+    }
+    let _ = bin("sim-system");
+    let dir = TempDir::new("chaos");
+    let robot = robot_id("chaos");
+    let out = dir.path().join("out");
+    let total = cli.warmup_s + 2.0 * cli.rounds as f64 * cli.phase_s + 3.0;
+    let d = total.to_string();
+    std::fs::create_dir_all(&out).expect("the output folder");
+    let (plant_log, ctl_log) = (out.join("plant.csv"), out.join("controller.csv"));
+    let rt = |prio: &'static str| if cli.no_rt { vec![] } else { vec!["--rt-priority", prio, "--cpu", "1", "--mlock"] };
+    let period = cli.period_ms.to_string();
+    let mut args =
+        vec!["run", "--robot", &robot, "--time-scale", "1", "--period-ms", &period, "--duration-s", &d, "--json", "--log"];
+    args.push(plant_log.to_str().unwrap());
+    args.extend(rt("80"));
+    let mut plant = Proc::spawn("plant-sim", &bin("plant-sim"), &args, dir.path());
+    let mut args = vec!["run", "--robot", &robot, "--json", "--log", ctl_log.to_str().unwrap()];
+    args.extend(rt("70"));
+    let mut ctl = Proc::spawn("controller", &bin("controller"), &args, dir.path());
+    std::thread::sleep(Duration::from_secs_f64(cli.warmup_s));
+    let counts = Arc::new(Counts::default());
+    let mut phases = vec![];
+    for round in 0..cli.rounds {
+        for is_storm in [false, true] {
+            let from_ns = runtime::clock::monotonic_ns();
+            let end = Instant::now() + Duration::from_secs_f64(cli.phase_s);
+            if is_storm {
+                storm(&robot, dir.path(), end, &counts, round, &cli.bystanders);
+            }
+            std::thread::sleep(end.saturating_duration_since(Instant::now()));
+            phases.push(Phase { storm: is_storm, from_ns, to_ns: runtime::clock::monotonic_ns(), ..Phase::default() });
+        }
+    }
+    let exit = plant.wait_exit(Duration::from_secs_f64(total + 60.0)).and_then(|s| s.code());
+    ctl.interrupt();
+    let _ = ctl.wait_exit(Duration::from_secs(10));
+    let log_path = plant_log;
+    if !log_path.exists() {
+        eprintln!("chaos-bench: no plant log at {} (plant-sim exit {exit:?}):\n{}", log_path.display(), plant.stderr());
+        std::process::exit(1);
+    }
+    let warnings: Vec<String> = [&plant, &ctl]
+        .iter()
+        .flat_map(|p| p.stderr().lines().filter(|l| l.contains("\"WARN\"")).map(str::to_string).collect::<Vec<_>>())
+        .collect();
+    read_phases(&Csv::read(&log_path), &mut phases);
+    let (q, s) = (Phase::merged(&phases, false), Phase::merged(&phases, true));
+    let c = |a: &AtomicU64| a.load(Relaxed);
+    let bystanders = serde_json::json!({
+        "status_runs": c(&counts.status_runs), "status_ok": c(&counts.status_ok),
+        "recorders": c(&counts.recorders), "viewers": c(&counts.viewers),
+        "clients": c(&counts.clients), "clients_upgraded": c(&counts.clients_upgraded),
+        "stopped": c(&counts.stopped), "killed": c(&counts.killed),
+        "outsider_runs": c(&counts.outsider_runs), "outsider_refused": c(&counts.outsider_refused),
+        "flood_sent": c(&counts.flood_sent), "flood_failed": c(&counts.flood_failed),
+    });
+    let figures = |p: &Phase| {
+        serde_json::json!({"periods": p.periods, "unanswered": p.unanswered, "p50_us": p.q(0.5), "p99_us": p.q(0.99), "max_us": p.max()})
+    };
+    if cli.json {
+        let each: Vec<_> = phases.iter().map(|p| (if p.storm { "storm" } else { "quiet" }, figures(p))).collect();
+        println!(
+            "{}",
+            serde_json::json!({
+                "quiet": figures(&q), "storm": figures(&s), "p99_ratio": s.q(0.99) / q.q(0.99),
+                "phases": each, "bystanders": bystanders, "exit": exit, "rt": !cli.no_rt,
+                "warnings": warnings,
+            })
+        );
+        return;
+    }
+    println!("| phase | periods | unanswered | latency p50 / p99 / max [us] | p99 / quiet p99 |");
+    println!("|---|---|---|---|---|");
+    let row = |name: String, p: &Phase| {
+        println!(
+            "| {name} | {} | {} | {:.0} / {:.0} / {:.0} | {:.2} |",
+            p.periods,
+            p.unanswered,
+            p.q(0.5),
+            p.q(0.99),
+            p.max(),
+            p.q(0.99) / q.q(0.99)
+        )
+    };
+    for (i, p) in phases.iter().enumerate() {
+        row(format!("{} {}", if p.storm { "storm" } else { "quiet" }, i / 2 + 1), p);
+    }
+    row("all quiet".into(), &q);
+    row("all storms".into(), &s);
+    println!("bystanders: {bystanders}");
+    for w in &warnings {
+        println!("warning from the robot's processes: {w}");
+    }
+    println!(
+        "(robot {}; plant-sim exit {exit:?}; latency: state published to its answer received, as the plant logs it)",
+        if cli.no_rt { "at normal priority" } else { "SCHED_FIFO on CPU 1" }
+    );
+}
