@@ -1,7 +1,7 @@
 //! A tap on a robot's services: a subscriber to each (state, commands, telemetry,
-//! diagnostics, ranges, the controller's snapshots) and the wake-up on new states, drained as
-//! [`Record`]s. The recorder and the
-//! live view both read the bus through it.
+//! diagnostics, ranges, the controller's snapshots) and the wake-up once a period's messages
+//! are out (`records_ready`), drained as [`Record`]s. The recorder and the live view both read
+//! the bus through it.
 
 use std::time::Duration;
 
@@ -22,7 +22,8 @@ pub struct Tap {
     ranges: RangesSubscriber,
     /// The controller's snapshots (the recorder's tap only: the service takes few subscribers).
     snap: Option<SnapshotSubscriber>,
-    /// The wake-up on new states (taken out by a process that waits on many taps at once).
+    /// The wake-up once a period's messages are out (`records_ready`, notified by the robot
+    /// side's loop after the period's answer; taken out by a process that waits on many taps).
     wake: Option<WakeupListener>,
 }
 
@@ -36,7 +37,7 @@ impl Tap {
             diag: bus.diagnostics_subscriber(TAP_BUFFER)?,
             ranges: bus.ranges_subscriber(RANGES_BUFFER)?,
             snap: None,
-            wake: Some(bus.state_ready_listener()?),
+            wake: Some(bus.records_ready_listener()?),
         })
     }
 
@@ -45,7 +46,7 @@ impl Tap {
         Ok(Tap { snap: Some(bus.snapshot_subscriber()?), ..Tap::open(bus)? })
     }
 
-    /// Waits for a new state, at most `timeout` (at once when the wake-up was taken).
+    /// Waits for a period's messages, at most `timeout` (at once when the wake-up was taken).
     pub fn wait(&self, timeout: Duration) -> Result<(), BusError> {
         match &self.wake {
             Some(w) => w.wait(timeout).map(|_| ()),
@@ -53,7 +54,7 @@ impl Tap {
         }
     }
 
-    /// Takes the wake-up on new states out, to wait on it with others (a
+    /// Takes the wake-up out, to wait on it with others (a
     /// [`runtime::bus::WakeSet`]); [`Tap::wait`] returns at once afterwards.
     pub fn take_wake(&mut self) -> Option<WakeupListener> {
         self.wake.take()

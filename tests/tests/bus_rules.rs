@@ -246,15 +246,15 @@ fn absurd_or_misstamped_commands_from_a_stray_publisher_stop_the_robot() {
     assert!(p.stderr().contains("implausible command"), "{}", p.stderr());
 }
 
-/// The recorder's wait over many robots (`runtime::bus::WakeSet`): it says which robot's state
-/// woke it, drains that wake-up (the next wait blocks again), and times out when none came.
+/// The recorder's wait over many robots (`runtime::bus::WakeSet`, on each robot's
+/// `records_ready`): it says which robot's period woke it, drains that wake-up (the next wait blocks again), and times out when none came.
 #[test]
 fn a_wake_set_names_the_robots_whose_states_woke_it() {
     let _g = serial();
     let robots: Vec<String> = (0..3).map(|i| robot_id(&format!("wakeset{i}"))).collect();
     let buses: Vec<Bus> = robots.iter().map(|r| Bus::open(r, "harness").unwrap()).collect();
-    let notifiers: Vec<_> = buses.iter().map(|b| b.state_ready_notifier().unwrap()).collect();
-    let listeners: Vec<_> = buses.iter().map(|b| b.state_ready_listener().unwrap()).collect();
+    let notifiers: Vec<_> = buses.iter().map(|b| b.records_ready_notifier().unwrap()).collect();
+    let listeners: Vec<_> = buses.iter().map(|b| b.records_ready_listener().unwrap()).collect();
     let set = runtime::bus::WakeSet::new().unwrap();
     let attached = set.attach(&listeners).unwrap();
     assert_eq!(attached.len(), 3);

@@ -257,3 +257,37 @@ fn tools_of_another_user_do_not_stall_the_loops() {
     assert!(err.contains("could not be connected") && err.contains("uid 0 (root)"), "named with the user: {err}");
     assert!(!err.contains("origin="), "no dump of iceoryx2's structures: {err}");
 }
+
+/// The bystander storm (`chaos-bench`, short): the robot answers every period of its storms
+/// while every kind of bystander did what it does: `mission status` runs, recorders and viewers
+/// come and go, Foxglove clients connect, tools are SIGSTOPped mid-connect and killed with -9
+/// mid-request, another user's tool is refused, and a client floods mission requests. The p99
+/// against the quiet phases is the bench's figure, not asserted here (a timing on a shared VM).
+#[test]
+fn a_storm_of_bystanders_leaves_no_period_unanswered() {
+    let o = output("chaos-bench", &["--rounds", "1", "--phase-s", "4", "--period-ms", "20", "--json"]);
+    let (stdout, stderr) = (text(&o.stdout), text(&o.stderr));
+    assert!(o.status.success(), "{stdout}\n{stderr}");
+    let r: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("{e}: {stdout}"));
+    assert_eq!(r["exit"], 0, "the plant ran to its end: {r}");
+    // 4 s at 50 Hz in each phase, give or take the storm's own end
+    for phase in ["quiet", "storm"] {
+        assert!(r[phase]["periods"].as_u64().unwrap_or(0) >= 180, "{phase}: {r}");
+    }
+    assert_eq!(r["storm"]["unanswered"], 0, "every period of the storm answered: {r}");
+    let b = &r["bystanders"];
+    // the loop's wake-up on a new state reaches the controller only: the tools wait for the
+    // period's records, notified after the answer (waking a process on the other core took
+    // the plant's loop up to 10 ms on this VM)
+    assert_eq!(b["state_listeners_max"], 1, "only the controller listens for states: {b}");
+    let n = |k: &str| b[k].as_u64().unwrap_or(0);
+    assert!(n("status_runs") >= 40 && n("status_ok") >= 30, "mission status every 50 ms, answered: {b}");
+    assert!(n("recorders") >= 3 && n("viewers") >= 3, "a recorder and a viewer every second: {b}");
+    assert!(n("clients") >= 40 && n("clients_upgraded") == n("clients"), "viewer clients at 20 Hz, each served: {b}");
+    assert!(n("stopped") >= 3 && n("killed") >= 15, "tools stopped mid-connect and killed mid-request: {b}");
+    assert!(n("flood_sent") >= 3000, "1000 mission requests a second: {b}");
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } == 0 {
+        assert!(n("outsider_runs") >= 3 && n("outsider_refused") == n("outsider_runs"), "another user refused: {b}");
+    }
+}

@@ -120,8 +120,12 @@ fn iox<E: core::fmt::Debug>(context: impl Into<String>) -> impl FnOnce(E) -> Bus
 pub struct ServiceNames {
     /// Robot states (plant-sim or bridge -> controller, recorders).
     pub state: String,
-    /// "A new state was published" event.
+    /// "A new state was published" event: the controller's wake-up, on the loop's critical path.
     pub state_ready: String,
+    /// "The period's messages are out" event: the tools' wake-up (recorder, viewer), notified by
+    /// the robot side's loop once the period's command is in (or its wait ended), so that waking
+    /// a tool on another core never delays the controller's answer.
+    pub records_ready: String,
     /// Velocity commands (controller -> plant-sim or bridge).
     pub command: String,
     /// "A new command was published" event.
@@ -146,6 +150,7 @@ impl ServiceNames {
         Ok(Self {
             state: format!("{robot}/state"),
             state_ready: format!("{robot}/state/ready"),
+            records_ready: format!("{robot}/records/ready"),
             command: format!("{robot}/cmd"),
             command_ready: format!("{robot}/cmd/ready"),
             telemetry: format!("{robot}/telemetry"),
@@ -394,6 +399,18 @@ impl Bus {
         ))
     }
 
+    /// Notifier for "the period's messages are out" (the robot side's loop, after the answer).
+    pub fn records_ready_notifier(&self) -> Result<Wakeup, BusError> {
+        Ok(Wakeup(self.event(&self.names.records_ready)?.notifier_builder().create().map_err(iox("create notifier"))?))
+    }
+
+    /// Listener for "the period's messages are out" (a tool's wake-up).
+    pub fn records_ready_listener(&self) -> Result<WakeupListener, BusError> {
+        Ok(WakeupListener(
+            self.event(&self.names.records_ready)?.listener_builder().create().map_err(iox("create listener"))?,
+        ))
+    }
+
     /// Notifier for "a new command was published".
     pub fn command_ready_notifier(&self) -> Result<Wakeup, BusError> {
         Ok(Wakeup(self.event(&self.names.command_ready)?.notifier_builder().create().map_err(iox("create notifier"))?))
@@ -412,10 +429,16 @@ impl Bus {
         Ok(f.dynamic_config().number_of_subscribers())
     }
 
-    /// How many listen for new states (the controller's wake-up, a recorder's): a launcher
-    /// starts the plant once its controller listens, so that the first state is answered.
+    /// How many listen for new states (the controller's wake-up): a launcher starts the plant
+    /// once its controller listens, so that the first state is answered.
     pub fn state_listener_count(&self) -> Result<usize, BusError> {
         Ok(self.event(&self.names.state_ready)?.dynamic_config().number_of_listeners())
+    }
+
+    /// How many tools wait for the period's messages (a recorder, a viewer): a launcher starts
+    /// the plant once its recorder waits, so that the first state is recorded.
+    pub fn records_listener_count(&self) -> Result<usize, BusError> {
+        Ok(self.event(&self.names.records_ready)?.dynamic_config().number_of_listeners())
     }
 
     /// How many publishers the command service has (0: no controller connected).

@@ -51,10 +51,18 @@ struct Cli {
     /// memory locked, as `deploy/pioneer.env.example` has it).
     #[arg(long)]
     no_rt: bool,
+    /// With the real-time options, leave out `--mlock`.
+    #[arg(long)]
+    no_mlock: bool,
     /// Which bystanders storm (default: all): status, recorder-viewer, client, sigstop, kill,
-    /// outsider, flood; one at a time finds which of them a tail comes from.
+    /// outsider, flood; one at a time finds which of them a tail comes from. Not in the default:
+    /// viewer or recorder, one standing for the storm (no clients); cpu, a thread that burns CPU 0 half the time and touches nothing of the robot's (what
+    /// any load on the other core does to the loops on this VM).
     #[arg(long, value_delimiter = ',', default_value = "status,recorder-viewer,client,sigstop,kill,outsider,flood")]
     bystanders: Vec<String>,
+    /// Keep the robot's logs (plant.csv, controller.csv) and the bystanders' events there.
+    #[arg(long)]
+    keep: Option<PathBuf>,
     /// One JSON object instead of the markdown table.
     #[arg(long)]
     json: bool,
@@ -78,6 +86,19 @@ struct Counts {
     outsider_refused: AtomicU64,
     flood_sent: AtomicU64,
     flood_failed: AtomicU64,
+    /// The most processes seen listening for the robot's states (the loop's critical-path
+    /// wake-up: the controller only, whatever tools attach).
+    state_listeners_max: AtomicU64,
+    /// What each bystander did when (monotonic ns), for the spikes' neighbours.
+    events: std::sync::Mutex<Vec<(u64, &'static str)>>,
+}
+
+impl Counts {
+    fn event(&self, what: &'static str) {
+        if let Ok(mut e) = self.events.lock() {
+            e.push((runtime::clock::monotonic_ns(), what));
+        }
+    }
 }
 
 fn add(c: &AtomicU64) {
@@ -189,6 +210,7 @@ fn storm(robot: &str, dir: &Path, end: Instant, counts: &Arc<Counts>, round: u32
                 if let Ok(c) = status(robot).spawn() {
                     running.push(c);
                     add(&counts.status_runs);
+                    counts.event("mission status started");
                 }
                 reap(&mut running, &counts.status_ok);
                 std::thread::sleep(Duration::from_millis(50));
@@ -203,7 +225,9 @@ fn storm(robot: &str, dir: &Path, end: Instant, counts: &Arc<Counts>, round: u32
                 let view = viewer(robot, dir, round as u64 * 1000 + n);
                 add(&counts.recorders);
                 add(&counts.viewers);
+                counts.event("recorder and viewer started");
                 std::thread::sleep(Duration::from_secs(1));
+                counts.event("recorder and viewer stopped");
                 rec.into_iter().for_each(stop);
                 view.into_iter().for_each(|(c, _)| stop(c));
                 n += 1;
@@ -213,6 +237,7 @@ fn storm(robot: &str, dir: &Path, end: Instant, counts: &Arc<Counts>, round: u32
             let Some((standing, port)) = viewer(robot, dir, round as u64 * 1000 + 999) else { return };
             while Instant::now() < end {
                 add(&counts.clients);
+                counts.event("viewer client connected");
                 if client(port) {
                     add(&counts.clients_upgraded);
                 }
@@ -228,6 +253,7 @@ fn storm(robot: &str, dir: &Path, end: Instant, counts: &Arc<Counts>, round: u32
                     std::thread::sleep(j.ms(1, 20));
                     signal(&c, libc::SIGSTOP);
                     add(&counts.stopped);
+                    counts.event("tool SIGSTOPped");
                     held.push((Instant::now(), c));
                 }
                 std::thread::sleep(Duration::from_secs(1));
@@ -253,6 +279,7 @@ fn storm(robot: &str, dir: &Path, end: Instant, counts: &Arc<Counts>, round: u32
                     let _ = c.kill();
                     let _ = c.wait();
                     add(&counts.killed);
+                    counts.event("tool killed with -9");
                 }
                 std::thread::sleep(Duration::from_millis(200));
             }
@@ -267,6 +294,7 @@ fn storm(robot: &str, dir: &Path, end: Instant, counts: &Arc<Counts>, round: u32
                         .stdin(Stdio::null())
                         .output();
                     add(&counts.outsider_runs);
+                    counts.event("outsider ran");
                     // refused at start, naming the user it runs as (the root it cannot write, or
                     // the robot's node directory of another user)
                     if o.is_ok_and(|o| !o.status.success() && String::from_utf8_lossy(&o.stderr).contains("uid 65534")) {
@@ -276,6 +304,42 @@ fn storm(robot: &str, dir: &Path, end: Instant, counts: &Arc<Counts>, round: u32
                 }
             });
         }
+        on("viewer").then(|| s.spawn(|| {
+            let Some((standing, _)) = viewer(robot, dir, round as u64 * 1000 + 998) else { return };
+            std::thread::sleep(end.saturating_duration_since(Instant::now()));
+            stop(standing);
+        }));
+        on("recorder").then(|| s.spawn(|| {
+            let out = dir.join(format!("rec-standing-{round}"));
+            let rec = quiet(Command::new(bin("recorder")).args(["--robot", robot, "--out"]).arg(&out)).spawn();
+            std::thread::sleep(end.saturating_duration_since(Instant::now()));
+            rec.into_iter().for_each(stop);
+        }));
+        on("cpu").then(|| s.spawn(|| {
+            // SAFETY: a zeroed cpu_set_t is the empty set; CPU 0 is within it.
+            unsafe {
+                let mut set: libc::cpu_set_t = std::mem::zeroed();
+                libc::CPU_SET(0, &mut set);
+                libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+            }
+            let mut x = 0u64;
+            while Instant::now() < end {
+                let burn = Instant::now() + Duration::from_millis(5);
+                while Instant::now() < burn {
+                    x = std::hint::black_box(x.wrapping_mul(31).wrapping_add(1));
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        }));
+        s.spawn(|| {
+            let Ok(bus) = runtime::Bus::open(robot, &format!("chaos-probe-{round}")) else { return };
+            while Instant::now() < end {
+                if let Ok(n) = bus.state_listener_count() {
+                    counts.state_listeners_max.fetch_max(n as u64, Relaxed);
+                }
+                std::thread::sleep(Duration::from_millis(100));
+            }
+        });
         on("flood").then(|| s.spawn(|| {
             let Ok(bus) = runtime::Bus::open(robot, &format!("chaos-flood-{round}")) else { return };
             let Ok(client) = bus.mission_client() else { return };
@@ -304,6 +368,8 @@ struct Phase {
     periods: u64,
     unanswered: u64,
     lat: Vec<f64>,
+    /// When each of `lat` was published (monotonic ns).
+    at: Vec<u64>,
 }
 
 impl Phase {
@@ -320,6 +386,7 @@ impl Phase {
         for p in phases.iter().filter(|p| p.storm == storm) {
             (m.periods, m.unanswered) = (m.periods + p.periods, m.unanswered + p.unanswered);
             m.lat.extend(&p.lat);
+            m.at.extend(&p.at);
         }
         m
     }
@@ -340,10 +407,35 @@ fn read_phases(log: &Csv, phases: &mut [Phase]) {
         }
         p.periods += 1;
         match r[l].parse::<f64>() {
-            Ok(v) => p.lat.push(v),
+            Ok(v) => {
+                p.lat.push(v);
+                p.at.push(t);
+            }
             Err(_) => p.unanswered += 1,
         }
     }
+}
+
+/// The storms' periods slower than `over` [us], and the bystander events in the 30 ms before
+/// each, by kind (a spike with none is the VM's or the robot's own).
+fn tail(storms: &Phase, over: f64, events: &[(u64, &'static str)]) -> serde_json::Value {
+    let mut by_kind = std::collections::BTreeMap::<&str, u64>::new();
+    let mut spikes = 0;
+    for (&v, &t) in storms.lat.iter().zip(&storms.at) {
+        if v <= over {
+            continue;
+        }
+        spikes += 1;
+        let near: std::collections::BTreeSet<&str> =
+            events.iter().filter(|(e, _)| *e <= t && t - *e < 30_000_000).map(|(_, k)| *k).collect();
+        if near.is_empty() {
+            *by_kind.entry("none").or_default() += 1;
+        }
+        for k in near {
+            *by_kind.entry(k).or_default() += 1;
+        }
+    }
+    serde_json::json!({"over_us": over, "periods": spikes, "events_in_the_30_ms_before": by_kind})
 }
 
 fn main() {
@@ -359,7 +451,11 @@ fn main() {
     let d = total.to_string();
     std::fs::create_dir_all(&out).expect("the output folder");
     let (plant_log, ctl_log) = (out.join("plant.csv"), out.join("controller.csv"));
-    let rt = |prio: &'static str| if cli.no_rt { vec![] } else { vec!["--rt-priority", prio, "--cpu", "1", "--mlock"] };
+    let rt = |prio: &'static str| match (cli.no_rt, cli.no_mlock) {
+        (true, _) => vec![],
+        (false, true) => vec!["--rt-priority", prio, "--cpu", "1"],
+        (false, false) => vec!["--rt-priority", prio, "--cpu", "1", "--mlock"],
+    };
     let period = cli.period_ms.to_string();
     let mut args =
         vec!["run", "--robot", &robot, "--time-scale", "1", "--period-ms", &period, "--duration-s", &d, "--json", "--log"];
@@ -396,7 +492,19 @@ fn main() {
         .flat_map(|p| p.stderr().lines().filter(|l| l.contains("\"WARN\"")).map(str::to_string).collect::<Vec<_>>())
         .collect();
     read_phases(&Csv::read(&log_path), &mut phases);
+    if let Some(keep) = &cli.keep {
+        let _ = std::fs::create_dir_all(keep);
+        for f in ["plant.csv", "controller.csv"] {
+            let _ = std::fs::copy(out.join(f), keep.join(f));
+        }
+        let events = counts.events.lock().map(|e| e.clone()).unwrap_or_default();
+        let text: String = events.iter().map(|(t, k)| format!("{t},{k}\n")).collect();
+        let _ = std::fs::write(keep.join("events.csv"), format!("mono_ns,event\n{text}"));
+        let bounds: String = phases.iter().map(|p| format!("{},{},{}\n", p.from_ns, p.to_ns, p.storm)).collect();
+        let _ = std::fs::write(keep.join("phases.csv"), format!("from_ns,to_ns,storm\n{bounds}"));
+    }
     let (q, s) = (Phase::merged(&phases, false), Phase::merged(&phases, true));
+    let tail = tail(&s, 3.0 * q.q(0.99), &counts.events.lock().map(|e| e.clone()).unwrap_or_default());
     let c = |a: &AtomicU64| a.load(Relaxed);
     let bystanders = serde_json::json!({
         "status_runs": c(&counts.status_runs), "status_ok": c(&counts.status_ok),
@@ -405,6 +513,7 @@ fn main() {
         "stopped": c(&counts.stopped), "killed": c(&counts.killed),
         "outsider_runs": c(&counts.outsider_runs), "outsider_refused": c(&counts.outsider_refused),
         "flood_sent": c(&counts.flood_sent), "flood_failed": c(&counts.flood_failed),
+        "state_listeners_max": c(&counts.state_listeners_max),
     });
     let figures = |p: &Phase| {
         serde_json::json!({"periods": p.periods, "unanswered": p.unanswered, "p50_us": p.q(0.5), "p99_us": p.q(0.99), "max_us": p.max()})
@@ -415,7 +524,7 @@ fn main() {
             "{}",
             serde_json::json!({
                 "quiet": figures(&q), "storm": figures(&s), "p99_ratio": s.q(0.99) / q.q(0.99),
-                "phases": each, "bystanders": bystanders, "exit": exit, "rt": !cli.no_rt,
+                "phases": each, "bystanders": bystanders, "tail": tail, "exit": exit, "rt": !cli.no_rt,
                 "warnings": warnings,
             })
         );
@@ -440,6 +549,7 @@ fn main() {
     row("all quiet".into(), &q);
     row("all storms".into(), &s);
     println!("bystanders: {bystanders}");
+    println!("tail: {tail}");
     for w in &warnings {
         println!("warning from the robot's processes: {w}");
     }

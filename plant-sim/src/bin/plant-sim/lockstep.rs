@@ -17,7 +17,7 @@ pub fn run(
     s: &Settings,
     stop: &runtime::shutdown::Stop,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    let Parts { mut plant, state_pub, state_ready, cmd_sub, cmd_ready, mut log } = parts;
+    let Parts { mut plant, state_pub, state_ready, records_ready, cmd_sub, cmd_ready, mut log } = parts;
 
     let duration = s.duration_s.unwrap_or(s.loaded.scenario.duration_s);
     let n = (duration / s.period_s).round() as u64;
@@ -62,6 +62,8 @@ pub fn run(
                 WaitMode::BusyPoll => std::hint::spin_loop(),
             }
         };
+        // the tools, once the answer is in
+        records_ready.notify()?;
         if let Some(l) = &mut log {
             l.row(now_ns as f64 * 1e-9, state.seq, &true_state, &cmd, now_ns, None)?;
         }

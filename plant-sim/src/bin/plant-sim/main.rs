@@ -114,6 +114,8 @@ pub struct Parts {
     pub plant: plant_sim::Plant,
     pub state_pub: runtime::bus::StatePublisher,
     pub state_ready: runtime::bus::Wakeup,
+    /// The tools' wake-up, notified once the period's answer is in (`runtime::bus` `records_ready`).
+    pub records_ready: runtime::bus::Wakeup,
     pub cmd_sub: runtime::bus::CommandSubscriber,
     pub cmd_ready: runtime::bus::WakeupListener,
     pub log: Option<plant_sim::state_log::StateLog>,
@@ -126,6 +128,7 @@ impl Parts {
             plant: plant_sim::Plant::new(&run.plant, run.controller.a)?,
             state_pub: bus.state_publisher()?,
             state_ready: bus.state_ready_notifier()?,
+            records_ready: bus.records_ready_notifier()?,
             cmd_sub: bus.command_subscriber(8)?,
             cmd_ready: bus.command_ready_listener()?,
             log: s.log.as_deref().map(|p| plant_sim::state_log::StateLog::create(p, run.controller.a)).transpose()?,

@@ -26,6 +26,7 @@ runtime::loop_stages! {
     CONNECT = "update the state's connections",
     WAIT_COMMAND = "wait for the command",
     RECEIVE = "receive the commands",
+    NOTIFY_TOOLS = "notify the tools",
     REPORT = "flush the log and report",
     CLOSE = "close the log and the ports",
 }
@@ -36,7 +37,7 @@ pub fn run(
     s: &Settings,
     stop: &runtime::shutdown::Stop,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    let Parts { plant, state_pub, state_ready, cmd_sub, cmd_ready, mut log } = parts;
+    let Parts { plant, state_pub, state_ready, records_ready, cmd_sub, cmd_ready, mut log } = parts;
     // dead peers' resources are removed in a thread of their own, never in this loop
     let janitor = runtime::bus::Janitor::start(bus.robot(), "plant-sim", Duration::from_secs(5))?;
     // the robot side keeps the controller's mission record for a restarted controller
@@ -132,6 +133,10 @@ pub fn run(
             }
         }
 
+        // the tools (recorder, viewer) are woken now, with the answer in: waking a process on
+        // another core can take milliseconds on a VM, and it must not delay the controller's
+        watch.enter(NOTIFY_TOOLS);
+        records_ready.notify()?;
         watch.enter(REPORT);
         keeper.pump()?;
         guard_log.period(monotonic_ns(), core.guard_mut());
@@ -149,7 +154,7 @@ pub fn run(
     guard_log.totals(core.guard());
     log.map(|l| l.close()).transpose()?;
     // the ports and the janitor go while the watch still looks
-    drop((state_pub, ranges_pub, state_ready, cmd_sub, cmd_ready, keeper, diag_pub, janitor));
+    drop((state_pub, ranges_pub, state_ready, records_ready, cmd_sub, cmd_ready, keeper, diag_pub, janitor));
     drop(watch);
     crate::report::stopped(&core);
     Ok(())
