@@ -167,12 +167,22 @@ pub struct Bus {
     names: ServiceNames,
 }
 
+impl Drop for Bus {
+    fn drop(&mut self) {
+        // the node's drop removes dead nodes' resources: not through a half-made segment
+        nodes::remove_unfinished_segments(std::path::Path::new(nodes::SHM_DIR), nodes::UNFINISHED_AFTER);
+    }
+}
+
 impl Bus {
     /// Joins the services of `robot` as `<robot>/<role>`, after removing dead nodes' resources.
     pub fn open(robot: &str, role: &str) -> Result<Self, BusError> {
         let names = ServiceNames::for_robot(robot)?;
         let node_name = NodeName::new(&format!("{robot}/{role}")).map_err(iox("node name"))?;
         let config = config_for(robot)?;
+        // iceoryx2 removes dead nodes' resources when a node is made and when it goes: first
+        // the half-made segments it would wait on for good (`nodes.rs`)
+        nodes::remove_unfinished_segments(std::path::Path::new(nodes::SHM_DIR), nodes::UNFINISHED_AFTER);
         let node = NodeBuilder::new()
             .name(&node_name)
             // built-in defaults (no config-file lookup, and no warning about a missing one) but

@@ -50,10 +50,49 @@ impl Role {
     }
 }
 
+/// Where POSIX shared memory lives (iceoryx2's segments and connections: `iox2_*`).
+pub const SHM_DIR: &str = "/dev/shm";
+
+/// How long a segment may stay half-made (created, not yet sized) before it counts as left
+/// by a process that stopped or died between `shm_open` and `ftruncate`.
+pub const UNFINISHED_AFTER: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// Removes the iceoryx2 segments in `dir` that a process created and never finished: empty
+/// (size 0), still without the owner's read permission (iceoryx2 grants it once a segment is
+/// initialized), and older than `min_age`. iceoryx2 0.10 waits without end to open such a
+/// segment (its open loop treats a zero-sized mapping as "not yet" and has no timeout there),
+/// and the removal of a dead peer's resources opens every connection of that peer: a tool
+/// stopped or killed in the middle of connecting would hang every later cleanup (a new tool's
+/// start, a process's exit, the janitor) for good. Nothing can use such a segment; a live
+/// creator sizes it within microseconds. Returns how many were removed.
+pub fn remove_unfinished_segments(dir: &std::path::Path, min_age: std::time::Duration) -> usize {
+    use std::os::unix::fs::PermissionsExt;
+    let Ok(entries) = std::fs::read_dir(dir) else { return 0 };
+    let now = std::time::SystemTime::now();
+    let mut removed = 0;
+    for e in entries.flatten() {
+        let name = e.file_name();
+        if !name.to_str().is_some_and(|n| n.starts_with("iox2_")) {
+            continue;
+        }
+        let Ok(meta) = e.metadata() else { continue };
+        let unfinished = meta.is_file() && meta.len() == 0 && meta.permissions().mode() & 0o400 == 0;
+        let old = meta.modified().ok().and_then(|m| now.duration_since(m).ok()).is_some_and(|a| a >= min_age);
+        if unfinished && old && std::fs::remove_file(e.path()).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
+}
+
 impl Bus {
     /// Removes the resources of this robot's dead nodes (`<robot>/...`; another robot's are its
     /// own processes' business); returns how many were cleaned.
     pub fn cleanup_dead_nodes(&self) -> u64 {
+        let unfinished = remove_unfinished_segments(std::path::Path::new(SHM_DIR), UNFINISHED_AFTER);
+        if unfinished > 0 {
+            tracing::info!(robot = %self.robot, unfinished, "removed segments a stopped or dead process never finished");
+        }
         let prefix = format!("{}/", self.robot);
         let mut dead = vec![];
         let listed = Node::<Svc>::list(self.node.config(), |state| {
@@ -114,5 +153,37 @@ impl Bus {
             }
             None => Ok(()),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::os::unix::fs::PermissionsExt;
+    use std::time::{Duration, SystemTime};
+
+    #[test]
+    fn only_old_empty_unreadable_iceoryx2_segments_are_removed() {
+        let dir = std::env::temp_dir().join(format!("unfinished-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let old = SystemTime::now() - Duration::from_secs(10);
+        let make = |name: &str, len: u64, mode: u32, at: SystemTime| {
+            let p = dir.join(name);
+            let f = std::fs::File::create(&p).unwrap();
+            f.set_len(len).unwrap();
+            f.set_modified(at).unwrap();
+            std::fs::set_permissions(&p, std::fs::Permissions::from_mode(mode)).unwrap();
+        };
+        make("iox2_abc_1.connection", 0, 0o200, old); // left half-made: removed
+        make("iox2_abc_2.connection", 0, 0o600, old); // initialized (readable), however empty
+        make("iox2_abc_3.connection", 64, 0o200, old); // sized: its creator got further
+        make("iox2_abc_4.connection", 0, 0o200, SystemTime::now()); // being made right now
+        make("other_5", 0, 0o200, old); // not iceoryx2's
+        assert_eq!(remove_unfinished_segments(&dir, Duration::from_secs(2)), 1);
+        let mut left: Vec<String> =
+            std::fs::read_dir(&dir).unwrap().flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect();
+        left.sort();
+        assert_eq!(left, ["iox2_abc_2.connection", "iox2_abc_3.connection", "iox2_abc_4.connection", "other_5"]);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
