@@ -34,6 +34,7 @@ use iceoryx2::service::port_factory::{event, publish_subscribe};
 use shared_types::{ControllerSnapshot, Diagnostics, Ranges, RobotState, Telemetry, TeleopCommand, VelocityCommand};
 
 pub mod degraded;
+mod events;
 #[macro_use]
 mod ports;
 mod janitor;
@@ -397,59 +398,12 @@ impl Bus {
         Ok(DiagnosticsSubscriber(self.subscriber(&f, buffer.clamp(1, TAP_BUFFER), "create diagnostics subscriber")?))
     }
 
-    /// Notifier for "a new state was published".
-    pub fn state_ready_notifier(&self) -> Result<Wakeup, BusError> {
-        Ok(Wakeup(self.event(&self.names.state_ready)?.notifier_builder().create().map_err(iox("create notifier"))?))
-    }
-
-    /// Listener for "a new state was published".
-    pub fn state_ready_listener(&self) -> Result<WakeupListener, BusError> {
-        Ok(WakeupListener(
-            self.event(&self.names.state_ready)?.listener_builder().create().map_err(iox("create listener"))?,
-        ))
-    }
-
-    /// Notifier for "the period's messages are out" (the robot side's loop, after the answer).
-    pub fn records_ready_notifier(&self) -> Result<Wakeup, BusError> {
-        Ok(Wakeup(self.event(&self.names.records_ready)?.notifier_builder().create().map_err(iox("create notifier"))?))
-    }
-
-    /// Listener for "the period's messages are out" (a tool's wake-up).
-    pub fn records_ready_listener(&self) -> Result<WakeupListener, BusError> {
-        Ok(WakeupListener(
-            self.event(&self.names.records_ready)?.listener_builder().create().map_err(iox("create listener"))?,
-        ))
-    }
-
-    /// Notifier for "a new command was published".
-    pub fn command_ready_notifier(&self) -> Result<Wakeup, BusError> {
-        Ok(Wakeup(self.event(&self.names.command_ready)?.notifier_builder().create().map_err(iox("create notifier"))?))
-    }
-
-    /// Listener for "a new command was published".
-    pub fn command_ready_listener(&self) -> Result<WakeupListener, BusError> {
-        Ok(WakeupListener(
-            self.event(&self.names.command_ready)?.listener_builder().create().map_err(iox("create listener"))?,
-        ))
-    }
-
     /// How many subscribers the state service has (the plant waits for one in lock-step).
     pub fn state_subscriber_count(&self) -> Result<usize, BusError> {
         let f = self.pubsub::<RobotState>(&self.names.state, 1, TAP_BUFFER)?;
         Ok(f.dynamic_config().number_of_subscribers())
     }
 
-    /// How many listen for new states (the controller's wake-up): a launcher starts the plant
-    /// once its controller listens, so that the first state is answered.
-    pub fn state_listener_count(&self) -> Result<usize, BusError> {
-        Ok(self.event(&self.names.state_ready)?.dynamic_config().number_of_listeners())
-    }
-
-    /// How many tools wait for the period's messages (a recorder, a viewer): a launcher starts
-    /// the plant once its recorder waits, so that the first state is recorded.
-    pub fn records_listener_count(&self) -> Result<usize, BusError> {
-        Ok(self.event(&self.names.records_ready)?.dynamic_config().number_of_listeners())
-    }
 
     /// How many publishers the command service has (0: no controller connected).
     pub fn command_publisher_count(&self) -> Result<usize, BusError> {

@@ -1,0 +1,58 @@
+//! A robot's wake-up events: the controller's on a new state (`<robot>/state/ready`, on the
+//! loop's critical path), the robot side's on a new command (`<robot>/cmd/ready`), and the
+//! tools' once a period's messages are out (`<robot>/records/ready`, notified after the
+//! period's answer, so that waking a recorder or a viewer on another core never delays it).
+
+use iceoryx2::prelude::*;
+
+use super::{iox, Bus, BusError, Wakeup, WakeupListener};
+
+impl Bus {
+    /// Notifier for "a new state was published".
+    pub fn state_ready_notifier(&self) -> Result<Wakeup, BusError> {
+        Ok(Wakeup(self.event(&self.names.state_ready)?.notifier_builder().create().map_err(iox("create notifier"))?))
+    }
+
+    /// Listener for "a new state was published".
+    pub fn state_ready_listener(&self) -> Result<WakeupListener, BusError> {
+        Ok(WakeupListener(
+            self.event(&self.names.state_ready)?.listener_builder().create().map_err(iox("create listener"))?,
+        ))
+    }
+
+    /// Notifier for "the period's messages are out" (the robot side's loop, after the answer).
+    pub fn records_ready_notifier(&self) -> Result<Wakeup, BusError> {
+        Ok(Wakeup(self.event(&self.names.records_ready)?.notifier_builder().create().map_err(iox("create notifier"))?))
+    }
+
+    /// Listener for "the period's messages are out" (a tool's wake-up).
+    pub fn records_ready_listener(&self) -> Result<WakeupListener, BusError> {
+        Ok(WakeupListener(
+            self.event(&self.names.records_ready)?.listener_builder().create().map_err(iox("create listener"))?,
+        ))
+    }
+
+    /// Notifier for "a new command was published".
+    pub fn command_ready_notifier(&self) -> Result<Wakeup, BusError> {
+        Ok(Wakeup(self.event(&self.names.command_ready)?.notifier_builder().create().map_err(iox("create notifier"))?))
+    }
+
+    /// Listener for "a new command was published".
+    pub fn command_ready_listener(&self) -> Result<WakeupListener, BusError> {
+        Ok(WakeupListener(
+            self.event(&self.names.command_ready)?.listener_builder().create().map_err(iox("create listener"))?,
+        ))
+    }
+
+    /// How many listen for new states (the controller's wake-up): a launcher starts the plant
+    /// once its controller listens, so that the first state is answered.
+    pub fn state_listener_count(&self) -> Result<usize, BusError> {
+        Ok(self.event(&self.names.state_ready)?.dynamic_config().number_of_listeners())
+    }
+
+    /// How many tools wait for the period's messages (a recorder, a viewer): a launcher starts
+    /// the plant once its recorder waits, so that the first state is recorded.
+    pub fn records_listener_count(&self) -> Result<usize, BusError> {
+        Ok(self.event(&self.names.records_ready)?.dynamic_config().number_of_listeners())
+    }
+}
