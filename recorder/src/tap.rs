@@ -1,7 +1,6 @@
 //! A tap on a robot's services: a subscriber to each (state, commands, telemetry,
-//! diagnostics, ranges, the controller's snapshots) and the wake-up once a period's messages
-//! are out (`records_ready`), drained as [`Record`]s. The recorder and the live view both read
-//! the bus through it.
+//! diagnostics, ranges, the controller's snapshots) and a wake-up, drained as [`Record`]s. The
+//! recorder and the live view both read the bus through it.
 
 use std::time::Duration;
 
@@ -22,14 +21,26 @@ pub struct Tap {
     ranges: RangesSubscriber,
     /// The controller's snapshots (the recorder's tap only: the service takes few subscribers).
     snap: Option<SnapshotSubscriber>,
-    /// The wake-up once a period's messages are out (`records_ready`, notified by the robot
-    /// side's loop after the period's answer; taken out by a process that waits on many taps).
+    /// The wake-up (taken out by a process that waits on many taps at once).
     wake: Option<WakeupListener>,
 }
 
 impl Tap {
-    /// Subscribes to every service of the bus's robot.
+    /// Subscribes to every service of the bus's robot, woken once a period's messages are out
+    /// (`records_ready`, after the period's answer: the live view; waking it with the state
+    /// cost the robot side's loop milliseconds on this VM, `chaos-bench`).
     pub fn open(bus: &Bus) -> Result<Tap, BusError> {
+        Self::woken_by(bus, bus.records_ready_listener()?)
+    }
+
+    /// [`Tap::open`] with the controller's snapshots too, woken with each new state
+    /// (`state_ready`, beside the controller): the recorder. Woken after the answer instead, a
+    /// recorder of 100 robots raised their p99 from 0.4 to 4.6 ms (`fleet-bench`).
+    pub fn open_with_snapshots(bus: &Bus) -> Result<Tap, BusError> {
+        Ok(Tap { snap: Some(bus.snapshot_subscriber()?), ..Self::woken_by(bus, bus.state_ready_listener()?)? })
+    }
+
+    fn woken_by(bus: &Bus, wake: WakeupListener) -> Result<Tap, BusError> {
         Ok(Tap {
             states: bus.state_subscriber(TAP_BUFFER)?,
             cmds: bus.command_subscriber(TAP_BUFFER)?,
@@ -37,13 +48,8 @@ impl Tap {
             diag: bus.diagnostics_subscriber(TAP_BUFFER)?,
             ranges: bus.ranges_subscriber(RANGES_BUFFER)?,
             snap: None,
-            wake: Some(bus.records_ready_listener()?),
+            wake: Some(wake),
         })
-    }
-
-    /// [`Tap::open`] with the controller's snapshots too (the recorder).
-    pub fn open_with_snapshots(bus: &Bus) -> Result<Tap, BusError> {
-        Ok(Tap { snap: Some(bus.snapshot_subscriber()?), ..Tap::open(bus)? })
     }
 
     /// Waits for a period's messages, at most `timeout` (at once when the wake-up was taken).

@@ -246,8 +246,8 @@ fn absurd_or_misstamped_commands_from_a_stray_publisher_stop_the_robot() {
     assert!(p.stderr().contains("implausible command"), "{}", p.stderr());
 }
 
-/// The recorder's wait over many robots (`runtime::bus::WakeSet`, on each robot's
-/// `records_ready`): it says which robot's period woke it, drains that wake-up (the next wait blocks again), and times out when none came.
+/// The recorder's wait over many robots (`runtime::bus::WakeSet`): it says which robot woke
+/// it, drains that wake-up (the next wait blocks again), and times out when none came.
 #[test]
 fn a_wake_set_names_the_robots_whose_states_woke_it() {
     let _g = serial();

@@ -276,10 +276,11 @@ fn a_storm_of_bystanders_leaves_no_period_unanswered() {
     }
     assert_eq!(r["storm"]["unanswered"], 0, "every period of the storm answered: {r}");
     let b = &r["bystanders"];
-    // the loop's wake-up on a new state reaches the controller only: the tools wait for the
-    // period's records, notified after the answer (waking a process on the other core took
-    // the plant's loop up to 10 ms on this VM)
-    assert_eq!(b["state_listeners_max"], 1, "only the controller listens for states: {b}");
+    // the loop's wake-up on a new state reaches the controller and a recorder only: the
+    // viewers (two at times) wait for the period's records, notified after the answer (waking
+    // one on the other core took the plant's loop up to 10 ms on this VM)
+    let listeners = b["state_listeners_max"].as_u64().unwrap_or(99);
+    assert!((1..=2).contains(&listeners), "the controller and at most one recorder listen for states: {b}");
     let n = |k: &str| b[k].as_u64().unwrap_or(0);
     assert!(n("status_runs") >= 40 && n("status_ok") >= 30, "mission status every 50 ms, answered: {b}");
     assert!(n("recorders") >= 3 && n("viewers") >= 3, "a recorder and a viewer every second: {b}");

@@ -178,19 +178,13 @@ struct Member {
     ctl_code: Option<i32>,
 }
 
-/// Waits (30 s at most) until each member's controller listens for its states and, with a
-/// recorder, the recorder waits for its records; an error names the robot whose controller
-/// exited or never listened.
-fn wait_listening(members: &mut [Member], recorder: bool) -> Result<(), String> {
+/// Waits (30 s at most) until `want` processes listen for each member's states; an error names
+/// the robot whose controller exited or never listened.
+fn wait_listening(members: &mut [Member], want: usize) -> Result<(), String> {
     let until = Instant::now() + Duration::from_secs(30);
     for m in members {
         let bus = runtime::Bus::open(&m.robot, "sim-system-start").map_err(|e| e.to_string())?;
-        let listening = |bus: &runtime::Bus| -> Result<bool, String> {
-            let e = |e: runtime::bus::BusError| e.to_string();
-            Ok(bus.state_listener_count().map_err(e)? >= 1
-                && (!recorder || bus.records_listener_count().map_err(e)? >= 1))
-        };
-        while !listening(&bus)? {
+        while bus.state_listener_count().map_err(|e| e.to_string())? < want {
             if let Some(Ok(Some(st))) = m.ctl.as_mut().map(|c| c.try_wait()) {
                 return Err(format!("the controller of `{}` exited before it listened for states ({st})", m.robot));
             }
@@ -355,7 +349,8 @@ fn run(mut args: Args) -> Result<ExitCode, String> {
     // each plant starts once its controller listens for states (the recorder too), so that
     // the first state is answered however long a fleet's controllers take to start
     if failed.is_none() {
-        if let Err(e) = wait_listening(&mut members, !args.no_record) {
+        let want = 1 + usize::from(!args.no_record);
+        if let Err(e) = wait_listening(&mut members, want) {
             failed = Some(e);
         }
     }

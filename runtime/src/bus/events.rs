@@ -1,7 +1,7 @@
 //! A robot's wake-up events: the controller's on a new state (`<robot>/state/ready`, on the
 //! loop's critical path), the robot side's on a new command (`<robot>/cmd/ready`), and the
-//! tools' once a period's messages are out (`<robot>/records/ready`, notified after the
-//! period's answer, so that waking a recorder or a viewer on another core never delays it).
+//! live view's once a period's messages are out (`<robot>/records/ready`, notified after the
+//! period's answer, so that waking it on another core never delays the answer).
 
 use iceoryx2::prelude::*;
 
@@ -44,15 +44,10 @@ impl Bus {
         ))
     }
 
-    /// How many listen for new states (the controller's wake-up): a launcher starts the plant
-    /// once its controller listens, so that the first state is answered.
+    /// How many listen for new states (the controller's wake-up, a recorder's): a launcher
+    /// starts the plant once its controller and recorder listen, so that the first state is
+    /// answered and recorded.
     pub fn state_listener_count(&self) -> Result<usize, BusError> {
         Ok(self.event(&self.names.state_ready)?.dynamic_config().number_of_listeners())
-    }
-
-    /// How many tools wait for the period's messages (a recorder, a viewer): a launcher starts
-    /// the plant once its recorder waits, so that the first state is recorded.
-    pub fn records_listener_count(&self) -> Result<usize, BusError> {
-        Ok(self.event(&self.names.records_ready)?.dynamic_config().number_of_listeners())
     }
 }

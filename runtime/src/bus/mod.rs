@@ -123,9 +123,9 @@ pub struct ServiceNames {
     pub state: String,
     /// "A new state was published" event: the controller's wake-up, on the loop's critical path.
     pub state_ready: String,
-    /// "The period's messages are out" event: the tools' wake-up (recorder, viewer), notified by
-    /// the robot side's loop once the period's command is in (or its wait ended), so that waking
-    /// a tool on another core never delays the controller's answer.
+    /// "The period's messages are out" event: the live view's wake-up, notified by the robot
+    /// side's loop once the period's command is in (or its wait ended), so that waking it on
+    /// another core never delays the controller's answer.
     pub records_ready: String,
     /// Velocity commands (controller -> plant-sim or bridge).
     pub command: String,
@@ -171,7 +171,7 @@ pub struct Bus {
 impl Drop for Bus {
     fn drop(&mut self) {
         // the node's drop removes dead nodes' resources: not through a half-made segment
-        nodes::remove_unfinished_segments(std::path::Path::new(nodes::SHM_DIR), nodes::UNFINISHED_AFTER);
+        nodes::before_cleanup(self.node.config());
     }
 }
 
@@ -182,8 +182,8 @@ impl Bus {
         let node_name = NodeName::new(&format!("{robot}/{role}")).map_err(iox("node name"))?;
         let config = config_for(robot)?;
         // iceoryx2 removes dead nodes' resources when a node is made and when it goes: first
-        // the half-made segments it would wait on for good (`nodes.rs`)
-        nodes::remove_unfinished_segments(std::path::Path::new(nodes::SHM_DIR), nodes::UNFINISHED_AFTER);
+        // the half-made segments it would wait on for good, if any node is dead (`nodes.rs`)
+        nodes::before_cleanup(&config);
         let node = NodeBuilder::new()
             .name(&node_name)
             // built-in defaults (no config-file lookup, and no warning about a missing one) but

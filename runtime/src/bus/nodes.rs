@@ -85,14 +85,32 @@ pub fn remove_unfinished_segments(dir: &std::path::Path, min_age: std::time::Dur
     removed
 }
 
+/// Whether a node of the node directory of `config` is dead (its resources left behind).
+pub(super) fn any_dead(config: &iceoryx2::config::Config) -> bool {
+    let mut dead = false;
+    let _ = Node::<Svc>::list(config, |state| {
+        dead |= matches!(state, NodeState::Dead(_));
+        if dead {
+            CallbackProgression::Stop
+        } else {
+            CallbackProgression::Continue
+        }
+    });
+    dead
+}
+
+/// Before iceoryx2 removes dead nodes' resources on its own (a node made, a node dropped): the
+/// half-made segments it would wait on for good, when there is a dead node to clean at all.
+pub(super) fn before_cleanup(config: &iceoryx2::config::Config) {
+    if any_dead(config) {
+        remove_unfinished_segments(std::path::Path::new(SHM_DIR), UNFINISHED_AFTER);
+    }
+}
+
 impl Bus {
     /// Removes the resources of this robot's dead nodes (`<robot>/...`; another robot's are its
     /// own processes' business); returns how many were cleaned.
     pub fn cleanup_dead_nodes(&self) -> u64 {
-        let unfinished = remove_unfinished_segments(std::path::Path::new(SHM_DIR), UNFINISHED_AFTER);
-        if unfinished > 0 {
-            tracing::info!(robot = %self.robot, unfinished, "removed segments a stopped or dead process never finished");
-        }
         let prefix = format!("{}/", self.robot);
         let mut dead = vec![];
         let listed = Node::<Svc>::list(self.node.config(), |state| {
@@ -103,8 +121,13 @@ impl Bus {
             }
             CallbackProgression::Continue
         });
-        if listed.is_err() {
+        if listed.is_err() || dead.is_empty() {
             return 0;
+        }
+        // only then (a scan of the host's segments costs; dead peers are rare)
+        let unfinished = remove_unfinished_segments(std::path::Path::new(SHM_DIR), UNFINISHED_AFTER);
+        if unfinished > 0 {
+            tracing::info!(robot = %self.robot, unfinished, "removed segments a stopped or dead process never finished");
         }
         // a process's janitor node dies with it: it is removed, but the process counts once
         let mut processes = 0;

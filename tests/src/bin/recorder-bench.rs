@@ -79,7 +79,7 @@ fn run(periods: u64, rate: u64, pause: bool) -> Result<Run, String> {
     r.wait_for("recording", Duration::from_secs(20));
     let bus = runtime::Bus::open(&robot, "bench").map_err(|e| e.to_string())?;
     let (sp, sr) =
-        (bus.state_publisher().map_err(|e| e.to_string())?, bus.records_ready_notifier().map_err(|e| e.to_string())?);
+        (bus.state_publisher().map_err(|e| e.to_string())?, bus.state_ready_notifier().map_err(|e| e.to_string())?);
     let cp = bus.command_publisher().map_err(|e| e.to_string())?;
     let tp = bus.telemetry_publisher().map_err(|e| e.to_string())?;
     // the recorder's subscribers connect before the first send

@@ -25,7 +25,7 @@ pub struct Counts {
     pub flood_sent: AtomicU64,
     pub flood_failed: AtomicU64,
     /// The most processes seen listening for the robot's states (the loop's critical-path
-    /// wake-up: the controller only, whatever tools attach).
+    /// wake-up: the controller and a recorder, not the viewers).
     pub state_listeners_max: AtomicU64,
     /// What each bystander did when (monotonic ns), for the spikes' neighbours.
     pub events: std::sync::Mutex<Vec<(u64, &'static str)>>,
