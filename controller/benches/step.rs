@@ -16,8 +16,8 @@ use std::path::Path;
 use controller::Controller;
 use criterion::{criterion_group, criterion_main, Criterion};
 use plant_sim::plant::Plant;
-use shared_types::config::{CompensationForm, Scenario, TrajectoryConfig, UpdateLaw};
 use shared_types::config::ControllerConfig;
+use shared_types::config::{CompensationForm, Scenario, TrajectoryConfig, UpdateLaw};
 use shared_types::RobotState;
 
 /// 200 s of states at the scenarios' 0.1 s period: two laps of the eight.

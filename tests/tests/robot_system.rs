@@ -170,14 +170,16 @@ fn the_helper_threads_of_a_real_time_process_run_off_the_loops_core() {
         let cpus = status.lines().find_map(|l| l.strip_prefix("Cpus_allowed_list:")).unwrap_or("").trim().to_string();
         // sched: the policy is field 41 of stat (after the comm in parentheses: index 38)
         let stat = std::fs::read_to_string(t.path().join("stat")).unwrap_or_default();
-        let policy: u32 = stat.rsplit(')').next().and_then(|r| r.split_whitespace().nth(38)?.parse().ok()).unwrap_or(99);
+        let policy: u32 =
+            stat.rsplit(')').next().and_then(|r| r.split_whitespace().nth(38)?.parse().ok()).unwrap_or(99);
         threads.push((comm, cpus, policy));
     }
     let _ = plant.wait_exit(Duration::from_secs(10));
     let loop_thread = threads.iter().find(|t| t.0 == "plant-sim").unwrap_or_else(|| panic!("{threads:?}"));
     assert_eq!((loop_thread.1.as_str(), loop_thread.2), ("1", 1), "the loop: SCHED_FIFO (1) on CPU 1: {threads:?}");
     for helper in ["janit", "loop-"] {
-        let t = threads.iter().find(|t| t.0.contains(helper)).unwrap_or_else(|| panic!("no {helper} thread: {threads:?}"));
+        let t =
+            threads.iter().find(|t| t.0.contains(helper)).unwrap_or_else(|| panic!("no {helper} thread: {threads:?}"));
         assert_eq!(t.2, 0, "{} under SCHED_OTHER (0): {threads:?}", t.0);
         assert_ne!(t.1, "1", "{} not pinned to the loop's CPU: {threads:?}", t.0);
     }

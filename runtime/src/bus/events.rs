@@ -51,3 +51,33 @@ impl Bus {
         Ok(self.event(&self.names.state_ready)?.dynamic_config().number_of_listeners())
     }
 }
+
+/// The live view's wake-up as a robot side's loop gives it: due once a state is out, notified
+/// once that state's answer is in (or no longer awaited), never between the two.
+pub struct RecordsReady {
+    notifier: Wakeup,
+    due: bool,
+}
+
+impl RecordsReady {
+    /// A state went out.
+    pub fn state_published(&mut self) {
+        self.due = true;
+    }
+
+    /// Notifies the live view if a state is out and `answered` (its answer in, or given up).
+    pub fn notify_if_due(&mut self, answered: bool) -> Result<(), BusError> {
+        if self.due && answered {
+            self.due = false;
+            self.notifier.notify()?;
+        }
+        Ok(())
+    }
+}
+
+impl Bus {
+    /// [`RecordsReady`] over [`Bus::records_ready_notifier`].
+    pub fn records_ready(&self) -> Result<RecordsReady, BusError> {
+        Ok(RecordsReady { notifier: self.records_ready_notifier()?, due: false })
+    }
+}

@@ -35,6 +35,7 @@ use shared_types::{ControllerSnapshot, Diagnostics, Ranges, RobotState, Telemetr
 
 pub mod degraded;
 mod events;
+pub use events::RecordsReady;
 #[macro_use]
 mod ports;
 mod janitor;
@@ -403,7 +404,6 @@ impl Bus {
         let f = self.pubsub::<RobotState>(&self.names.state, 1, TAP_BUFFER)?;
         Ok(f.dynamic_config().number_of_subscribers())
     }
-
 
     /// How many publishers the command service has (0: no controller connected).
     pub fn command_publisher_count(&self) -> Result<usize, BusError> {

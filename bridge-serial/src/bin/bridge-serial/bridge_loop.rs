@@ -24,7 +24,6 @@ runtime::loop_stages! {
     EVENTS = "handle the link's events and publish the state",
     RECEIVE = "receive the commands",
     WRITE = "write to the robot",
-    NOTIFY_TOOLS = "notify the tools",
     WAIT = "wait for the command",
     READ = "read the robot link",
     REPORT = "report",
@@ -43,10 +42,8 @@ pub fn run(args: RunArgs) -> Result<bool, Box<dyn std::error::Error>> {
     let janitor = runtime::bus::Janitor::start(&args.common.robot, "bridge-serial", Duration::from_secs(5))?;
     let (state_pub, state_ready, diag_pub) =
         (bus.state_publisher()?, bus.state_ready_notifier()?, bus.diagnostics_publisher()?);
-    // the tools' wake-up, once a state's answer is written (or no longer awaited): waking a
-    // process on another core can take milliseconds on a VM, and must not delay the answer
-    let records_ready = bus.records_ready_notifier()?;
-    let mut records_due = false;
+    // the live view's wake-up, once the answer is written: waking it must not delay the answer
+    let mut records_ready = bus.records_ready()?;
     let ranges_pub = bus.ranges_publisher()?;
     let mut guard_log = GuardLog::start(node.collision(), "bridge-serial", 5.0, monotonic_ns());
     let (cmd_sub, cmd_ready) = (bus.command_subscriber(8)?, bus.command_ready_listener()?);
@@ -79,7 +76,7 @@ pub fn run(args: RunArgs) -> Result<bool, Box<dyn std::error::Error>> {
                     state_pub.send(state)?;
                     ranges_pub.send(*node.ranges())?;
                     state_ready.notify()?;
-                    records_due = true;
+                    records_ready.state_published();
                     debug!(seq = state.seq, x = state.x, y = state.y, psi = state.psi, u = state.u, w = state.w, "SIP");
                 }
                 Output::Link(ev) => link.on_event(&mut node, ev, monotonic_ns()),
@@ -103,11 +100,7 @@ pub fn run(args: RunArgs) -> Result<bool, Box<dyn std::error::Error>> {
 
         watch.enter(WRITE);
         link.write(&mut node, &mut latency);
-        if records_due && !node.awaiting_answer(monotonic_ns()) {
-            watch.enter(NOTIFY_TOOLS);
-            records_ready.notify()?;
-            records_due = false;
-        }
+        records_ready.notify_if_due(!node.awaiting_answer(monotonic_ns()))?;
 
         // wait: for the controller's answer right after a state, else for robot bytes, and
         // wake for the link's timers and the command watchdog's deadline

@@ -133,8 +133,7 @@ pub fn run(
             }
         }
 
-        // the tools (recorder, viewer) are woken now, with the answer in: waking a process on
-        // another core can take milliseconds on a VM, and it must not delay the controller's
+        // the live view, with the answer in (waking it must not delay the controller's)
         watch.enter(NOTIFY_TOOLS);
         records_ready.notify()?;
         watch.enter(REPORT);

@@ -32,7 +32,11 @@ use clap::Parser;
 use system_tests::{bin, robot_id, Csv, Proc, TempDir};
 
 #[derive(Parser, Debug)]
-#[command(name = "chaos-bench", version, about = "A robot's loops in quiet phases and in storms of bystanders on its bus")]
+#[command(
+    name = "chaos-bench",
+    version,
+    about = "A robot's loops in quiet phases and in storms of bystanders on its bus"
+)]
 struct Cli {
     /// Seconds per phase.
     #[arg(long, default_value_t = 10.0)]
@@ -70,7 +74,6 @@ struct Cli {
     #[arg(long)]
     bin_dir: Option<PathBuf>,
 }
-
 
 mod storm;
 use storm::{storm, Counts};
@@ -173,8 +176,19 @@ fn main() {
         (false, false) => vec!["--rt-priority", prio, "--cpu", "1", "--mlock"],
     };
     let period = cli.period_ms.to_string();
-    let mut args =
-        vec!["run", "--robot", &robot, "--time-scale", "1", "--period-ms", &period, "--duration-s", &d, "--json", "--log"];
+    let mut args = vec![
+        "run",
+        "--robot",
+        &robot,
+        "--time-scale",
+        "1",
+        "--period-ms",
+        &period,
+        "--duration-s",
+        &d,
+        "--json",
+        "--log",
+    ];
     args.push(plant_log.to_str().unwrap());
     args.extend(rt("80"));
     let mut plant = Proc::spawn("plant-sim", &bin("plant-sim"), &args, dir.path());
@@ -231,9 +245,7 @@ fn main() {
         "flood_sent": c(&counts.flood_sent), "flood_failed": c(&counts.flood_failed),
         "state_listeners_max": c(&counts.state_listeners_max),
     });
-    let figures = |p: &Phase| {
-        serde_json::json!({"periods": p.periods, "unanswered": p.unanswered, "p50_us": p.q(0.5), "p99_us": p.q(0.99), "max_us": p.max()})
-    };
+    let figures = |p: &Phase| serde_json::json!({"periods": p.periods, "unanswered": p.unanswered, "p50_us": p.q(0.5), "p99_us": p.q(0.99), "max_us": p.max()});
     if cli.json {
         let each: Vec<_> = phases.iter().map(|p| (if p.storm { "storm" } else { "quiet" }, figures(p))).collect();
         println!(

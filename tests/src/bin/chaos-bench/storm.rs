@@ -142,86 +142,96 @@ pub fn storm(robot: &str, dir: &Path, end: Instant, counts: &Arc<Counts>, round:
     let root = unsafe { libc::geteuid() } == 0 && Command::new("setpriv").arg("--version").output().is_ok();
     let on = |k: &str| only.iter().any(|o| o == k);
     std::thread::scope(|s| {
-        on("status").then(|| s.spawn(|| {
-            let mut running = vec![];
-            while Instant::now() < end {
-                if let Ok(c) = status(robot).spawn() {
-                    running.push(c);
-                    add(&counts.status_runs);
-                    counts.event("mission status started");
-                }
-                reap(&mut running, &counts.status_ok);
-                std::thread::sleep(Duration::from_millis(50));
-            }
-            running.into_iter().for_each(stop);
-        }));
-        on("recorder-viewer").then(|| s.spawn(|| {
-            let mut n = 0;
-            while Instant::now() < end {
-                let out = dir.join(format!("rec-{round}-{n}"));
-                let rec = quiet(Command::new(bin("recorder")).args(["--robot", robot, "--out"]).arg(&out)).spawn();
-                let view = viewer(robot, dir, round as u64 * 1000 + n);
-                add(&counts.recorders);
-                add(&counts.viewers);
-                counts.event("recorder and viewer started");
-                std::thread::sleep(Duration::from_secs(1));
-                counts.event("recorder and viewer stopped");
-                rec.into_iter().for_each(stop);
-                view.into_iter().for_each(|(c, _)| stop(c));
-                n += 1;
-            }
-        }));
-        on("client").then(|| s.spawn(|| {
-            let Some((standing, port)) = viewer(robot, dir, round as u64 * 1000 + 999) else { return };
-            while Instant::now() < end {
-                add(&counts.clients);
-                counts.event("viewer client connected");
-                if client(port) {
-                    add(&counts.clients_upgraded);
-                }
-                std::thread::sleep(Duration::from_millis(50));
-            }
-            stop(standing);
-        }));
-        on("sigstop").then(|| s.spawn(|| {
-            let mut j = Jitter(round as u64 + 7);
-            let mut held: Vec<(Instant, Child)> = vec![];
-            while Instant::now() < end {
-                if let Ok(c) = status(robot).spawn() {
-                    std::thread::sleep(j.ms(1, 20));
-                    signal(&c, libc::SIGSTOP);
-                    add(&counts.stopped);
-                    counts.event("tool SIGSTOPped");
-                    held.push((Instant::now(), c));
-                }
-                std::thread::sleep(Duration::from_secs(1));
-                held.retain_mut(|(at, c)| {
-                    let keep = at.elapsed() < Duration::from_secs(2);
-                    if !keep {
-                        let _ = c.kill();
-                        let _ = c.wait();
+        on("status").then(|| {
+            s.spawn(|| {
+                let mut running = vec![];
+                while Instant::now() < end {
+                    if let Ok(c) = status(robot).spawn() {
+                        running.push(c);
+                        add(&counts.status_runs);
+                        counts.event("mission status started");
                     }
-                    keep
-                });
-            }
-            for (_, mut c) in held {
-                let _ = c.kill();
-                let _ = c.wait();
-            }
-        }));
-        on("kill").then(|| s.spawn(|| {
-            let mut j = Jitter(round as u64 + 11);
-            while Instant::now() < end {
-                if let Ok(mut c) = status(robot).spawn() {
-                    std::thread::sleep(j.ms(2, 40));
+                    reap(&mut running, &counts.status_ok);
+                    std::thread::sleep(Duration::from_millis(50));
+                }
+                running.into_iter().for_each(stop);
+            })
+        });
+        on("recorder-viewer").then(|| {
+            s.spawn(|| {
+                let mut n = 0;
+                while Instant::now() < end {
+                    let out = dir.join(format!("rec-{round}-{n}"));
+                    let rec = quiet(Command::new(bin("recorder")).args(["--robot", robot, "--out"]).arg(&out)).spawn();
+                    let view = viewer(robot, dir, round as u64 * 1000 + n);
+                    add(&counts.recorders);
+                    add(&counts.viewers);
+                    counts.event("recorder and viewer started");
+                    std::thread::sleep(Duration::from_secs(1));
+                    counts.event("recorder and viewer stopped");
+                    rec.into_iter().for_each(stop);
+                    view.into_iter().for_each(|(c, _)| stop(c));
+                    n += 1;
+                }
+            })
+        });
+        on("client").then(|| {
+            s.spawn(|| {
+                let Some((standing, port)) = viewer(robot, dir, round as u64 * 1000 + 999) else { return };
+                while Instant::now() < end {
+                    add(&counts.clients);
+                    counts.event("viewer client connected");
+                    if client(port) {
+                        add(&counts.clients_upgraded);
+                    }
+                    std::thread::sleep(Duration::from_millis(50));
+                }
+                stop(standing);
+            })
+        });
+        on("sigstop").then(|| {
+            s.spawn(|| {
+                let mut j = Jitter(round as u64 + 7);
+                let mut held: Vec<(Instant, Child)> = vec![];
+                while Instant::now() < end {
+                    if let Ok(c) = status(robot).spawn() {
+                        std::thread::sleep(j.ms(1, 20));
+                        signal(&c, libc::SIGSTOP);
+                        add(&counts.stopped);
+                        counts.event("tool SIGSTOPped");
+                        held.push((Instant::now(), c));
+                    }
+                    std::thread::sleep(Duration::from_secs(1));
+                    held.retain_mut(|(at, c)| {
+                        let keep = at.elapsed() < Duration::from_secs(2);
+                        if !keep {
+                            let _ = c.kill();
+                            let _ = c.wait();
+                        }
+                        keep
+                    });
+                }
+                for (_, mut c) in held {
                     let _ = c.kill();
                     let _ = c.wait();
-                    add(&counts.killed);
-                    counts.event("tool killed with -9");
                 }
-                std::thread::sleep(Duration::from_millis(200));
-            }
-        }));
+            })
+        });
+        on("kill").then(|| {
+            s.spawn(|| {
+                let mut j = Jitter(round as u64 + 11);
+                while Instant::now() < end {
+                    if let Ok(mut c) = status(robot).spawn() {
+                        std::thread::sleep(j.ms(2, 40));
+                        let _ = c.kill();
+                        let _ = c.wait();
+                        add(&counts.killed);
+                        counts.event("tool killed with -9");
+                    }
+                    std::thread::sleep(Duration::from_millis(200));
+                }
+            })
+        });
         if root && on("outsider") {
             s.spawn(|| {
                 while Instant::now() < end {
@@ -235,40 +245,47 @@ pub fn storm(robot: &str, dir: &Path, end: Instant, counts: &Arc<Counts>, round:
                     counts.event("outsider ran");
                     // refused at start, naming the user it runs as (the root it cannot write, or
                     // the robot's node directory of another user)
-                    if o.is_ok_and(|o| !o.status.success() && String::from_utf8_lossy(&o.stderr).contains("uid 65534")) {
+                    if o.is_ok_and(|o| !o.status.success() && String::from_utf8_lossy(&o.stderr).contains("uid 65534"))
+                    {
                         add(&counts.outsider_refused);
                     }
                     std::thread::sleep(Duration::from_secs(1));
                 }
             });
         }
-        on("viewer").then(|| s.spawn(|| {
-            let Some((standing, _)) = viewer(robot, dir, round as u64 * 1000 + 998) else { return };
-            std::thread::sleep(end.saturating_duration_since(Instant::now()));
-            stop(standing);
-        }));
-        on("recorder").then(|| s.spawn(|| {
-            let out = dir.join(format!("rec-standing-{round}"));
-            let rec = quiet(Command::new(bin("recorder")).args(["--robot", robot, "--out"]).arg(&out)).spawn();
-            std::thread::sleep(end.saturating_duration_since(Instant::now()));
-            rec.into_iter().for_each(stop);
-        }));
-        on("cpu").then(|| s.spawn(|| {
-            // SAFETY: a zeroed cpu_set_t is the empty set; CPU 0 is within it.
-            unsafe {
-                let mut set: libc::cpu_set_t = std::mem::zeroed();
-                libc::CPU_SET(0, &mut set);
-                libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
-            }
-            let mut x = 0u64;
-            while Instant::now() < end {
-                let burn = Instant::now() + Duration::from_millis(5);
-                while Instant::now() < burn {
-                    x = std::hint::black_box(x.wrapping_mul(31).wrapping_add(1));
+        on("viewer").then(|| {
+            s.spawn(|| {
+                let Some((standing, _)) = viewer(robot, dir, round as u64 * 1000 + 998) else { return };
+                std::thread::sleep(end.saturating_duration_since(Instant::now()));
+                stop(standing);
+            })
+        });
+        on("recorder").then(|| {
+            s.spawn(|| {
+                let out = dir.join(format!("rec-standing-{round}"));
+                let rec = quiet(Command::new(bin("recorder")).args(["--robot", robot, "--out"]).arg(&out)).spawn();
+                std::thread::sleep(end.saturating_duration_since(Instant::now()));
+                rec.into_iter().for_each(stop);
+            })
+        });
+        on("cpu").then(|| {
+            s.spawn(|| {
+                // SAFETY: a zeroed cpu_set_t is the empty set; CPU 0 is within it.
+                unsafe {
+                    let mut set: libc::cpu_set_t = std::mem::zeroed();
+                    libc::CPU_SET(0, &mut set);
+                    libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
                 }
-                std::thread::sleep(Duration::from_millis(5));
-            }
-        }));
+                let mut x = 0u64;
+                while Instant::now() < end {
+                    let burn = Instant::now() + Duration::from_millis(5);
+                    while Instant::now() < burn {
+                        x = std::hint::black_box(x.wrapping_mul(31).wrapping_add(1));
+                    }
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+            })
+        });
         s.spawn(|| {
             let Ok(bus) = runtime::Bus::open(robot, &format!("chaos-probe-{round}")) else { return };
             while Instant::now() < end {
@@ -278,22 +295,23 @@ pub fn storm(robot: &str, dir: &Path, end: Instant, counts: &Arc<Counts>, round:
                 std::thread::sleep(Duration::from_millis(100));
             }
         });
-        on("flood").then(|| s.spawn(|| {
-            let Ok(bus) = runtime::Bus::open(robot, &format!("chaos-flood-{round}")) else { return };
-            let Ok(client) = bus.mission_client() else { return };
-            let mut next = Instant::now();
-            let mut id = 0u64;
-            while Instant::now() < end {
-                id += 1;
-                let req = shared_types::mission::MissionRequest::simple(id, shared_types::mission::op::STATUS);
-                match client.ask(&req) {
-                    Ok(()) => add(&counts.flood_sent),
-                    Err(_) => add(&counts.flood_failed),
+        on("flood").then(|| {
+            s.spawn(|| {
+                let Ok(bus) = runtime::Bus::open(robot, &format!("chaos-flood-{round}")) else { return };
+                let Ok(client) = bus.mission_client() else { return };
+                let mut next = Instant::now();
+                let mut id = 0u64;
+                while Instant::now() < end {
+                    id += 1;
+                    let req = shared_types::mission::MissionRequest::simple(id, shared_types::mission::op::STATUS);
+                    match client.ask(&req) {
+                        Ok(()) => add(&counts.flood_sent),
+                        Err(_) => add(&counts.flood_failed),
+                    }
+                    next += Duration::from_millis(1);
+                    std::thread::sleep(next.saturating_duration_since(Instant::now()));
                 }
-                next += Duration::from_millis(1);
-                std::thread::sleep(next.saturating_duration_since(Instant::now()));
-            }
-        }));
+            })
+        });
     });
 }
-
