@@ -4,7 +4,8 @@
 //! - a late controller gets the current state at once (state history 1);
 //! - a restarted plant never acts on an old command (command history 0);
 //! - a wait for an event returns within its timeout, however short;
-//! - a wait over many robots' wake-ups names the ones that woke it.
+//! - a wait over many robots' wake-ups names the ones that woke it;
+//! - a tool joining mid-period is connected before the plant's next tick, not in its send.
 
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
@@ -287,4 +288,71 @@ fn a_wake_set_names_the_robots_whose_states_woke_it() {
         v.sort();
     }
     assert_eq!(v, vec![0, 2]);
+}
+
+/// Issue 28: a tool that joins mid-period is connected by the plant before its next tick
+/// (`runtime::bus::ConnectAhead`, 1 ms ahead), not inside the next state's send, whose time
+/// counts in the state-to-command latency. A state subscriber made 3 ms after a state gets the
+/// history sample before the next state is stamped; connected in the send (as before), it
+/// got it after.
+#[test]
+fn a_tool_joining_mid_period_is_connected_before_the_plants_next_tick() {
+    let _g = serial();
+    let dir = TempDir::new("bus-connect-ahead");
+    let robot = robot_id("connectahead");
+    let mut c = Proc::spawn("controller", &bin("controller"), &["run", "--robot", &robot, "--idle"], dir.path());
+    c.wait_for("waiting for the first state", Duration::from_secs(30));
+    let plant_args = ["run", "--robot", &robot, "--time-scale", "1", "--period-ms", "10", "--duration-s", "60"];
+    let mut p = Proc::spawn("plant-sim", &bin("plant-sim"), &plant_args, dir.path());
+    p.wait_for("plant-sim running", Duration::from_secs(30));
+    let bus = Bus::open(&robot, "harness").unwrap();
+    let grid = bus.state_subscriber(64).unwrap();
+    // the first state the grid sees stamped after `after`
+    let next_state = |after: u64| -> RobotState {
+        let t = Instant::now();
+        loop {
+            while let Some(s) = grid.receive().unwrap() {
+                if s.timestamp_ns > after {
+                    return s;
+                }
+            }
+            assert!(t.elapsed() < Duration::from_secs(10), "the plant publishes: {}", p.stderr());
+            std::thread::sleep(Duration::from_micros(100));
+        }
+    };
+    let (mut counted, mut in_the_lead) = (0, 0);
+    for round in 0..20 {
+        let s0 = next_state(monotonic_ns());
+        runtime::clock::sleep_until_ns(s0.timestamp_ns + 3_000_000);
+        let tool = bus.state_subscriber(1).unwrap();
+        let made = monotonic_ns();
+        let t = Instant::now();
+        let got_at = loop {
+            if tool.receive().unwrap().is_some() {
+                break monotonic_ns();
+            }
+            assert!(t.elapsed() < Duration::from_secs(10), "the new subscriber gets a state");
+            std::thread::sleep(Duration::from_micros(50));
+        };
+        let s1 = next_state(s0.timestamp_ns);
+        // made within the lead (a slow port creation): connected in the send, as it may be
+        if made + 1_500_000 > s1.timestamp_ns {
+            in_the_lead += 1;
+            continue;
+        }
+        counted += 1;
+        assert!(
+            got_at < s1.timestamp_ns,
+            "join {round}: made {:.2} ms after a state, connected {:.2} ms after it, the next state stamped at {:.2} ms",
+            (made - s0.timestamp_ns) as f64 / 1e6,
+            (got_at - s0.timestamp_ns) as f64 / 1e6,
+            (s1.timestamp_ns - s0.timestamp_ns) as f64 / 1e6
+        );
+    }
+    eprintln!("{counted} joins connected before the next tick; {in_the_lead} made within the lead");
+    assert!(counted >= 10, "only {counted} of 20 joins were made before the lead");
+    p.interrupt();
+    c.interrupt();
+    p.wait_exit(Duration::from_secs(10));
+    c.wait_exit(Duration::from_secs(10));
 }

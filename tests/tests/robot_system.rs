@@ -284,7 +284,8 @@ fn a_second_session_against_the_same_robot_starts_on_its_reference() {
 /// the reference's own turn rate does.
 #[test]
 fn the_deploy_profile_tracks_a_firmware_servo_through_the_bridge_for_230_s() {
-    let _g = serial();
+    // not serialised with the others: its 230 s at 10 Hz load the cores little, and the rest of
+    // this file runs beside it (CI's time, issue 27)
     let dir = TempDir::new("robot-system-servo");
     let tty = dir.path().join("robot-tty").to_str().unwrap().to_string();
     let mut e =

@@ -33,6 +33,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use shared_types::{ControllerSnapshot, Diagnostics, Ranges, RobotState, Telemetry, TeleopCommand, VelocityCommand};
 
+mod ahead;
 pub mod degraded;
 mod events;
 pub use events::RecordsReady;
@@ -44,6 +45,7 @@ mod nodes;
 mod root;
 mod wakeset;
 
+pub use ahead::{connect, Connect, ConnectAhead};
 pub use janitor::Janitor;
 pub use mission::{
     MissionClient, MissionKeeper, MissionRecordPublisher, MissionServer, MissionStatusPublisher,

@@ -31,6 +31,12 @@ macro_rules! publisher_port {
                 self.0.update_connections().map_err(iox(concat!("connect ", stringify!($t))))
             }
         }
+
+        impl super::ahead::Connect for $name {
+            fn update_connections(&self) -> Result<(), BusError> {
+                $name::update_connections(self)
+            }
+        }
     };
 }
 
@@ -89,6 +95,14 @@ impl Wakeup {
     pub fn notify(&self) -> Result<(), BusError> {
         self.0.notify().map_err(iox("notify"))?;
         Ok(())
+    }
+}
+
+impl super::ahead::Connect for Wakeup {
+    /// Connects the listeners that joined since the last notify, lets go of those that left.
+    fn update_connections(&self) -> Result<(), BusError> {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        self.0.update_connections().map_err(iox("connect listeners"))
     }
 }
 

@@ -80,14 +80,7 @@ pub fn run(args: RunArgs) -> Result<bool, Box<dyn std::error::Error>> {
                     debug!(seq = state.seq, x = state.x, y = state.y, psi = state.psi, u = state.u, w = state.w, "SIP");
                 }
                 Output::Link(ev) => link.on_event(&mut node, ev, monotonic_ns()),
-                Output::CommandTimeout { silent_ns } => {
-                    let silent_ms = silent_ns as f64 / 1e6;
-                    warn!(
-                        silent_ms,
-                        timeout_ms,
-                        "no fresh command for {silent_ms:.0} ms (timeout {timeout_ms} ms): stopping the robot"
-                    );
-                }
+                Output::CommandTimeout { silent_ns } => crate::report::command_timeout(silent_ns, timeout_ms),
             }
         }
 
@@ -107,7 +100,11 @@ pub fn run(args: RunArgs) -> Result<bool, Box<dyn std::error::Error>> {
         let now = monotonic_ns();
         let until = node.poll_timeout().map_or(10_000_000, |t| t.saturating_sub(now)).min(10_000_000);
         watch.enter(WAIT);
-        if node.awaiting_answer(now) && cmd_ready.wait(Duration::from_nanos(until.clamp(100_000, 20_000_000)))? {
+        if !node.awaiting_answer(now) {
+            // the tools that joined or left, connected (let go) while no state awaits its
+            // answer, not in the next state's send
+            runtime::bus::connect(&[&state_pub, &ranges_pub, &state_ready])?;
+        } else if cmd_ready.wait(Duration::from_nanos(until.clamp(100_000, 20_000_000)))? {
             continue;
         }
         watch.enter(READ);

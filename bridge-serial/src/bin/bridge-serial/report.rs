@@ -53,6 +53,15 @@ pub fn link_up(ev: &LinkEvent) {
     }
 }
 
+/// The command stream went silent past its timeout: the robot is being stopped.
+pub fn command_timeout(silent_ns: u64, timeout_ms: f64) {
+    let silent_ms = silent_ns as f64 / 1e6;
+    warn!(
+        silent_ms,
+        timeout_ms, "no fresh command for {silent_ms:.0} ms (timeout {timeout_ms} ms): stopping the robot"
+    );
+}
+
 /// A command that was not simply taken (rate-limited).
 pub fn command(taken: &Taken, warn_limit: &mut RateLimit, now: u64) {
     let Some(held_back) = (!matches!(taken, Taken::Guard(Verdict::Send(..)))).then(|| warn_limit.allow(now)).flatten()

@@ -25,6 +25,7 @@ runtime::loop_stages! {
     STEP = "step the law and publish the command",
     TELEMETRY = "publish the telemetry (and a snapshot when due)",
     MISSIONS = "answer mission requests and publish the mission status",
+    CONNECT = "update the ports' connections",
     REPORT = "log and report",
     CLOSE = "send the final zero and close the ports",
 }
@@ -78,6 +79,9 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
     let watch = LoopWatch::start("controller", STAGES, limits, stop.clone());
     let mut first_at: Option<u64> = None;
     let until = args.duration_s.map(|d| (d * 1e9) as u64);
+    // the tools that joined or left are connected (let go) before the next state is due, not
+    // in the command's send, which is on the way from the state to its answer
+    let mut ahead = runtime::bus::ConnectAhead::new((period_s * 1e9) as u64);
     while !stop.requested() && first_at.zip(until).is_none_or(|(f, d)| monotonic_ns() <= f + d) {
         watch.enter(WAIT);
         match wait {
@@ -86,7 +90,7 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
             WaitMode::Event => {
                 let now = monotonic_ns();
                 let until = node.poll_timeout().map_or(wait_slice, |d| Duration::from_nanos(d.saturating_sub(now) + 1));
-                _ = state_ready.wait(until.min(wait_slice))?
+                _ = state_ready.wait(ahead.bound(now, until.min(wait_slice)))?
             }
             WaitMode::BusyPoll => std::hint::spin_loop(),
         }
@@ -100,6 +104,10 @@ pub fn run(args: RunArgs) -> Result<(), Box<dyn std::error::Error>> {
         let stepped = answer.is_some();
         if stepped {
             first_at.get_or_insert(now);
+            ahead.arrived(now);
+        } else {
+            watch.enter(CONNECT);
+            ahead.poll(now, &[&cmd_pub, &cmd_ready, &tel_pub, &snap_pub])?;
         }
         if let Some(mut a) = answer {
             let sent = monotonic_ns();

@@ -9,7 +9,7 @@ use std::time::Duration;
 use plant_sim::node::RealTimePlant;
 use runtime::clock::{monotonic_ns, Ticker};
 use runtime::guard_log::GuardLog;
-use runtime::loop_watch::{Limits, LoopWatch};
+use runtime::loop_watch::LoopWatch;
 use runtime::monitor::Every;
 use runtime::Bus;
 use shared_types::config::WaitMode;
@@ -23,7 +23,7 @@ runtime::loop_stages! {
     APPLY = "apply the period",
     PUBLISH = "publish the state and the ranges",
     NOTIFY = "notify the state",
-    CONNECT = "update the state's connections",
+    CONNECT = "update the ports' connections",
     WAIT_COMMAND = "wait for the command",
     RECEIVE = "receive the commands",
     NOTIFY_TOOLS = "notify the tools",
@@ -44,17 +44,11 @@ pub fn run(
     let keeper = bus.mission_keeper()?;
     // what the simulated robot reports as the real one's bridge does: the command faults
     let diag_pub = bus.diagnostics_publisher()?;
-    let period_wall = Duration::from_secs_f64(s.period_s / s.time_scale);
-    let (warn_after, exit_after) =
-        ((10 * period_wall).max(Duration::from_secs(1)), (20 * period_wall).max(Duration::from_secs(3)));
-    let watch = LoopWatch::start("plant-sim", STAGES, Limits { warn_after, exit_after }, stop.clone());
-
+    let watch = LoopWatch::start("plant-sim", STAGES, crate::setup::watch_limits(s), stop.clone());
     let period_ns = (s.period_s / s.time_scale * 1e9).round() as u64;
-    // the first tick: now, or at the given phase of the period (within one period from now)
-    let start = match s.phase_s {
-        Some(p) => runtime::clock::next_phase_ns(monotonic_ns(), period_ns, (p * 1e9).round() as u64),
-        None => monotonic_ns(),
-    };
+    let start = crate::setup::first_tick(s, period_ns);
+    // the tools that joined or left are connected (let go) before the tick, not in its send
+    let ahead = runtime::bus::ConnectAhead::new(period_ns);
     let scaled = s.time_scale != 1.0;
     let timing = crate::setup::timing(s, start, period_ns);
     let (world, guard) = crate::setup::world_and_guard(s, start)?;
@@ -76,6 +70,8 @@ pub fn run(
         if let Some(cause) = core.stop_when_due(monotonic_ns(), stop.requested(), end) {
             crate::report::stopping(cause);
         }
+        watch.enter(CONNECT);
+        ahead.before(ticker.next_deadline_ns(), &[&state_pub, &ranges_pub, &state_ready])?;
         watch.enter(WAIT_TICK);
         let tick = ticker.wait();
         watch.enter(APPLY);

@@ -1,5 +1,5 @@
-//! What plant-sim's real-time loop starts from: the core's timing and the scenario's world with
-//! the collision guard on its sonar ring.
+//! What plant-sim's real-time loop starts from: the core's timing, the first tick, the loop
+//! watch's limits and the scenario's world with the collision guard on its sonar ring.
 
 use plant_sim::node::Timing;
 use plant_sim::world::World;
@@ -29,4 +29,23 @@ pub fn world_and_guard(s: &Settings, start: u64) -> Result<(World, CollisionGuar
         info!(walls, "plant-sim: the robot's world has {walls} walls");
     }
     Ok((world, CollisionGuard::new(GuardRules::new(&sc.guard, sc.sensors.layout(), s.period_s))))
+}
+
+/// The loop watch's limits: ten periods (at least 1 s) to warn, twenty (at least 3 s) to exit.
+pub fn watch_limits(s: &Settings) -> runtime::loop_watch::Limits {
+    let period_wall = std::time::Duration::from_secs_f64(s.period_s / s.time_scale);
+    let (warn_after, exit_after) = (
+        (10 * period_wall).max(std::time::Duration::from_secs(1)),
+        (20 * period_wall).max(std::time::Duration::from_secs(3)),
+    );
+    runtime::loop_watch::Limits { warn_after, exit_after }
+}
+
+/// The first tick: now, or at the given phase of the period (within one period from now).
+pub fn first_tick(s: &Settings, period_ns: u64) -> u64 {
+    let now = runtime::clock::monotonic_ns();
+    match s.phase_s {
+        Some(p) => runtime::clock::next_phase_ns(now, period_ns, (p * 1e9).round() as u64),
+        None => now,
+    }
 }
