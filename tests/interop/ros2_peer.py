@@ -17,7 +17,7 @@ message types written out in IDL as rosidl generates them (`<pkg>::msg::dds_::<T
   cancel-unknown --ns pioneer   a cancel for a goal id no one sent: the cancel response
   send-garbage --ns pioneer     a send_goal request whose bytes are not a goal
   probe-action --ns pioneer --timeout S   whether a follow_path server matches the goal writer
-  send-tf --parent map --child odom --x X --y Y --yaw Q --rate HZ --seconds S [--change-at T --dx --dy --dyaw]
+  send-tf --parent map --child odom --x X --y Y --yaw Q --rate HZ --seconds S [--change-at T | --change-when FILE] [--dx --dy --dyaw]
            a localisation's transform on rt/tf, corrected at T
   flood --ns pioneer --goals N --rate HZ --dx DX   a flood of goals: the responses, the last one's result
   replan --ns pioneer --goals N --rate HZ --dx DX --dy DY   Nav2's replanning: N goals, each a
@@ -30,6 +30,7 @@ Used by tests/tests/ros2_gateway.rs. Prints JSON lines on stdout; exits 1 when f
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -637,7 +638,8 @@ def replan(args):
 
 def send_tf(args):
     """A localisation's map -> odom on rt/tf at --rate Hz for --seconds: (--x, --y, --yaw), and
-    from --change-at s on that plus (--dx, --dy, --dyaw) (a correction of the odometry's drift)."""
+    from --change-at s on (or once the file --change-when exists) that plus (--dx, --dy, --dyaw)
+    (a correction of the odometry's drift)."""
     dp = DomainParticipant(args.domain)
     w = DataWriter(dp, Topic(dp, "rt/tf", TFMessage), qos=Qos(Policy.Reliability.Reliable(1_000_000_000),
                                                                Policy.History.KeepLast(100)))
@@ -655,7 +657,7 @@ def send_tf(args):
     while time.monotonic() - start < args.seconds:
         el = time.monotonic() - start
         x, y, yw = args.x, args.y, args.yaw
-        if args.change_at > 0 and el >= args.change_at:
+        if (args.change_at > 0 and el >= args.change_at) or (args.change_when and os.path.exists(args.change_when)):
             x, y, yw = x + args.dx, y + args.dy, yw + args.dyaw
             if not changed:
                 changed = True
@@ -782,6 +784,7 @@ def main():
     ap.add_argument("--y", type=float, default=0.0)
     ap.add_argument("--dyaw", type=float, default=0.0)
     ap.add_argument("--change-at", type=float, default=0.0)
+    ap.add_argument("--change-when", default="", help="send-tf: change once this file exists")
     ap.add_argument("--dx", type=float, default=4.0)
     ap.add_argument("--dy", type=float, default=1.5)
     ap.add_argument("--type", default="Odometry", choices=sorted(TYPES))

@@ -255,8 +255,8 @@ fn replanned_goals_at_1_hz_continue_the_motion_to_the_goal() {
 }
 
 /// A path planned in `map`, with the peer as the localisation publishing `map -> odom` on
-/// `/tf` and correcting it by 0.2 m and 5 degrees mid-path (on its first straight, about 5 s
-/// in): the robot ends on the goal in the
+/// `/tf` and correcting it by 0.2 m and 5 degrees mid-path (on its first straight, 3 s after
+/// the goal was taken): the robot ends on the goal in the
 /// map (through the corrected transform) within 0.03 m, the reference never jumps (the rest of
 /// the path re-anchored as an update), and the goal succeeds.
 #[test]
@@ -289,6 +289,8 @@ fn a_path_in_map_is_followed_through_tf_and_a_localisation_correction_mid_path()
     let v = goal(domain, &ns, "map", &format!("{},{}", x0 + 1.0, y0), 0.0, &[]);
     assert_eq!(result_of(&v)["error_code"].as_i64(), Some(102), "{v:?}");
     let (dx, dy, dyaw) = (0.2, 0.0, 5f64.to_radians());
+    // the correction comes 3 s into the goal (on its first straight), whenever the goal starts
+    let correct = dir.path().join("correct-now");
     let tf_args = [
         "send-tf",
         "--domain",
@@ -307,8 +309,8 @@ fn a_path_in_map_is_followed_through_tf_and_a_localisation_correction_mid_path()
         "20",
         "--seconds",
         "70",
-        "--change-at",
-        "9",
+        "--change-when",
+        s(&correct),
         "--dx",
         &dx.to_string(),
         "--dy",
@@ -329,8 +331,13 @@ fn a_path_in_map_is_followed_through_tf_and_a_localisation_correction_mid_path()
         })
         .collect();
     let goal_map = to_map(end_odom[0], end_odom[1], (mx, my, myaw));
-    let v =
-        goal(domain, &ns, "map", &points.join(";"), psi0 + myaw + std::f64::consts::FRAC_PI_2, &["--timeout", "90"]);
+    let (d, n, pts, yaw) =
+        (domain.to_string(), ns.clone(), points.join(";"), psi0 + myaw + std::f64::consts::FRAC_PI_2);
+    let goal_peer = std::thread::spawn(move || goal(&d, &n, "map", &pts, yaw, &["--timeout", "90"]));
+    g.wait_for("follow_path goal taken as a mission", Duration::from_secs(60));
+    std::thread::sleep(Duration::from_secs(3));
+    std::fs::write(&correct, b"").unwrap();
+    let v = goal_peer.join().expect("the goal's peer");
     let r = result_of(&v);
     assert_eq!((r["status"].as_i64(), r["error_code"].as_i64()), (Some(SUCCEEDED), Some(0)), "{r}\n{}", g.stderr());
     let glog = g.stderr();
