@@ -46,11 +46,10 @@ impl ConnectAhead {
         Self::LEAD_NS.min(period_ns / 4)
     }
 
-    /// Sleeps until the lead before `deadline_ns` and connects `ports` (a loop on a ticker,
-    /// before its tick; returns at once when that time has passed).
-    pub fn before(&self, deadline_ns: u64, ports: &[&dyn Connect]) -> Result<(), BusError> {
-        crate::clock::sleep_until_ns(deadline_ns.saturating_sub(Self::lead_ns(self.period_ns)));
-        connect(ports)
+    /// When a loop on a ticker connects before its tick at `deadline_ns` (the plant: it sleeps
+    /// until then, connects, then waits for the tick).
+    pub fn lead_before(&self, deadline_ns: u64) -> u64 {
+        deadline_ns.saturating_sub(Self::lead_ns(self.period_ns))
     }
 
     /// A period began at `now_ns` (a loop woken by its peer: the controller, on a state). The
@@ -141,11 +140,9 @@ mod tests {
     }
 
     #[test]
-    fn before_a_deadline_long_past_it_connects_at_once() {
-        let p = Counted(Cell::new(0));
-        let t0 = std::time::Instant::now();
-        ConnectAhead::new(10_000_000).before(0, &[&p]).unwrap();
-        assert_eq!(p.0.get(), 1);
-        assert!(t0.elapsed() < Duration::from_secs(1));
+    fn a_ticker_connects_the_lead_before_its_tick_and_at_once_when_it_passed() {
+        let a = ConnectAhead::new(10_000_000);
+        assert_eq!(a.lead_before(50_000_000), 49_000_000);
+        assert_eq!(a.lead_before(500_000), 0);
     }
 }

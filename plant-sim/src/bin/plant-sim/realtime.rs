@@ -70,8 +70,10 @@ pub fn run(
         if let Some(cause) = core.stop_when_due(monotonic_ns(), stop.requested(), end) {
             crate::report::stopping(cause);
         }
+        watch.enter(WAIT_TICK);
+        runtime::clock::sleep_until_ns(ahead.lead_before(ticker.next_deadline_ns()));
         watch.enter(CONNECT);
-        ahead.before(ticker.next_deadline_ns(), &[&state_pub, &ranges_pub, &state_ready])?;
+        runtime::bus::connect(&[&state_pub, &ranges_pub, &state_ready])?;
         watch.enter(WAIT_TICK);
         let tick = ticker.wait();
         watch.enter(APPLY);
