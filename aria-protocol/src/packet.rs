@@ -390,6 +390,14 @@ mod tests {
 
     const MS: u64 = 1_000_000;
 
+    /// The decoders run overflow-checked in every profile their tests and the fuzz targets run
+    /// in (release too: the workspace's Cargo.toml), so a slip in their arithmetic fails there.
+    #[test]
+    fn integer_overflow_panics_in_this_build() {
+        let count: u8 = std::hint::black_box(u8::MAX);
+        assert!(std::panic::catch_unwind(|| count + 1).is_err(), "overflow checks are off");
+    }
+
     #[test]
     fn a_corrupted_count_costs_no_clean_packet() {
         // `fa fb f9` (COUNT 249) then SYNC0 every 100 ms: the first SYNC0 is complete and valid

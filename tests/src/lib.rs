@@ -5,7 +5,7 @@ pub mod aria_connect;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::sync::OnceLock;
+use std::sync::{OnceLock, RwLock, RwLockReadGuard, RwLockWriteGuard};
 
 /// The workspace root.
 pub fn workspace_root() -> PathBuf {
@@ -98,6 +98,32 @@ pub fn test_python() -> PathBuf {
         }
     }
     python
+}
+
+/// How the tests of one file share the machine (libtest runs two at a time here): a test whose
+/// assertion is about time or load (a latency, a rate under load) runs `alone`, with no other
+/// test of its file; one whose assertions hold beside a neighbour (each on its own robot, domain
+/// and directories) runs `beside` the others. A panicking test releases its lane.
+pub struct Lanes(RwLock<()>);
+
+impl Lanes {
+    pub const fn new() -> Self {
+        Lanes(RwLock::new(()))
+    }
+
+    pub fn alone(&self) -> RwLockWriteGuard<'_, ()> {
+        self.0.write().unwrap_or_else(|e| e.into_inner())
+    }
+
+    pub fn beside(&self) -> RwLockReadGuard<'_, ()> {
+        self.0.read().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+impl Default for Lanes {
+    fn default() -> Self {
+        Self::new()
+    }
 }
 
 /// A fresh temporary folder for one test, removed when dropped.

@@ -283,9 +283,11 @@ fn a_second_session_against_the_same_robot_starts_on_its_reference() {
 /// its edges, and the turn command changes sign less than 0.3 times a second more often than
 /// the reference's own turn rate does.
 #[test]
-fn the_deploy_profile_tracks_a_firmware_servo_through_the_bridge_for_230_s() {
+fn deploy_profile_tracks_a_firmware_servo_through_the_bridge_for_230_s() {
     // not serialised with the others: its 230 s at 10 Hz load the cores little, and the rest of
-    // this file runs beside it (CI's time, issue 27)
+    // this file runs beside it (CI's time, issue 27). Its name sorts second, so libtest's second
+    // thread starts it at once (the first takes `a_second_session...`), and the file takes
+    // about 230 s, not 230 s after whatever ran before it.
     let dir = TempDir::new("robot-system-servo");
     let tty = dir.path().join("robot-tty").to_str().unwrap().to_string();
     let mut e =

@@ -13,7 +13,8 @@ use crate::peer::*;
 /// the middle, gives the in-process experiment's trace bit for bit.
 #[test]
 fn killing_the_gateway_mid_run_leaves_the_lockstep_trace_bit_identical() {
-    let _g = serial();
+    // alone: lock-step across processes spins both cores, and beside another test took 265 s
+    let _g = LANES.alone();
     let dir = TempDir::new("ros2-kill");
     let robot = robot_id("ros2kill");
     let domain = "44";
@@ -59,7 +60,7 @@ fn killing_the_gateway_mid_run_leaves_the_lockstep_trace_bit_identical() {
 /// wheels), and when the stream stops the gateway's timeout stops the robot.
 #[test]
 fn cmd_vel_teleoperates_only_when_allowed_and_silence_stops_the_robot() {
-    let _g = serial();
+    let _g = LANES.beside();
     let dir = TempDir::new("ros2-teleop");
     let robot = robot_id("ros2teleop");
     let domain = "45";
@@ -132,7 +133,7 @@ fn cmd_vel_teleoperates_only_when_allowed_and_silence_stops_the_robot() {
 /// is answered in all three, and the medians stay within the VM's noise of the bare one.
 #[test]
 fn the_loops_latency_is_the_same_without_the_gateway_with_it_and_after_its_kill() {
-    let _g = serial();
+    let _g = LANES.alone();
     let dir = TempDir::new("ros2-latency");
     let robot = robot_id("ros2lat");
     let domain = "46";

@@ -38,7 +38,7 @@ fn feedback(v: &[Value]) -> Vec<&Value> {
 
 #[test]
 fn nav2s_follow_path_action_is_served_as_the_controller_server_serves_it() {
-    let _g = serial();
+    let _g = LANES.beside();
     let dir = TempDir::new("ros2-follow");
     let robot = robot_id("ros2follow");
     let ns = ns_of(&robot);
@@ -195,7 +195,7 @@ fn nav2s_follow_path_action_is_served_as_the_controller_server_serves_it() {
 /// robot never comes to rest before the goal, and the last goal succeeds there.
 #[test]
 fn replanned_goals_at_1_hz_continue_the_motion_to_the_goal() {
-    let _g = serial();
+    let _g = LANES.beside();
     let dir = TempDir::new("ros2-replan");
     let robot = robot_id("ros2replan");
     let ns = ns_of(&robot);
@@ -261,7 +261,7 @@ fn replanned_goals_at_1_hz_continue_the_motion_to_the_goal() {
 /// the path re-anchored as an update), and the goal succeeds.
 #[test]
 fn a_path_in_map_is_followed_through_tf_and_a_localisation_correction_mid_path() {
-    let _g = serial();
+    let _g = LANES.beside();
     let dir = TempDir::new("ros2-map");
     let robot = robot_id("ros2map");
     let ns = ns_of(&robot);

@@ -189,7 +189,7 @@ fn follow_a_path_from_the_peer(label: &str, domain: &str, robot_ns: Option<&str>
 
 #[test]
 fn a_path_from_cyclone_dds_is_followed_and_bad_ones_are_refused_with_the_reason() {
-    let _g = serial();
+    let _g = LANES.beside();
     follow_a_path_from_the_peer("ros2-path", "42", None, None);
 }
 
@@ -198,7 +198,7 @@ fn a_path_from_cyclone_dds_is_followed_and_bad_ones_are_refused_with_the_reason(
 /// multicast discovery). Skipped, saying why, where namespaces cannot be made (not root).
 #[test]
 fn odometry_and_a_path_cross_a_veth_link_between_two_network_namespaces() {
-    let _g = serial();
+    let _g = LANES.beside();
     let tag = std::process::id() % 10_000;
     let (robot_ns, peer_ns) = (format!("pgw-r{tag}"), format!("pgw-p{tag}"));
     let (va, vb) = (format!("vgr{tag}"), format!("vgp{tag}"));

@@ -2,18 +2,15 @@
 
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
-use std::sync::Mutex;
 use std::time::Duration;
 
 use serde_json::Value;
 use shared_types::config::Scenario;
-use system_tests::{bin, test_python, workspace_root, Proc};
+use system_tests::{bin, test_python, workspace_root, Lanes, Proc};
 
-pub static SERIAL: Mutex<()> = Mutex::new(());
-
-pub fn serial() -> std::sync::MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
-}
+/// Each test has its own robot and DDS domain, so they run beside each other; the latency test
+/// and the lock-step run (it spins both cores) run alone.
+pub static LANES: Lanes = Lanes::new();
 
 pub fn s(p: &Path) -> &str {
     p.to_str().expect("utf-8 path")

@@ -8,7 +8,7 @@ use crate::peer::*;
 
 #[test]
 fn odometry_tf_commands_and_diagnostics_reach_a_cyclone_dds_peer_as_the_plant_logged_them() {
-    let _g = serial();
+    let _g = LANES.beside();
     let dir = TempDir::new("ros2-out");
     let robot = robot_id("ros2out");
     let domain = "41";
@@ -112,7 +112,7 @@ fn odometry_tf_commands_and_diagnostics_reach_a_cyclone_dds_peer_as_the_plant_lo
 /// back wall 1.5 m behind.
 #[test]
 fn the_sonar_ring_and_its_echoes_reach_a_cyclone_dds_peer() {
-    let _g = serial();
+    let _g = LANES.beside();
     let dir = TempDir::new("ros2-ranges");
     let robot = robot_id("ros2ranges");
     let domain = "43";
