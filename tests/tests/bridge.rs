@@ -3,18 +3,14 @@
 //! mode, generous timeouts, one test at a time, every process reaped.
 
 use std::path::Path;
-use std::sync::Mutex;
 use std::time::Duration;
 
 use lab::experiment::run_scenario;
 use shared_types::config::Scenario;
-use system_tests::{bin, robot_id, stop_times, workspace_root, Csv, Proc, TempDir};
+use system_tests::{bin, robot_id, stop_times, workspace_root, Csv, Lanes, Proc, TempDir};
 
-static SERIAL: Mutex<()> = Mutex::new(());
-
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
-}
+/// Each test has its own robot and directory, so they run beside each other; alone: the stop-time and the stall tests (times measured against the watchdog's).
+static LANES: Lanes = Lanes::new();
 
 fn s(p: &Path) -> &str {
     p.to_str().expect("utf-8 path")
@@ -101,7 +97,7 @@ fn closed_loop(port_emu: &[&str], port_bridge: &[&str], dir: &TempDir, robot: &s
 
 #[test]
 fn closed_loop_over_a_pty_tracks_within_1_5x_of_the_simulation() {
-    let _g = serial();
+    let _g = LANES.beside();
     let dir = TempDir::new("bridge-pty");
     let tty = dir.path().join("robot-tty");
     closed_loop(&["--pty", s(&tty)], &["--pty", s(&tty)], &dir, &robot_id("bridge-pty"), 30);
@@ -109,7 +105,7 @@ fn closed_loop_over_a_pty_tracks_within_1_5x_of_the_simulation() {
 
 #[test]
 fn closed_loop_over_tcp_tracks_within_1_5x_of_the_simulation() {
-    let _g = serial();
+    let _g = LANES.beside();
     let dir = TempDir::new("bridge-tcp");
     let addr = format!("127.0.0.1:{}", free_port());
     closed_loop(&["--tcp", &addr], &["--tcp", &addr], &dir, &robot_id("bridge-tcp"), 15);
@@ -117,7 +113,7 @@ fn closed_loop_over_tcp_tracks_within_1_5x_of_the_simulation() {
 
 #[test]
 fn odometry_survives_the_counter_wrap() {
-    let _g = serial();
+    let _g = LANES.beside();
     let dir = TempDir::new("bridge-wrap");
     // p3dx units (0.485 mm): the 16-bit counters wrap at 15.89 m. Put the eight across it.
     let cfg = dir.path().join("wrap.toml");
@@ -167,7 +163,7 @@ fn odometry_survives_the_counter_wrap() {
 
 #[test]
 fn a_killed_emulator_is_reported_and_the_bridge_reconnects_when_it_returns() {
-    let _g = serial();
+    let _g = LANES.beside();
     let dir = TempDir::new("bridge-kill-emu");
     let robot = robot_id("killemu");
     let tty = dir.path().join("robot-tty");
@@ -204,7 +200,7 @@ fn a_killed_emulator_is_reported_and_the_bridge_reconnects_when_it_returns() {
 
 #[test]
 fn a_killed_controller_stops_the_robot_within_the_watchdog_time() {
-    let _g = serial();
+    let _g = LANES.alone();
     let dir = TempDir::new("bridge-kill-ctl");
     let robot = robot_id("killctlb");
     let (mut e, mut b, mut c) = start_chain(&dir, &robot);
@@ -231,7 +227,7 @@ fn a_killed_controller_stops_the_robot_within_the_watchdog_time() {
 /// them first now: no loss, no reconnection.
 #[test]
 fn a_bridge_back_from_a_stall_reads_what_waits_before_judging_the_link() {
-    let _g = serial();
+    let _g = LANES.alone();
     let dir = TempDir::new("bridge-stall");
     let robot = robot_id("bridge-stall");
     let addr = format!("127.0.0.1:{}", free_port());

@@ -4,19 +4,15 @@
 //! test fails (`Proc` kills and waits on drop).
 
 use std::path::Path;
-use std::sync::Mutex;
 use std::time::Duration;
 
 use lab::experiment::run_scenario;
 use shared_types::config::Scenario;
-use system_tests::{bin, robot_id, scenario_path, stop_times, workspace_root, Csv, Proc, TempDir};
+use system_tests::{bin, robot_id, scenario_path, stop_times, workspace_root, Csv, Lanes, Proc, TempDir};
 
 /// The tests share two cores: one at a time keeps the real-time one honest.
-static SERIAL: Mutex<()> = Mutex::new(());
-
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
-}
+/// Each test has its own robot and directory, so they run beside each other; alone: the lock-step run (it spins both cores), the 1.2x tracking comparison, the stop time after a kill and the stalled plant.
+static LANES: Lanes = Lanes::new();
 
 fn path_str(p: &Path) -> &str {
     p.to_str().expect("utf-8 path")
@@ -52,7 +48,7 @@ fn mean_where(t: &[f64], v: &[f64], from: f64, to: f64) -> f64 {
 
 #[test]
 fn lockstep_is_bit_identical_to_in_process_and_meets_the_author_eight_figures() {
-    let _g = serial();
+    let _g = LANES.alone();
     let dir = TempDir::new("lockstep");
     let robot = robot_id("lockstep");
     let cfg = scenario_path("author-eight");
@@ -85,7 +81,7 @@ fn lockstep_is_bit_identical_to_in_process_and_meets_the_author_eight_figures() 
 
 #[test]
 fn real_time_closed_loop_tracks_within_1_2x_of_the_in_process_run() {
-    let _g = serial();
+    let _g = LANES.alone();
     let dir = TempDir::new("realtime");
     let robot = robot_id("realtime");
     let mut p = plant("plant", &robot, dir.path(), &[]);
@@ -116,7 +112,7 @@ fn real_time_closed_loop_tracks_within_1_2x_of_the_in_process_run() {
 
 #[test]
 fn ctrl_c_stops_both_cleanly_and_releases_resources() {
-    let _g = serial();
+    let _g = LANES.beside();
     let dir = TempDir::new("ctrlc");
     let robot = robot_id("ctrlc");
     let mut p = plant("plant", &robot, dir.path(), &[]);
@@ -146,7 +142,7 @@ fn ctrl_c_stops_both_cleanly_and_releases_resources() {
 
 #[test]
 fn kill_9_of_the_controller_stops_the_robot_and_a_restart_reconnects() {
-    let _g = serial();
+    let _g = LANES.alone();
     let dir = TempDir::new("kill-ctl");
     let robot = robot_id("killctl");
     let mut p = plant("plant", &robot, dir.path(), &[]);
@@ -196,7 +192,7 @@ fn kill_9_of_the_controller_stops_the_robot_and_a_restart_reconnects() {
 
 #[test]
 fn kill_9_of_the_plant_is_reported_and_a_restarted_plant_is_tracked() {
-    let _g = serial();
+    let _g = LANES.beside();
     let dir = TempDir::new("kill-plant");
     let robot = robot_id("killplant");
     let mut p = plant("plant", &robot, dir.path(), &[]);
@@ -223,7 +219,7 @@ fn kill_9_of_the_plant_is_reported_and_a_restarted_plant_is_tracked() {
 
 #[test]
 fn a_second_controller_for_the_same_robot_is_refused() {
-    let _g = serial();
+    let _g = LANES.beside();
     let dir = TempDir::new("second");
     let robot = robot_id("second");
     let mut a = controller("first", &robot, dir.path(), &[]);
@@ -238,7 +234,7 @@ fn a_second_controller_for_the_same_robot_is_refused() {
 
 #[test]
 fn two_robots_run_side_by_side_without_crosstalk() {
-    let _g = serial();
+    let _g = LANES.beside();
     let dir = TempDir::new("two");
     let point = dir.path().join("point.toml");
     std::fs::write(
@@ -295,7 +291,7 @@ fn two_robots_run_side_by_side_without_crosstalk() {
 
 #[test]
 fn a_stalled_time_scaled_plant_pauses_simulated_time_and_skips_no_period() {
-    let _g = serial();
+    let _g = LANES.alone();
     let dir = TempDir::new("scaled-stall");
     let robot = robot_id("scaledstall");
     // 10 s of simulated time at 10x: 1 s of wall time, plus the stall

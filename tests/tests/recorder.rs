@@ -5,18 +5,14 @@
 
 use std::path::Path;
 use std::process::Command;
-use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use rand::{Rng, SeedableRng};
 use recorder::record::Record;
-use system_tests::{bin, robot_id, scenario_path, Csv, Proc, TempDir};
+use system_tests::{bin, robot_id, scenario_path, Csv, Lanes, Proc, TempDir};
 
-static SERIAL: Mutex<()> = Mutex::new(());
-
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
-}
+/// Each test has its own robot and directory, so they run beside each other; alone: the lock-step recording (it spins both cores) and the paused recorder (its gap's length).
+static LANES: Lanes = Lanes::new();
 
 const S: Duration = Duration::from_secs(1);
 
@@ -42,7 +38,7 @@ fn system(robot: &str, dir: &Path, period_ms: &str) -> (Proc, Proc) {
 
 #[test]
 fn twenty_kill_9s_in_the_middle_of_writing_leave_every_file_readable() {
-    let _g = serial();
+    let _g = LANES.beside();
     let dir = TempDir::new("rec-kill");
     let robot = robot_id("reckill");
     // 1 kHz: about 3000 frames a second, so a kill lands while frames are being written (this
@@ -110,7 +106,7 @@ fn recorded_run(dir: &Path, robot: &str, secs: u32) -> std::path::PathBuf {
 
 #[test]
 fn replay_is_bit_identical_and_a_what_if_shows_both_runs() {
-    let _g = serial();
+    let _g = LANES.beside();
     let dir = TempDir::new("rec-replay");
     let robot = robot_id("recreplay");
     let out = recorded_run(dir.path(), &robot, 4);
@@ -147,7 +143,7 @@ fn replay_is_bit_identical_and_a_what_if_shows_both_runs() {
 
 #[test]
 fn export_writes_one_row_per_message_and_the_latency_histogram() {
-    let _g = serial();
+    let _g = LANES.beside();
     let dir = TempDir::new("rec-export");
     let robot = robot_id("recexport");
     let out = recorded_run(dir.path(), &robot, 2);
@@ -187,7 +183,7 @@ fn export_writes_one_row_per_message_and_the_latency_histogram() {
 
 #[test]
 fn the_mcap_export_passes_the_official_reader() {
-    let _g = serial();
+    let _g = LANES.beside();
     let dir = TempDir::new("rec-mcap");
     let robot = robot_id("recmcap");
     let out = recorded_run(dir.path(), &robot, 2);
@@ -271,7 +267,7 @@ fn the_mcap_export_passes_the_official_reader() {
 /// costs the others nothing; each client keeps up with the robot's rate.
 #[test]
 fn the_live_view_serves_decodable_messages_to_foxglove_websocket_clients_of_both_subprotocols() {
-    let _g = serial();
+    let _g = LANES.beside();
     let dir = TempDir::new("viewer");
     let robot = robot_id("viewer");
     let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port().to_string();
@@ -327,7 +323,7 @@ fn the_live_view_serves_decodable_messages_to_foxglove_websocket_clients_of_both
 
 #[test]
 fn sim_system_records_by_default_and_not_with_no_record() {
-    let _g = serial();
+    let _g = LANES.beside();
     let dir = TempDir::new("rec-simsys");
     let robot = robot_id("recsimsys");
     let t = Instant::now();
@@ -370,7 +366,7 @@ fn recorded(r: &Proc) -> (u64, u64, u64, u64) {
 /// busy-polling). It loses nothing now, in either wait mode, and the run replays bit for bit.
 #[test]
 fn a_lockstep_run_is_recorded_without_a_miss_and_replays_bit_identically() {
-    let _g = serial();
+    let _g = LANES.alone();
     for mode in ["event", "busy-poll"] {
         let dir = TempDir::new("rec-lockstep");
         let robot = robot_id("reclock");
@@ -409,7 +405,7 @@ fn a_lockstep_run_is_recorded_without_a_miss_and_replays_bit_identically() {
 /// before the gap and after the snapshot.
 #[test]
 fn a_recorder_paused_too_long_leaves_a_gap_that_replay_names() {
-    let _g = serial();
+    let _g = LANES.alone();
     let dir = TempDir::new("rec-gap");
     let robot = robot_id("recgap");
     let out = dir.path().join("recording");
@@ -466,7 +462,7 @@ fn nice_values(pid: u32) -> Vec<i64> {
 /// A recorder started after the others records everything from its start at 1 kHz.
 #[test]
 fn a_recorder_started_late_misses_nothing_from_its_start() {
-    let _g = serial();
+    let _g = LANES.beside();
     let dir = TempDir::new("rec-late");
     let robot = robot_id("reclate");
     let (mut plant, mut ctl) = system(&robot, dir.path(), "1");

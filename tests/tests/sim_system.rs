@@ -2,16 +2,12 @@
 //! with -9 that takes its children with it, and bad input refused before anything starts.
 
 use std::process::{Command, Stdio};
-use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use system_tests::{bin, robot_id, Csv, TempDir};
+use system_tests::{bin, robot_id, Csv, Lanes, TempDir};
 
-static SERIAL: Mutex<()> = Mutex::new(());
-
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
-}
+/// Each test has its own robot and directory, so they run beside each other; alone: the headline run (at 10x, its figures against the experiment's).
+static LANES: Lanes = Lanes::new();
 
 /// The child pids of `pid` (Linux /proc).
 fn children(pid: u32) -> Vec<u32> {
@@ -31,7 +27,7 @@ fn alive(pid: u32) -> bool {
 
 #[test]
 fn a_short_run_drives_the_robot_and_stops_cleanly() {
-    let _g = serial();
+    let _g = LANES.beside();
     let dir = TempDir::new("sim-system");
     let robot = robot_id("simsys");
     let out = Command::new(bin("sim-system"))
@@ -55,7 +51,7 @@ fn a_short_run_drives_the_robot_and_stops_cleanly() {
 
 #[test]
 fn the_default_run_shows_the_headline_before_and_after_adaptation() {
-    let _g = serial();
+    let _g = LANES.alone();
     let dir = TempDir::new("sim-system-default");
     let robot = robot_id("simsysdefault");
     let t = Instant::now();
@@ -87,7 +83,7 @@ fn the_default_run_shows_the_headline_before_and_after_adaptation() {
 
 #[test]
 fn killing_the_launcher_stops_its_children() {
-    let _g = serial();
+    let _g = LANES.beside();
     let dir = TempDir::new("sim-system-kill");
     let robot = robot_id("simsyskill");
     let mut launcher = Command::new(bin("sim-system"))
@@ -177,7 +173,7 @@ fn plant_sim_refuses_durations_and_timeouts_that_cannot_work() {
 /// then in its summaries; on the author's example as shipped it says nothing of the kind.
 #[test]
 fn the_controller_warns_when_adaptation_leaves_the_physical_range() {
-    let _g = serial();
+    let _g = LANES.beside();
     let run = |robot: &str, sets: &[&str]| {
         let dir = TempDir::new("sim-system-health");
         let mut cmd = Command::new(bin("sim-system"));

@@ -11,9 +11,10 @@
 //! - csv: an accepted path samples finitely at any time;
 //! - mission: whatever a client sends, the controller answers and keeps its commands finite.
 //!
-//! `fuzz --iterations 1000000` for a long run; CI runs each target for 300,000 inputs in the
-//! overflow-checked `ci-checked` profile, with a seed that changes every day. It needs nothing
-//! from the source tree: the scenario seeds are built in (`--scenarios DIR` adds more).
+//! `fuzz --iterations 1000000` for a long run; CI runs each target for 300,000 inputs with the
+//! release build (the cores and decoders overflow-checked in it), with a seed that changes
+//! every day. It needs nothing from the source tree: the scenario seeds are built in
+//! (`--scenarios DIR` adds more).
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::PathBuf;
