@@ -7,8 +7,10 @@ use std::time::{Duration, Instant};
 use system_tests::{bin, robot_id, Proc, TempDir};
 
 fn refused(args: &[&str], needle: &str) {
+    // the binary first (bin() may build the workspace), then the clock: the refusal's time
+    let bridge = bin("bridge-serial");
     let t = Instant::now();
-    let out = Command::new(bin("bridge-serial")).arg("run").args(args).output().unwrap();
+    let out = Command::new(bridge).arg("run").args(args).output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success(), "{args:?} accepted:\n{stderr}");
     assert!(stderr.contains(needle), "{args:?}: {stderr}");

@@ -54,8 +54,9 @@ fn the_default_run_shows_the_headline_before_and_after_adaptation() {
     let _g = LANES.alone();
     let dir = TempDir::new("sim-system-default");
     let robot = robot_id("simsysdefault");
+    let sim_system = bin("sim-system"); // before the clock: bin() may build the workspace
     let t = Instant::now();
-    let out = Command::new(bin("sim-system")).args(["--robot", &robot, "--out"]).arg(dir.path()).output().unwrap();
+    let out = Command::new(sim_system).args(["--robot", &robot, "--out"]).arg(dir.path()).output().unwrap();
     let wall = t.elapsed().as_secs_f64();
     let stderr = String::from_utf8_lossy(&out.stderr);
     let stdout = String::from_utf8_lossy(&out.stdout);
