@@ -258,7 +258,39 @@ impl Proc {
             }
             std::thread::sleep(std::time::Duration::from_millis(50));
         }
-        panic!("{} did not print `{needle}` within {limit:?}; stderr:\n{}", self.name, self.stderr());
+        panic!(
+            "{} did not print `{needle}` within {limit:?}; {}; stderr:\n{}",
+            self.name,
+            self.where_it_is(),
+            self.stderr()
+        );
+    }
+
+    /// Where the process is, from /proc (no debugger needed): its state, the kernel function
+    /// it waits in, its kernel stack (root) and its threads' states; for a failure's message.
+    pub fn where_it_is(&self) -> String {
+        let pid = self.child.id();
+        let read = |f: &str| std::fs::read_to_string(format!("/proc/{pid}/{f}")).unwrap_or_default();
+        let stat = read("stat");
+        if stat.is_empty() {
+            return format!("pid {pid} has exited");
+        }
+        let state = stat.rsplit(") ").next().and_then(|r| r.split(' ').next()).unwrap_or("?").to_string();
+        let mut threads = vec![];
+        if let Ok(dir) = std::fs::read_dir(format!("/proc/{pid}/task")) {
+            for t in dir.flatten() {
+                let p = t.path();
+                let comm = std::fs::read_to_string(p.join("comm")).unwrap_or_default();
+                let wchan = std::fs::read_to_string(p.join("wchan")).unwrap_or_default();
+                threads.push(format!("{} {}", comm.trim(), wchan.trim()));
+            }
+        }
+        format!(
+            "pid {pid} state {state}, waiting in `{}`, threads [{}], kernel stack:\n{}",
+            read("wchan").trim(),
+            threads.join("; "),
+            read("stack").trim()
+        )
     }
 }
 
@@ -341,4 +373,20 @@ pub fn stop_times(log: &Csv, killed_at_ns: u64) -> Option<StopTimes> {
     let stays_zero = (zero..mono.len()).all(|i| u_ref[i] == 0.0 && w_ref[i] == 0.0);
     let rest = (zero..mono.len()).find(|&i| u[i].abs() < 1e-3 && w[i].abs() < 1e-3);
     Some(StopTimes { to_zero_ms: (mono[zero] - k) / 1e6, to_rest_ms: rest.map(|i| (mono[i] - k) / 1e6), stays_zero })
+}
+
+#[cfg(test)]
+mod proc_tests {
+    use super::*;
+
+    #[test]
+    fn where_a_process_waits_is_read_from_proc() {
+        let dir = TempDir::new("where-it-is");
+        let mut p = Proc::spawn("sleep", Path::new("/bin/sleep"), &["30"], dir.path());
+        std::thread::sleep(std::time::Duration::from_millis(200));
+        let at = p.where_it_is();
+        assert!(at.contains(&format!("pid {} state S", p.pid())) && at.contains("threads [sleep "), "{at}");
+        p.kill9();
+        assert!(p.where_it_is().ends_with("has exited"), "{}", p.where_it_is());
+    }
 }
