@@ -302,7 +302,9 @@ fn a_tool_joining_mid_period_is_connected_before_the_plants_next_tick() {
     let robot = robot_id("connectahead");
     let mut c = Proc::spawn("controller", &bin("controller"), &["run", "--robot", &robot, "--idle"], dir.path());
     c.wait_for("waiting for the first state", Duration::from_secs(30));
-    let plant_args = ["run", "--robot", &robot, "--time-scale", "1", "--period-ms", "10", "--duration-s", "60"];
+    // 50 ms periods (the lead is still 1 ms): a port creation that takes several ms (19 of 20
+    // took over 5.5 ms in a CI run at 10 ms periods) still ends well before the lead
+    let plant_args = ["run", "--robot", &robot, "--time-scale", "1", "--period-ms", "50", "--duration-s", "60"];
     let mut p = Proc::spawn("plant-sim", &bin("plant-sim"), &plant_args, dir.path());
     p.wait_for("plant-sim running", Duration::from_secs(30));
     let bus = Bus::open(&robot, "harness").unwrap();
