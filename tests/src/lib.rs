@@ -42,8 +42,7 @@ pub fn bin(name: &str) -> PathBuf {
         // target/<profile>/deps/<test-exe> (a test) or target/<profile>/<bin> (a bench binary)
         let exe = std::env::current_exe().expect("current exe");
         let mut profile_dir = exe.parent().expect("target/<profile>").to_path_buf();
-        let a_test = profile_dir.file_name().is_some_and(|n| n == "deps");
-        if a_test {
+        if profile_dir.file_name().is_some_and(|n| n == "deps") {
             profile_dir.pop();
         }
         let Ok(cargo) = std::env::var("CARGO") else {
@@ -52,13 +51,13 @@ pub fn bin(name: &str) -> PathBuf {
         };
         let profile = profile_dir.file_name().and_then(|n| n.to_str()).unwrap_or("debug").to_string();
         let mut cmd = Command::new(cargo);
+        // `--bins` as the launchers' own build of their siblings (`launch::sibling_binaries`,
+        // run by sim-system when CARGO is set, as it is in a test's children): the same feature
+        // resolution, or each would rebuild the other's binaries. It is not `cargo test
+        // --workspace`'s (dev-dependencies' features unified): after the suite's build this
+        // builds 17 crates again, 3.5 min in CI; with `--tests` it would reuse the suite's, but
+        // then sim-system's build, started by a test, took over 30 s (CI run of 23:32).
         cmd.current_dir(workspace_root()).args(["build", "--workspace", "--bins", "--quiet"]);
-        if a_test {
-            // with the tests in the build, the features are resolved as `cargo test --workspace`
-            // resolves them (dev-dependencies' features unified), so the binaries it built are
-            // reused; `--bins` alone rebuilt 17 crates with other features (3.5 min in CI)
-            cmd.arg("--tests");
-        }
         if profile != "debug" {
             cmd.args(["--profile", &profile]);
         }
