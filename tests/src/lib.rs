@@ -52,11 +52,11 @@ pub fn bin(name: &str) -> PathBuf {
         let profile = profile_dir.file_name().and_then(|n| n.to_str()).unwrap_or("debug").to_string();
         let mut cmd = Command::new(cargo);
         // `--bins` as the launchers' own build of their siblings (`launch::sibling_binaries`,
-        // run by sim-system when CARGO is set, as it is in a test's children): the same feature
-        // resolution, or each would rebuild the other's binaries. It is not `cargo test
-        // --workspace`'s (dev-dependencies' features unified): after the suite's build this
-        // builds 17 crates again, 3.5 min in CI; with `--tests` it would reuse the suite's, but
-        // then sim-system's build, started by a test, took over 30 s (CI run of 23:32).
+        // run by sim-system when CARGO is set, as it is in a test's children). It resolves
+        // features without the dev-dependencies, the suite with them; `runtime` and
+        // `ros2-gateway` ask for what proptest and criterion turn on, so the two agree and this
+        // reuses every artifact of the suite's build (the layout test checks it; before, it built
+        // 17 crates again, 3.5 min in CI).
         cmd.current_dir(workspace_root()).args(["build", "--workspace", "--bins", "--quiet"]);
         if profile != "debug" {
             cmd.args(["--profile", &profile]);

@@ -3,6 +3,7 @@
 //! Each library is asked of cargo as it builds on its own (`--no-default-features`: without
 //! its process binaries).
 
+use std::collections::{BTreeMap, BTreeSet};
 use std::process::Command;
 
 use system_tests::workspace_root;
@@ -52,4 +53,46 @@ fn each_library_depends_only_on_what_its_job_needs() {
         }
     }
     assert!(wrong.is_empty(), "arrows the layout forbids:\n  {}", wrong.join("\n  "));
+}
+
+/// Each crate of the whole workspace's tree with the features cargo turns on for it (one set
+/// per build of it: a crate built for the host, as a build script's or a proc macro's
+/// dependency, is resolved apart), with or without the dev-dependencies.
+fn features(with_dev: bool) -> BTreeMap<String, BTreeSet<String>> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let mut cmd = Command::new(cargo);
+    cmd.current_dir(workspace_root()).args(["tree", "--offline", "--workspace", "--prefix", "none", "-f", "{p}|{f}"]);
+    if !with_dev {
+        cmd.args(["-e", "normal,build"]);
+    }
+    let out = cmd.output().expect("cargo tree");
+    assert!(out.status.success(), "cargo tree --workspace: {}", String::from_utf8_lossy(&out.stderr));
+    let mut crates: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    for l in String::from_utf8_lossy(&out.stdout).lines() {
+        if let Some((p, f)) = l.trim_end_matches("(*)").split_once('|') {
+            crates.entry(p.trim().to_string()).or_default().insert(f.trim().to_string());
+        }
+    }
+    crates
+}
+
+/// `cargo build` (the binaries, the main job) resolves features without the dev-dependencies,
+/// the suite with them: where the two differ for a crate both build, each build compiles it and
+/// everything above it again (17 crates, 3.5 min in CI, before `runtime` and `ros2-gateway`
+/// asked for the features proptest and criterion turn on). A new dev-dependency that turns on a
+/// feature of a shared crate fails here, naming it.
+#[test]
+fn a_build_and_the_suite_turn_on_the_same_features_of_every_crate_both_build() {
+    let build = features(false);
+    let suite = features(true);
+    let differ: Vec<String> = build
+        .iter()
+        .filter_map(|(p, f)| suite.get(p).filter(|g| !f.is_subset(g)).map(|g| format!("{p}: build {f:?}, suite {g:?}")))
+        .collect();
+    assert!(
+        differ.is_empty(),
+        "features that only the dev-dependencies turn on (ask for them in a normal dependency, as \
+         runtime/Cargo.toml does):\n  {}",
+        differ.join("\n  ")
+    );
 }
