@@ -27,3 +27,21 @@ pub mod shutdown;
 pub mod summary;
 
 pub use bus::{Bus, BusError};
+
+/// The tests' view of this process's threads.
+#[cfg(test)]
+pub(crate) mod test_threads {
+    /// How many times the thread named `name` (its `comm`, at most 15 bytes) has slept and been
+    /// woken (`voluntary_ctxt_switches`, /proc/self/task/*/status).
+    pub fn wakeups(name: &str) -> Option<u64> {
+        for t in std::fs::read_dir("/proc/self/task").ok()?.flatten() {
+            let comm = std::fs::read_to_string(t.path().join("comm")).unwrap_or_default();
+            if comm.trim_end() == &name[..name.len().min(15)] {
+                let status = std::fs::read_to_string(t.path().join("status")).ok()?;
+                let line = status.lines().find(|l| l.starts_with("voluntary_ctxt_switches:"))?;
+                return line.split_whitespace().nth(1)?.parse().ok();
+            }
+        }
+        None
+    }
+}

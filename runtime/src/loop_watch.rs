@@ -95,6 +95,7 @@ impl Drop for LoopWatch {
     fn drop(&mut self) {
         self.shared.quit.store(true, Ordering::Relaxed);
         if let Some(t) = self.thread.take() {
+            t.thread().unpark();
             let _ = t.join();
         }
     }
@@ -104,11 +105,19 @@ fn watch(process: &'static str, stages: &'static [&'static str], limits: Limits,
     let name = |k: usize| stages.get(k).copied().unwrap_or("an unnamed stage");
     let warn_ns = limits.warn_after.as_nanos() as u64;
     let exit_ns = limits.exit_after.as_nanos() as u64;
-    // the mark seen last, since when (the watch's own clock: within 50 ms)
+    // it looks a tenth of the shorter limit apart (10-100 ms: 10 times a second for the
+    // controller's 1 s; it was every 50 ms whatever the limits, 20 wake-ups a second per
+    // process, a fleet's largest source of them after the loops'); parked, so Drop ends it at once
+    let look =
+        Duration::from_nanos(warn_ns.min(exit_ns) / 10).clamp(Duration::from_millis(10), Duration::from_millis(100));
+    // the mark seen last, since when (the watch's own clock: within `look`)
     let (mut seen, mut since) = (s.mark.load(Ordering::Relaxed), monotonic_ns());
     let mut reported = false;
     while !s.quit.load(Ordering::Relaxed) {
-        std::thread::sleep(Duration::from_millis(50));
+        std::thread::park_timeout(look);
+        if s.quit.load(Ordering::Relaxed) {
+            break;
+        }
         let mark = s.mark.load(Ordering::Relaxed);
         let now = monotonic_ns();
         if mark != seen {
@@ -174,6 +183,28 @@ mod tests {
             std::thread::sleep(Duration::from_millis(20));
         }
         // still here after 2.5 s: a loop that moves is never ended, stop requested or not
+    }
+
+    /// A fleet runs hundreds of these: the watch wakes a tenth of its shorter limit apart (it
+    /// woke every 50 ms whatever the limits, 20 times a second), and its Drop ends it at once.
+    #[test]
+    fn the_watch_looks_a_tenth_of_its_limit_apart() {
+        let w = LoopWatch::start(
+            "tenth",
+            &["a"],
+            Limits { warn_after: Duration::from_secs(1), exit_after: Duration::from_secs(3) },
+            Stop::default(),
+        );
+        std::thread::sleep(Duration::from_millis(50));
+        let wakeups = || crate::test_threads::wakeups("tenth-loop-watch").expect("the watch thread");
+        let before = wakeups();
+        std::thread::sleep(Duration::from_secs(2));
+        let n = wakeups() - before;
+        // 20 in 2 s at 100 ms apart (the machine's stalls may take a few); 40 at 50 ms
+        assert!((10..=24).contains(&n), "the watch woke {n} times in 2 s");
+        let t = std::time::Instant::now();
+        drop(w);
+        assert!(t.elapsed() < Duration::from_millis(50), "Drop took {:?}", t.elapsed());
     }
 
     /// In a child process (this test binary run again): a loop stuck in stage 1 after a stop

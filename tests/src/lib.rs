@@ -2,6 +2,7 @@
 
 pub mod aria_client;
 pub mod aria_connect;
+pub mod stall_probe;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

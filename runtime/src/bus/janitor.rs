@@ -27,10 +27,12 @@ impl Janitor {
                 // not at the loop's priority, not on its core
                 crate::realtime::off_the_loop();
                 let Ok(bus) = Bus::open(&robot, &role) else { return };
+                // asleep between scans (parked: Drop wakes it at once), not polling its stop
+                // flag: a fleet's hundreds of janitors woke their cores 10 times a second each
                 let mut next = std::time::Instant::now() + every;
                 while !st.load(Ordering::Relaxed) {
-                    std::thread::sleep(Duration::from_millis(100));
-                    if std::time::Instant::now() >= next {
+                    std::thread::park_timeout(next.saturating_duration_since(std::time::Instant::now()));
+                    if !st.load(Ordering::Relaxed) && std::time::Instant::now() >= next {
                         d.fetch_add(bus.cleanup_dead_nodes(), Ordering::Relaxed);
                         next += every;
                     }
@@ -60,6 +62,7 @@ impl Drop for Janitor {
         // its node is removed when it ends; a cleanup stuck on a dead peer is left behind
         // after 1 s rather than holding up the exit
         if let Some(t) = self.thread.take() {
+            t.thread().unpark();
             let until = std::time::Instant::now() + Duration::from_secs(1);
             while !t.is_finished() && std::time::Instant::now() < until {
                 std::thread::sleep(Duration::from_millis(10));
@@ -68,5 +71,29 @@ impl Drop for Janitor {
                 let _ = t.join();
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A janitor sleeps from one scan to the next (it woke every 100 ms to look at its stop
+    /// flag: 10 times a second in each of a fleet's hundreds of processes), and its Drop ends
+    /// it at once.
+    #[test]
+    fn a_janitor_sleeps_between_its_scans() {
+        let robot = format!("janitor-sleeps-{}", std::process::id());
+        let j = Janitor::start(&robot, "jsleep", Duration::from_secs(5)).unwrap();
+        // its node made (the thread's first work)
+        std::thread::sleep(Duration::from_millis(500));
+        let wakeups = || crate::test_threads::wakeups("jsleep-janitor").expect("the janitor thread");
+        let before = wakeups();
+        std::thread::sleep(Duration::from_secs(2));
+        let n = wakeups() - before;
+        assert!(n <= 2, "the janitor woke {n} times in 2 s between its scans");
+        let t = std::time::Instant::now();
+        drop(j);
+        assert!(t.elapsed() < Duration::from_millis(50), "Drop took {:?}", t.elapsed());
     }
 }

@@ -21,6 +21,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use clap::Parser;
+use system_tests::stall_probe::StallProbe;
 use system_tests::{bin, robot_id, Proc, TempDir};
 
 #[derive(Parser, Debug)]
@@ -45,7 +46,17 @@ struct Cli {
     /// Where the binaries are (default: next to this one, or built by cargo under cargo).
     #[arg(long)]
     bin_dir: Option<PathBuf>,
+    /// Run the fleets without their recorder (`sim-system --no-record`): what the recorder adds.
+    #[arg(long)]
+    no_record: bool,
+    /// Without the stall probes (one SCHED_FIFO 99 thread per CPU, waking every millisecond,
+    /// that note the machine's own stalls: `system_tests::stall_probe`).
+    #[arg(long)]
+    no_probe: bool,
 }
+
+/// A probe's wake-up this late is a stall of the machine [ns].
+const STALL_NS: u64 = 500_000;
 
 /// A process of the tree: its name (`comm`) and its CPU time so far [clock ticks].
 fn stat(pid: u32) -> Option<(u32, String, u64)> {
@@ -119,6 +130,15 @@ struct Fleet {
     unanswered: u64,
     missed_ticks: u64,
     exit: Option<i32>,
+    /// The latency's p99 and max over the answers no stall of the machine overlapped.
+    clear_p99_us: f64,
+    clear_max_us: f64,
+    /// Answers a stall overlapped.
+    in_stall: usize,
+    /// The stall probes' total late time [s] and longest stall [ms] over the steady window.
+    stalled_s: f64,
+    longest_stall_ms: f64,
+    probe_fifo: bool,
 }
 
 /// The plants' run totals from the launcher's (JSON-lines) stderr: one stats object each.
@@ -136,12 +156,12 @@ fn measure(n: u32, cli: &Cli) -> Result<Fleet, String> {
     let dir = TempDir::new("fleet");
     let robot = robot_id(&format!("fleet{n}"));
     let out = dir.path().join("out");
-    let d = cli.duration_s.to_string();
-    let args = [
+    let (d, robots) = (cli.duration_s.to_string(), n.to_string());
+    let mut args = vec![
         "--robot",
         &robot,
         "--robots",
-        &n.to_string(),
+        &robots,
         "--time-scale",
         "1",
         "--duration-s",
@@ -150,13 +170,18 @@ fn measure(n: u32, cli: &Cli) -> Result<Fleet, String> {
         "--out",
         out.to_str().unwrap(),
     ];
+    if cli.no_record {
+        args.push("--no-record");
+    }
     let mut sys = Proc::spawn("sim-system", &bin("sim-system"), &args, dir.path());
     let (t0, mono0) = (Instant::now(), runtime::clock::monotonic_ns());
     let (from, to) = (cli.warmup_s, (cli.duration_s - 2.0).max(cli.warmup_s + 1.0));
     std::thread::sleep(Duration::from_secs_f64(from));
     let (a, ta) = (tree(sys.pid()), t0.elapsed().as_secs_f64());
+    let probe = (!cli.no_probe).then(|| StallProbe::start(STALL_NS));
     std::thread::sleep(Duration::from_secs_f64((to - ta).max(1.0)));
     let (b, tb) = (tree(sys.pid()), t0.elapsed().as_secs_f64());
+    let stalls = probe.map(StallProbe::stop);
     let pss: HashMap<u32, u64> = b.keys().map(|&p| (p, pss_kb(p))).collect();
     let exit = sys.wait_exit(Duration::from_secs_f64(cli.duration_s * 3.0 + 60.0)).and_then(|s| s.code());
     let hz = clock_ticks();
@@ -186,7 +211,7 @@ fn measure(n: u32, cli: &Cli) -> Result<Fleet, String> {
         ..Fleet::default()
     };
     let totals = run_totals(&sys.stderr());
-    let mut lat = vec![];
+    let (mut lat, mut clear) = (vec![], vec![]);
     for i in 0..n {
         let log = system_tests::Csv::read(&out.join(format!("{robot}-{i}")).join("plant.csv"));
         let (l, at, seq) = (log.col("latency_us"), log.col("mono_ns"), log.col("state_seq"));
@@ -198,7 +223,13 @@ fn measure(n: u32, cli: &Cli) -> Result<Fleet, String> {
             last_seq = Some(&r[seq]);
             let steady = r[at].parse::<u64>().is_ok_and(|t| (from_ns..to_ns).contains(&t));
             match (steady && first, r[l].parse::<f64>()) {
-                (true, Ok(v)) => lat.push(v),
+                (true, Ok(v)) => {
+                    lat.push(v);
+                    let from = r[at].parse::<u64>().unwrap_or(0);
+                    if !stalls.as_ref().is_some_and(|s| s.overlaps(from, from + (v * 1e3) as u64)) {
+                        clear.push(v);
+                    }
+                }
                 (true, Err(_)) => f.steady_unanswered += 1,
                 _ => {}
             }
@@ -210,6 +241,14 @@ fn measure(n: u32, cli: &Cli) -> Result<Fleet, String> {
         (q(0.5).unwrap_or(f64::NAN), q(0.99).unwrap_or(f64::NAN), q(0.999).unwrap_or(f64::NAN));
     f.max_us = lat.last().copied().unwrap_or(f64::NAN);
     f.answers = lat.len();
+    clear.sort_by(f64::total_cmp);
+    let qc = |q: f64| clear.get(((clear.len() as f64 * q) as usize).min(clear.len().saturating_sub(1))).copied();
+    (f.clear_p99_us, f.clear_max_us) = (qc(0.99).unwrap_or(f64::NAN), clear.last().copied().unwrap_or(f64::NAN));
+    f.in_stall = lat.len() - clear.len();
+    if let Some(s) = &stalls {
+        (f.stalled_s, f.longest_stall_ms) = s.summary();
+        f.probe_fifo = s.fifo;
+    }
     let sum = |k: &str| totals.iter().map(|s| s[k].as_u64().unwrap_or(0)).sum::<u64>();
     f.plants_reporting = totals.len();
     (f.states, f.unanswered, f.missed_ticks) = (sum("states"), sum("unanswered"), sum("missed_ticks"));
@@ -231,9 +270,9 @@ fn main() {
     let _ = bin("sim-system");
     if !cli.json {
         println!(
-            "| robots | CPU per robot [% of a core] | recorder CPU [%] | all CPU [%] | PSS per robot [MB] | all PSS [MB] | latency p50 / p99 / p99.9 / max [us] | answers | unanswered (steady / whole run) | missed ticks |"
+            "| robots | CPU per robot [% of a core] | recorder CPU [%] | all CPU [%] | PSS per robot [MB] | all PSS [MB] | latency p50 / p99 / p99.9 / max [us] | answers | unanswered (steady / whole run) | missed ticks | outside the machine's stalls: p99 / max [us] (answers in a stall) | stalled [s] / longest [ms] |"
         );
-        println!("|---|---|---|---|---|---|---|---|---|---|");
+        println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     }
     for &n in &cli.robots {
         match measure(n, &cli) {
@@ -246,10 +285,13 @@ fn main() {
                     "latency_max_us": f.max_us, "states": f.states, "answers": f.answers,
                     "steady_unanswered": f.steady_unanswered, "unanswered": f.unanswered,
                     "missed_ticks": f.missed_ticks, "exit": f.exit,
+                    "clear_latency_p99_us": f.clear_p99_us, "clear_latency_max_us": f.clear_max_us,
+                    "answers_in_stall": f.in_stall, "stalled_s": f.stalled_s,
+                    "longest_stall_ms": f.longest_stall_ms, "probe_fifo": f.probe_fifo,
                 })
             ),
             Ok(f) => println!(
-                "| {} | {:.2} | {:.2} | {:.1} | {:.1} | {:.0} | {:.0} / {:.0} / {:.0} / {:.0} | {} | {} / {} | {} |",
+                "| {} | {:.2} | {:.2} | {:.1} | {:.1} | {:.0} | {:.0} / {:.0} / {:.0} / {:.0} | {} | {} / {} | {} | {:.0} / {:.0} ({}) | {:.2} / {:.1} |",
                 f.n,
                 f.robot_cpu_pct,
                 f.recorder_cpu_pct,
@@ -263,12 +305,17 @@ fn main() {
                 f.answers,
                 f.steady_unanswered,
                 f.unanswered,
-                f.missed_ticks
+                f.missed_ticks,
+                f.clear_p99_us,
+                f.clear_max_us,
+                f.in_stall,
+                f.stalled_s,
+                f.longest_stall_ms
             ),
             Err(e) => println!("| {n} | failed: {e} |"),
         }
     }
     if !cli.json {
-        println!("(latency: state published to its answer received, every answered period of every robot in the steady window)");
+        println!("(latency: state published to its answer received, every answered period of every robot in the steady window; a stall: a SCHED_FIFO 99 probe thread on a CPU woke over 0.5 ms late)");
     }
 }
