@@ -100,6 +100,11 @@ fn pss_kb(pid: u32) -> u64 {
         .unwrap_or(0)
 }
 
+/// The `q` quantile of `sorted` (NaN when empty).
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    sorted.get(((sorted.len() as f64 * q) as usize).min(sorted.len().saturating_sub(1))).copied().unwrap_or(f64::NAN)
+}
+
 fn clock_ticks() -> f64 {
     // SAFETY: sysconf has no preconditions.
     let t = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
@@ -236,14 +241,12 @@ fn measure(n: u32, cli: &Cli) -> Result<Fleet, String> {
         }
     }
     lat.sort_by(f64::total_cmp);
-    let q = |q: f64| lat.get(((lat.len() as f64 * q) as usize).min(lat.len().saturating_sub(1))).copied();
-    (f.p50_us, f.p99_us, f.p999_us) =
-        (q(0.5).unwrap_or(f64::NAN), q(0.99).unwrap_or(f64::NAN), q(0.999).unwrap_or(f64::NAN));
+    let q = |q| quantile(&lat, q);
+    (f.p50_us, f.p99_us, f.p999_us) = (q(0.5), q(0.99), q(0.999));
     f.max_us = lat.last().copied().unwrap_or(f64::NAN);
     f.answers = lat.len();
     clear.sort_by(f64::total_cmp);
-    let qc = |q: f64| clear.get(((clear.len() as f64 * q) as usize).min(clear.len().saturating_sub(1))).copied();
-    (f.clear_p99_us, f.clear_max_us) = (qc(0.99).unwrap_or(f64::NAN), clear.last().copied().unwrap_or(f64::NAN));
+    (f.clear_p99_us, f.clear_max_us) = (quantile(&clear, 0.99), clear.last().copied().unwrap_or(f64::NAN));
     f.in_stall = lat.len() - clear.len();
     if let Some(s) = &stalls {
         (f.stalled_s, f.longest_stall_ms) = s.summary();
@@ -290,7 +293,11 @@ fn main() {
                     "longest_stall_ms": f.longest_stall_ms, "probe_fifo": f.probe_fifo,
                 })
             ),
-            Ok(f) => println!(
+            Ok(f) => {
+                if !f.probe_fifo && !cli.no_probe {
+                    eprintln!("fleet-bench: SCHED_FIFO refused to the stall probes: their late wake-ups include their own scheduling");
+                }
+                println!(
                 "| {} | {:.2} | {:.2} | {:.1} | {:.1} | {:.0} | {:.0} / {:.0} / {:.0} / {:.0} | {} | {} / {} | {} | {:.0} / {:.0} ({}) | {:.2} / {:.1} |",
                 f.n,
                 f.robot_cpu_pct,
@@ -311,7 +318,8 @@ fn main() {
                 f.in_stall,
                 f.stalled_s,
                 f.longest_stall_ms
-            ),
+            )
+            }
             Err(e) => println!("| {n} | failed: {e} |"),
         }
     }
