@@ -1,7 +1,8 @@
 //! The watchdog of a process's own real-time loop, in a thread of its own.
 //!
 //! The loop marks each stage it enters ([`LoopWatch::enter`]: one atomic store, no clock read,
-//! no allocation, no I/O). The watch thread looks a tenth of its shorter limit apart (10-100 ms) and times what it sees:
+//! no allocation, no I/O). The watch thread looks a tenth of its shorter limit apart (10-100
+//! ms) and times what it sees:
 //! - a stage that lasts longer than `warn_after` is logged once, by name, while it lasts ("the
 //!   loop has been in `publish the state` for 1.2 s"), and again with its length when the loop
 //!   moves on: a stall inside a library call is named, not guessed at;
