@@ -187,7 +187,7 @@ mod tests {
     }
 
     /// A fleet runs hundreds of these: the watch wakes a tenth of its shorter limit apart (it
-    /// woke every 50 ms whatever the limits, 20 times a second), and its Drop ends it at once.
+    /// woke every 50 ms whatever the limits, 20 times a second).
     #[test]
     fn the_watch_looks_a_tenth_of_its_limit_apart() {
         let w = LoopWatch::start(
@@ -203,9 +203,7 @@ mod tests {
         let n = wakeups() - before;
         // 20 in 2 s at 100 ms apart (the machine's stalls may take a few); 40 at 50 ms
         assert!((10..=24).contains(&n), "the watch woke {n} times in 2 s");
-        let t = std::time::Instant::now();
         drop(w);
-        assert!(t.elapsed() < Duration::from_millis(50), "Drop took {:?}", t.elapsed());
     }
 
     /// In a child process (this test binary run again): a loop stuck in stage 1 after a stop

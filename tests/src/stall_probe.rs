@@ -22,23 +22,29 @@ pub struct Stalls {
     /// Whether the probes ran at SCHED_FIFO 99 (otherwise their own scheduling counts too).
     pub fifo: bool,
     pub wakeups: u64,
+    /// The longest of `intervals` [ns].
+    longest_ns: u64,
 }
 
 impl Stalls {
+    pub fn new(mut intervals: Vec<(u64, u64)>, fifo: bool, wakeups: u64) -> Stalls {
+        intervals.sort_unstable();
+        let longest_ns = intervals.iter().map(|s| s.1 - s.0).max().unwrap_or(0);
+        Stalls { intervals, fifo, wakeups, longest_ns }
+    }
+
     /// Whether a stall overlaps `[from, to]`.
     pub fn overlaps(&self, from: u64, to: u64) -> bool {
         // sorted by start: those starting after `to` cannot overlap, nor those starting more
         // than the longest stall before `from`
-        let longest = self.intervals.iter().map(|s| s.1 - s.0).max().unwrap_or(0);
         let end = self.intervals.partition_point(|s| s.0 <= to);
-        self.intervals[..end].iter().rev().take_while(|s| s.0 + longest >= from).any(|s| s.1 >= from)
+        self.intervals[..end].iter().rev().take_while(|s| s.0 + self.longest_ns >= from).any(|s| s.1 >= from)
     }
 
     /// The total time stalled [s] and the longest stall [ms].
     pub fn summary(&self) -> (f64, f64) {
         let total: u64 = self.intervals.iter().map(|s| s.1 - s.0).sum();
-        let longest = self.intervals.iter().map(|s| s.1 - s.0).max().unwrap_or(0);
-        (total as f64 / 1e9, longest as f64 / 1e6)
+        (total as f64 / 1e9, self.longest_ns as f64 / 1e6)
     }
 }
 
@@ -67,16 +73,15 @@ impl StallProbe {
 
     pub fn stop(self) -> Stalls {
         self.stop.store(true, Ordering::Relaxed);
-        let mut out = Stalls { fifo: true, ..Stalls::default() };
+        let (mut intervals, mut all_fifo, mut wakeups) = (vec![], true, 0);
         for t in self.threads {
             if let Ok((iv, fifo, n)) = t.join() {
-                out.intervals.extend(iv);
-                out.fifo &= fifo;
-                out.wakeups += n;
+                intervals.extend(iv);
+                all_fifo &= fifo;
+                wakeups += n;
             }
         }
-        out.intervals.sort_unstable();
-        out
+        Stalls::new(intervals, all_fifo, wakeups)
     }
 }
 
@@ -112,7 +117,7 @@ mod tests {
 
     #[test]
     fn a_sample_is_in_a_stall_when_their_intervals_meet() {
-        let s = Stalls { intervals: vec![(100, 200), (1000, 1500)], fifo: true, wakeups: 10 };
+        let s = Stalls::new(vec![(1000, 1500), (100, 200)], true, 10);
         assert!(s.overlaps(150, 160) && s.overlaps(50, 100) && s.overlaps(1400, 3000) && s.overlaps(0, 5000));
         assert!(!s.overlaps(201, 999) && !s.overlaps(0, 99) && !s.overlaps(1501, 2000));
         assert_eq!(s.summary(), (600e-9, 500e-6));

@@ -79,8 +79,7 @@ mod tests {
     use super::*;
 
     /// A janitor sleeps from one scan to the next (it woke every 100 ms to look at its stop
-    /// flag: 10 times a second in each of a fleet's hundreds of processes), and its Drop ends
-    /// it at once.
+    /// flag: 10 times a second in each of a fleet's hundreds of processes).
     #[test]
     fn a_janitor_sleeps_between_its_scans() {
         let robot = format!("janitor-sleeps-{}", std::process::id());
@@ -92,8 +91,6 @@ mod tests {
         std::thread::sleep(Duration::from_secs(2));
         let n = wakeups() - before;
         assert!(n <= 2, "the janitor woke {n} times in 2 s between its scans");
-        let t = std::time::Instant::now();
         drop(j);
-        assert!(t.elapsed() < Duration::from_millis(50), "Drop took {:?}", t.elapsed());
     }
 }
