@@ -341,7 +341,7 @@ impl Missions {
     /// mission's point of interest within `goal_tolerance_m` of the reference's end. Not reached
     /// within `settle_s`: failed, with what is left.
     pub fn observe(&mut self, t: f64, dist_error: f64, command: Vec2, measured: Vec2, axle: Vec2, psi: f64) {
-        let cfg = self.cfg;
+        let cfg = &self.cfg;
         let Some(c) = &mut self.current else { return };
         c.err_now = dist_error;
         c.err_sum += dist_error;
