@@ -344,8 +344,12 @@ impl Missions {
         let cfg = &self.cfg;
         let Some(c) = &mut self.current else { return };
         c.err_now = dist_error;
-        c.err_sum += dist_error;
-        c.err_n += 1;
+        // a period whose reference or pose was not finite (its command was a stop, and the
+        // controller warned of it) stays out of the mission's mean: it would make it NaN for good
+        if dist_error.is_finite() {
+            c.err_sum += dist_error;
+            c.err_n += 1;
+        }
         if let Some((state, reason)) = &c.stopping {
             if c.time.at_rest(t) {
                 let (state, reason) = (*state, reason.clone());
@@ -434,5 +438,27 @@ impl Missions {
     /// The id, state and kind of the mission in force (or the last one).
     pub fn current(&self) -> (u64, MissionState) {
         self.current.as_ref().map_or((self.ended.id, MissionState::from_code(self.ended.state)), |c| (c.id, c.state))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::session::Frame;
+
+    /// One non-finite distance error (a period whose reference or pose was not finite) leaves
+    /// the mission's mean error over the finite ones, not NaN for the rest of the mission.
+    #[test]
+    fn a_non_finite_error_stays_out_of_the_missions_mean() {
+        let eight = Trajectory::Eight { radius: 1.0, omega: 0.25, start: Vec2::zeros() };
+        let mut m = Missions::new(MissionConfig::default(), Limits::default(), 0.2, Some(eight));
+        let start = Start { axle: Vec2::new(-0.2, 0.0), psi: 0.0, a: 0.2, frame: Frame::IDENTITY };
+        m.begin(0.0, start, 1, true);
+        let (z, h) = (Vec2::zeros(), Vec2::new(-0.2, 0.0));
+        for (k, e) in [0.01, 0.03, f64::NAN, 0.02].into_iter().enumerate() {
+            m.observe(0.1 * k as f64, e, z, z, h, 0.0);
+        }
+        let mean = m.status(0).mean_dist_error_m;
+        assert!((mean - 0.02).abs() < 1e-12, "mean {mean}");
     }
 }

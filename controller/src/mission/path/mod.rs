@@ -626,3 +626,71 @@ mod tests {
         Ok(())
     }
 }
+
+/// A replanned path, as the ROS 2 gateway sends one at each of Nav2's replans (the planner's
+/// poses thinned 0.3 m apart from the axle, each moved a ahead, the goal with a heading), taken
+/// over from a reference in motion under any limits: where it can continue the motion, every
+/// sample of it is finite (a CI run once saw a mission's mean error NaN while replanning at
+/// 1 Hz; the path is not where it came from).
+#[cfg(test)]
+mod replanned {
+    use super::*;
+    use proptest::prelude::*;
+
+    const A: f64 = 0.2;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2000))]
+        #[test]
+        fn a_continued_path_is_finite_everywhere(px in -1.0f64..1.0, py in -1.0f64..1.0, psi in -3.0f64..3.0, speed in 0.01f64..0.45,
+                  vdir in -0.6f64..0.6, off in 0.0f64..0.4, ox in -0.2f64..0.2, oy in -0.2f64..0.2,
+                  gdist in 0.05f64..8.5, gang in -1.2f64..1.2, vm in 0.2f64..1.0, am in 0.05f64..0.6,
+                  lat in 0.1f64..0.6, wm in 0.5f64..3.0, tol in 0.005f64..0.06, ti in 0.8f64..2.5) {
+            let lim = PathLimits { v_max: vm, a_max: am, w_max: wm, dw_max: am * 4.0, lat_max: lat, tolerance: tol, turn_in_place_above: ti };
+            let speed = speed.min(vm);
+            let d = Vec2::new(psi.cos(), psi.sin());
+            let vd = Vec2::new((psi + vdir).cos(), (psi + vdir).sin());
+            let at = RefPoint { pos: Vec2::new(px, py), vel: vd * speed, acc: Vec2::zeros() };
+            // Nav2's path (the interop peer's): a Bezier from the axle (behind h, plus noise)
+            // along the heading to a goal up to 8.5 m away, a pose every 5 cm
+            let x = px - A * d.x + ox * off;
+            let y = py - A * d.y + oy * off;
+            let g = Vec2::new(x, y) + Vec2::new((psi + gang).cos(), (psi + gang).sin()) * gdist;
+            let lead = (0.5 * (g - Vec2::new(x, y)).norm()).min(1.0);
+            let c1 = Vec2::new(x, y) + d * lead;
+            let n = ((g - Vec2::new(x, y)).norm() / 0.05).max(2.0) as usize;
+            let poses: Vec<Vec2> = (0..=n).map(|i| {
+                let s = i as f64 / n as f64;
+                Vec2::new(x, y) * ((1.0 - s) * (1.0 - s)) + c1 * (2.0 * (1.0 - s) * s) + g * (s * s)
+            }).collect();
+            // the gateway's thinning: 0.3 m apart from the axle, the goal always, each moved a ahead
+            let axle = Vec2::new(x, y);
+            let mut kept: Vec<Vec2> = vec![];
+            for q in &poses {
+                if (q - kept.last().copied().unwrap_or(axle)).norm() >= 0.3 { kept.push(*q); }
+            }
+            if kept.last().is_some_and(|k| (g - k).norm() < 0.3) { kept.pop(); }
+            if (g - axle).norm() < 0.3 && kept.is_empty() { return Ok(()); }
+            kept.push(g);
+            let mut from = axle;
+            let m = kept.len();
+            let pts: Vec<(Vec2, Option<f64>)> = kept.iter().enumerate().map(|(i, q)| {
+                let dd = q - from;
+                let u = if dd.norm() > 1e-9 { dd / dd.norm() } else { d };
+                from = *q;
+                (q + u * A, if i + 1 == m { Some(0.0) } else { None })
+            }).collect();
+            let res = TimedPath::plan_continuing(&at, psi, A, &pts, &lim);
+            if let Ok(p) = res {
+                prop_assert!(p.duration().is_finite(), "duration {}", p.duration());
+                let m = 2000;
+                for k in 0..=m {
+                    let t = p.duration() * k as f64 / m as f64;
+                    let r = p.sample(t);
+                    prop_assert!(r.pos.iter().chain(r.vel.iter()).chain(r.acc.iter()).all(|v| v.is_finite()),
+                        "non-finite at t = {} of {}: {:?}", t, p.duration(), r);
+                }
+            }
+        }
+    }
+}
