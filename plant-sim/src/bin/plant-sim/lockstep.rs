@@ -82,5 +82,18 @@ pub fn run(
         "lock-step run done: {duration} s simulated in {wall:.3} s ({:.0}x real time)",
         duration / wall
     );
+    // A tool beside the controller (a recorder) takes its states out of this process's segment,
+    // which goes with the process: keep it a while for a tool that has not run yet. A busy-poll
+    // run of the 200 s eight takes ~50 ms, while the two loops spin on both cores and a
+    // normal-priority recorder may wait that long for one; its states were then lost, all of
+    // them (`recorder.rs` `a_lockstep_run_is_recorded_without_a_miss_and_replays_bit_identically`,
+    // 1 run in 3 on this VM).
+    if bus.state_subscriber_count()? > 1 {
+        std::thread::sleep(LINGER);
+    }
     Ok(())
 }
+
+/// How long the state publisher stays after a lock-step run when a tool listens beside the
+/// controller.
+const LINGER: Duration = Duration::from_millis(500);
